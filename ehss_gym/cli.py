@@ -1,0 +1,57 @@
+"""The `ehss-gym` command line: parse, call a library function, print."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import format_markdown, run_bench
+    from .io import write_atomic, write_json
+
+    sizes = tuple(args.sizes)
+    result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
+    print(format_markdown(result))
+    if args.json:
+        write_json(args.json, result)
+    if args.markdown:
+        write_atomic(args.markdown, format_markdown(result))
+    return 0
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1")
+    bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=[1, 64, 1024, 4096],
+                       help="vector env sizes to measure (1024 is needed for the target ratio)")
+    bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

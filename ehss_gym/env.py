@@ -1,0 +1,176 @@
+"""`EHSSEnv`: position tracking with a valve-controlled symmetric hydraulic cylinder, as a Gymnasium `Env`."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from . import kernel as K
+from .task import INFO_KEYS, Batch, TaskConfig
+
+
+def check_action(action: Any) -> float:
+    """The single env's action as a float; a non-finite or misshapen action raises `ValueError`."""
+    if isinstance(action, np.ndarray):
+        if action.size != 1:
+            raise ValueError(f"action must have shape (1,), got shape {action.shape}")
+        a = float(action.reshape(-1)[0])
+    elif isinstance(action, (list, tuple)):
+        if len(action) != 1:
+            raise ValueError(f"action must have one entry, got {action!r}")
+        a = float(action[0])
+    else:
+        a = float(action)
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return a
+
+
+class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Track a reference position with a servo-valve-controlled symmetric double-rod cylinder.
+
+    The plant (`ehss_gym.params`, `ehss_gym.kernel`) is that of "RISE-based adaptive control of electro-
+    hydraulic servo system with uncertain compensation": a servo valve with sign-switched square-root flow
+    feeds the two chambers of a double-rod cylinder that drives a mass on a spring and damper, pushed by an
+    external force f(t). States x [m], v [m/s], P1, P2 [Pa] (plus spool states when spool dynamics are on).
+
+    ## Action space
+    `Box(-1, 1, (1,), float32)`: the normalised valve command; the valve voltage is u = u_max * a [V]
+    (u_max = 10 V by default). Out-of-range actions are clipped (and counted in `info["n_clipped"]`);
+    non-finite actions raise `ValueError`.
+
+    ## Observation space
+    A flat `Box` of float32 with finite bounds (values are clipped to them). Entries, by `sensors`:
+
+    | name     | unit     | bound  | position | pressure | full | meaning                                      |
+    |----------|----------|--------|----------|----------|------|----------------------------------------------|
+    | error    | um       | 1e6    | 0        | 0        | 0    | measured position minus reference            |
+    | x        | mm       | 1e3    | 1        | 1        | 1    | measured position                            |
+    | v        | mm/s     | 1e5    |          |          | 2    | true velocity (oracle)                       |
+    | a        | mm/s^2   | 1e7    |          |          | 3    | true acceleration (oracle)                   |
+    | P1       | MPa      | 1e3    |          | 2        | 4    | measured chamber 1 pressure                  |
+    | P2       | MPa      | 1e3    |          | 3        | 5    | measured chamber 2 pressure                  |
+    | x_ref    | mm       | 1e3    | 2        | 4        | 6    | reference x_d(t)                             |
+    | dx_ref   | mm/s     | 1e5    | 3        | 5        | 7    | x_d'(t)                                      |
+    | d2x_ref  | mm/s^2   | 1e7    | 4        | 6        | 8    | x_d''(t)                                     |
+    | d3x_ref  | mm/s^3   | 1e9    | 5        | 7        | 9    | x_d'''(t)                                    |
+    | d4x_ref  | mm/s^4   | 1e11   | 6        | 8        | 10   | x_d''''(t)                                   |
+    | u_prev   | u/u_max  | 1      | 7        | 9        | 11   | valve voltage applied over the last period   |
+
+    `sensors="pressure"` (default, realistic): x, P1, P2 with the plant's sensor noise and quantisation.
+    `"position"`: x only. `"full"`: exact x, v, a, P1, P2 (the oracle setting the article's simulations
+    appear to use; no noise). `env.unwrapped.obs_index` maps names to indices. `u_prev` is the command that
+    actually reached the valve (after delay and saturation), which observers need.
+
+    ## Rewards
+    r = 1 - min(1, ln(1 + |e|/e0) / ln(1 + e_max/e0)) - c_u a^2 with e = x - x_d the true tracking error,
+    e0 = `reward_e0` (1 um), e_max = `reward_emax` (10 mm), c_u = `reward_effort` (0.01). So r lies in
+    [-c_u, 1]; each decade of error from 1 um to 10 mm costs about a quarter (e.g. 0.92 at 1 um, 0.74 at
+    10 um, 0.50 at 100 um, 0.25 at 1 mm). Positive, so that ending an episode early never pays.
+
+    ## Starting state
+    x = 0, v = 0, P1 = P2 = (P_s + P_r)/2, spool at rest, t = 0: the plant's equilibrium without force
+    (every built-in reference and force starts at zero with a ramp).
+
+    ## Episode end
+    Terminated on physical failure, with `info["failure"]`: "stroke_end" (|x| >= x_stroke) or "non_finite"
+    (the integration produced a non-finite state; the state is kept at its last finite value). Truncated
+    after `duration` seconds (`duration * control_rate` steps).
+
+    ## Arguments
+    | kwarg          | default    | meaning                                                                  |
+    |----------------|------------|--------------------------------------------------------------------------|
+    | trajectory     | "mixed"    | reference class name (`ehss_gym.trajectories.TRAJECTORY_CLASSES`), a     |
+    |                |            | signal dict, or a `Signal`                                               |
+    | force          | "mixed"    | external force class (`ehss_gym.disturbances.FORCE_CLASSES`), dict,      |
+    |                |            | or `Signal`                                                              |
+    | randomize      | True       | sample plant parameters over `ranges` at every reset                     |
+    | ranges         | None       | name -> (low, high[, "uniform"/"log"]); None: `scenario.DEFAULT_RANGES`  |
+    | params         | None       | base `PlantParams` (or dict of its fields); None: the article's plant    |
+    | sensors        | "pressure" | "position", "pressure" or "full"                                         |
+    | control_rate   | 1000       | control (and observation) rate [Hz]                                      |
+    | duration       | 5          | episode length [s]                                                       |
+    | u_max          | 10         | valve voltage at a = 1 [V]                                               |
+    | reward_e0      | 1e-6       | error scale of the reward [m]                                            |
+    | reward_emax    | 1e-2       | error at which the tracking reward reaches 0 [m]                         |
+    | reward_effort  | 0.01       | weight of a^2                                                            |
+    | render_mode    | None       | None or "rgb_array" (reference vs position, error, valve command)        |
+
+    ## Info
+    `reset` and `step`: "t" [s], "x" [m], "v" [m/s], "P1", "P2" [Pa], "x_ref" [m], "error" = x - x_ref [m]
+    (true, not measured), "u" (valve voltage applied [V]), "n_clipped" (clipped actions so far); `step` also
+    "failure" ("" when none) and "clipped" (this action was clipped); `reset` also "params" (the true
+    m_p, A_p, k, f_v, V_01, V_02, beta_e, C_t, k_t, P_s, P_r, q_1, q_2) and "scenario" (a dict that
+    `reset(options={"scenario": ...})` accepts back to replay the episode's plant, reference and force).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        self.render_mode = render_mode
+        self.config = TaskConfig(**kwargs)
+        self.observation_space = self.config.observation_space()
+        self.action_space = self.config.action_space()
+        self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
+        self._batch = Batch(self.config, 1)
+        self._reset_mask = np.ones(1, dtype=np.uint8)
+        self._step_mask = np.zeros(1, dtype=np.uint8)
+        self._history: list[tuple[float, ...]] = []
+
+    @property
+    def scenario(self):
+        """The scenario of the current episode (`ehss_gym.scenario.Scenario`)."""
+        return self._batch.scenarios[0]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = set(options or {}) - {"scenario"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['scenario']")
+        b = self._batch
+        b.rngs[0] = self.np_random
+        b.load(0, options)
+        b.run(self._reset_mask, 1)
+        info = self._info()
+        info.update(b.reset_info(0))
+        self._history = []
+        if self.render_mode is not None:
+            self._record(info)
+        return b.obs()[0], info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        b = self._batch
+        b.act[0] = check_action(action)
+        b.run(self._step_mask, 0)
+        out = b.out
+        info = self._info()
+        info["failure"] = K.FAILURES[int(out[K.O_FAIL, 0])]
+        info["clipped"] = bool(out[K.O_CLIPPED, 0])
+        if self.render_mode is not None:
+            self._record(info)
+        return (out[K.O_OBS:K.O_OBS + b.n_obs, 0].astype(np.float32), float(out[K.O_REWARD, 0]),
+                bool(out[K.O_TERM, 0]), bool(out[K.O_TRUNC, 0]), info)
+
+    def _info(self) -> dict[str, Any]:
+        col = self._batch.out[:K.O_OBS, 0].tolist()
+        return {key: col[row] for key, row in INFO_KEYS.items()}
+
+    def _record(self, info: dict[str, Any]) -> None:
+        self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
+            return None
+        from .render import render_history
+
+        return render_history(np.array(self._history).reshape(-1, 5), self.config.u_max)

@@ -1,0 +1,158 @@
+"""The tracking task on top of the plant: settings, spaces, and the batch both envs run on.
+
+`TaskConfig` is the plain data of a task (what the env kwargs set); `Batch` holds the kernel's arrays for N
+environments, loads a scenario into a column, and calls the kernel once per step for the whole batch. The
+reward, observation and termination themselves are computed inside the kernel (`ehss_gym.kernel`), next to
+the state, so that a step costs one compiled call; their definitions are documented in `ehss_gym.env`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+from . import kernel as K
+from .params import PlantParams
+from .scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
+from .signals import SIG_LEN, Signal
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Settings of a tracking task; every field is an env kwarg (see `ehss_gym.env.EHSSEnv`)."""
+
+    trajectory: str | dict | Signal = "mixed"
+    force: str | dict | Signal = "mixed"
+    randomize: bool = True
+    ranges: dict[str, tuple] | None = None
+    params: PlantParams | dict | None = None
+    sensors: str = "pressure"
+    control_rate: float = 1000.0
+    duration: float = 5.0
+    u_max: float = 10.0
+    reward_e0: float = 1e-6
+    reward_emax: float = 1e-2
+    reward_effort: float = 0.01
+    sampler: ScenarioSampler = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.sensors not in K.SENSORS:
+            raise ValueError(f"sensors must be one of {K.SENSORS}, got {self.sensors!r}")
+        for name in ("control_rate", "duration", "u_max", "reward_e0", "reward_emax"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if isinstance(self.reward_effort, bool) or not isinstance(self.reward_effort, (int, float)) \
+                or not math.isfinite(self.reward_effort) or self.reward_effort < 0:
+            raise ValueError(f"reward_effort must be a finite number >= 0, got {self.reward_effort!r}")
+        if not isinstance(self.randomize, bool):
+            raise TypeError(f"randomize must be True or False, got {self.randomize!r}")
+        steps = self.duration * self.control_rate
+        if steps < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+            raise ValueError(f"duration * control_rate must be a whole number of steps >= 1, got "
+                             f"{self.duration!r} s * {self.control_rate!r} Hz = {steps!r}")
+        params = self.params
+        if params is None:
+            params = PlantParams()
+        elif isinstance(params, dict):
+            params = PlantParams.from_dict(params)
+        elif not isinstance(params, PlantParams):
+            raise TypeError(f"params must be a PlantParams, a dict of its fields or None, got "
+                            f"{type(params).__name__}")
+        object.__setattr__(self, "params", params)
+        ranges = DEFAULT_RANGES if self.ranges is None else self.ranges
+        object.__setattr__(self, "sampler", ScenarioSampler(params, self.trajectory, self.force,
+                                                            self.randomize, ranges))
+        object.__setattr__(self, "ranges", self.sampler.ranges)
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_rate
+
+    @property
+    def max_steps(self) -> int:
+        """Steps per episode before truncation."""
+        return int(round(self.duration * self.control_rate))
+
+    def obs_layout(self) -> list[tuple[str, str, float]]:
+        """(name, unit, bound) of every observation entry, in order."""
+        return K.OBS_LAYOUT[self.sensors]
+
+    def observation_space(self) -> spaces.Box:
+        bound = np.array([b for _, _, b in self.obs_layout()], dtype=np.float32)
+        return spaces.Box(-bound, bound, dtype=np.float32)
+
+    def action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+
+class Batch:
+    """The kernel's arrays for `n` envs of one task, and the scenario each column currently runs."""
+
+    def __init__(self, config: TaskConfig, n: int) -> None:
+        self.config = config
+        self.n = n
+        self.n_obs = len(config.obs_layout())
+        self.state = np.zeros((K.N_STATE, n))
+        self.par = np.zeros((K.N_PAR, n))
+        self.sig = np.zeros((2, n, SIG_LEN))
+        self.rng = np.zeros(n, dtype=np.uint64)
+        self.act = np.zeros(n)
+        self.out = np.zeros((K.N_OUT, n))
+        self.scenarios: list[Scenario | None] = [None] * n
+        self.rngs: list[np.random.Generator | None] = [None] * n
+
+    def seed(self, i: int, seed: int | None) -> None:
+        """Give env i a fresh generator, as `gymnasium.Env.reset(seed=...)` does."""
+        self.rngs[i], _ = seeding.np_random(seed)
+
+    def load(self, i: int, options: dict[str, Any] | None = None) -> Scenario:
+        """Draw (or take from options["scenario"]) env i's next scenario and write it into column i."""
+        rng = self.rngs[i]
+        if rng is None:
+            self.seed(i, None)
+            rng = self.rngs[i]
+        if options and options.get("scenario") is not None:
+            scenario = Scenario.from_dict(options["scenario"])
+        else:
+            scenario = self.config.sampler.sample(rng)
+        # the noise stream is drawn from the env's generator too, so one seed fixes the whole episode
+        self.rng[i] = np.uint64(rng.integers(0, 2**63))
+        self._pack(i, scenario)
+        self.scenarios[i] = scenario
+        return scenario
+
+    def _pack(self, i: int, sc: Scenario) -> None:
+        p, c, col = sc.params, self.config, self.par[:, i]
+        col[:K.P_VORD] = (p.m_p, p.A_p, p.k, p.f_v, p.V_01, p.V_02, p.beta_e, p.C_t, p.k_t, p.P_s, p.P_r,
+                          p.q_1, p.q_2, p.x_stroke, p.P_min)
+        col[K.P_VORD:K.P_DT] = (p.valve_order, p.valve_tau, p.valve_omega, p.valve_zeta,
+                                 0.0 if p.valve_sign == "sign" else 1.0, p.valve_K, p.u_sat, p.u_dead, p.F_c,
+                                 p.F_s, p.v_s, p.v_eps, p.noise_x, p.quant_x, p.noise_P, p.quant_P,
+                                 p.delay_steps, p.substeps(c.dt))
+        col[K.P_DT:] = (c.dt, c.u_max, K.SENSORS.index(c.sensors), c.max_steps, c.reward_e0, c.reward_emax,
+                        c.reward_effort)
+        self.sig[0, i] = sc.trajectory.pack()
+        self.sig[1, i] = sc.force.pack()
+
+    def run(self, reset: np.ndarray, mode: int) -> None:
+        K.run(self.state, self.par, self.sig, self.rng, self.act, reset, mode, self.out)
+
+    def obs(self) -> np.ndarray:
+        """Observations of all envs, shape (n, n_obs), float32."""
+        return self.out[K.O_OBS:K.O_OBS + self.n_obs].T.astype(np.float32)
+
+    def reset_info(self, i: int) -> dict[str, Any]:
+        sc = self.scenarios[i]
+        return {"params": sc.params.physical(), "scenario": sc.to_dict()}
+
+
+INFO_KEYS = {"t": K.O_T, "x": K.O_X, "v": K.O_V, "P1": K.O_P1, "P2": K.O_P2, "x_ref": K.O_XREF,
+             "error": K.O_ERR, "u": K.O_U, "n_clipped": K.O_NCLIP}

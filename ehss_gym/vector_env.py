@@ -1,0 +1,146 @@
+"""`EHSSVectorEnv`: the EHSS tracking task on N environments in one kernel call per step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import kernel as K
+from .task import INFO_KEYS, Batch, TaskConfig
+
+
+class EHSSVectorEnv(VectorEnv):
+    """N independent copies of `ehss_gym.EHSSEnv` (same task, spaces, reward and info; see its docstring),
+    stepped together by the compiled kernel. Env i seeded with s + i (`reset(seed=s)`) gives bit for bit
+    the episode of the single env seeded with s + i.
+
+    Autoreset: `autoreset_mode` "next_step" (default, Gymnasium's convention: the step after an episode ends
+    resets that env, returns its first observation with reward 0, and ignores its action) or "same_step" (the
+    ending step already returns the new episode's first observation; the last one is in
+    `info["final_obs"]`, the last info in `info["final_info"]`, with masks `info["_final_obs"]`,
+    `info["_final_info"]`).
+
+    Info: the keys of the single env, as arrays over envs ("failure" as an array of str). `reset` adds
+    "params" (dict of arrays of the true parameters) and "scenario" (object array of scenario dicts); a step
+    that autoresets some envs adds "scenario" (None for the others) with mask "_scenario".
+    `reset(options=...)` accepts "scenario" (one scenario for all envs, or a list of N) and "reset_mask"
+    (bool array: reset only those envs).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        if isinstance(autoreset_mode, str):
+            if autoreset_mode.lower() not in modes:
+                raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
+            autoreset_mode = modes[autoreset_mode.lower()]
+        if autoreset_mode not in modes.values():
+            raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
+        self.metadata = {"autoreset_mode": autoreset_mode, "render_modes": []}
+        self.render_mode = None
+        self.num_envs = int(num_envs)
+        self.config = TaskConfig(**kwargs)
+        self.single_observation_space = self.config.observation_space()
+        self.single_action_space = self.config.action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
+        self._batch = Batch(self.config, self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._no_reset = np.zeros(self.num_envs, dtype=np.uint8)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        n, b = self.num_envs, self._batch
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple)) and len(seed) == n:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed must be None, an int or a list of {n} ints/None, got {seed!r}")
+        options = dict(options or {})
+        unknown = set(options) - {"scenario", "reset_mask"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['reset_mask', 'scenario']")
+        mask = np.ones(n, dtype=bool)
+        if options.get("reset_mask") is not None:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (n,) or mask.dtype != bool:
+                raise ValueError(f"reset_mask must be a bool array of shape ({n},), got {options['reset_mask']!r}")
+        scenario = options.get("scenario")
+        per_env = scenario if isinstance(scenario, (list, tuple)) else [scenario] * n
+        if len(per_env) != n:
+            raise ValueError(f"options['scenario'] must be one scenario or a list of {n}, got {len(per_env)}")
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None or b.rngs[i] is None:
+                b.seed(i, seeds[i])
+            b.load(i, {"scenario": per_env[i]})
+        b.run(mask.astype(np.uint8), 1)
+        self._autoreset[mask] = False
+        info = self._info()
+        params = [b.scenarios[i].params.physical() for i in range(n)]
+        info["params"] = {key: np.array([p[key] for p in params]) for key in params[0]}
+        info["scenario"] = np.array([b.scenarios[i].to_dict() for i in range(n)], dtype=object)
+        return b.obs(), info
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n, b = self.num_envs, self._batch
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape not in ((n, 1), (n,)):
+            raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
+        a = a.reshape(n)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a))
+            raise ValueError(f"actions must be finite; env(s) {bad.tolist()} got {a[bad].tolist()}")
+        b.act[:] = a
+        resets = np.flatnonzero(self._autoreset)
+        for i in resets:
+            b.load(i)
+        b.run(self._autoreset.astype(np.uint8), 0)
+        reward = b.out[K.O_REWARD].copy()
+        terminated = b.out[K.O_TERM] != 0
+        truncated = b.out[K.O_TRUNC] != 0
+        info = self._info()
+        info["failure"] = np.array(K.FAILURES, dtype=object)[b.out[K.O_FAIL].astype(np.intp)]
+        info["clipped"] = b.out[K.O_CLIPPED] != 0
+        if len(resets):
+            self._add_scenarios(info, resets)
+        ended = terminated | truncated
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = b.obs()
+            info["final_obs"] = np.array([final_obs[i] if ended[i] else None for i in range(n)], dtype=object)
+            info["_final_obs"] = ended.copy()
+            info["final_info"] = {key: value.copy() for key, value in info.items() if not key.startswith("final")}
+            info["_final_info"] = ended.copy()
+            ended_idx = np.flatnonzero(ended)
+            for i in ended_idx:
+                b.load(i)
+            b.run(ended.astype(np.uint8), 1)
+            for key, row in INFO_KEYS.items():
+                info[key] = b.out[row].copy()
+            self._add_scenarios(info, ended_idx)
+            self._autoreset[:] = False
+        else:
+            self._autoreset = ended
+        return b.obs(), reward, terminated, truncated, info
+
+    def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
+        scen = np.full(self.num_envs, None, dtype=object)
+        mask = np.zeros(self.num_envs, dtype=bool)
+        for i in idx:
+            scen[i] = self._batch.scenarios[i].to_dict()
+            mask[i] = True
+        info["scenario"], info["_scenario"] = scen, mask
+
+    def _info(self) -> dict[str, Any]:
+        out = self._batch.out
+        return {key: out[row].copy() for key, row in INFO_KEYS.items()}
