@@ -26,7 +26,7 @@ FORCE_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "multisine": {"n_components": (1, 4), "frequency": (0.1, 5.0), "peak": (5.0, 40.0),
                   "ramp_tau": (0.5, 1.0)},
     # Band-limited random multisine: component count, cutoff [Hz], true peak [N], ramp time constant [s].
-    "random": {"n_components": (12, 16), "cutoff": (1.0, 5.0), "peak": (5.0, 40.0),
+    "random": {"n_components": (6, 10), "cutoff": (1.0, 5.0), "peak": (5.0, 40.0),
                "ramp_tau": (0.5, 1.0)},
 }
 

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import kernel as K
-from .task import INFO_KEYS, Batch, TaskConfig
+from .task import Batch, TaskConfig
 
 
 def check_action(action: Any) -> float:
@@ -119,8 +119,8 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = Batch(self.config, 1)
-        self._reset_mask = np.ones(1, dtype=np.uint8)
-        self._step_mask = np.zeros(1, dtype=np.uint8)
+        # views into the batch of one, so that a step reads and writes no more than it must
+        self._out = self._batch.buf[K.P_END:K.O_END, 0]
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -139,30 +139,41 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b = self._batch
         b.rngs[0] = self.np_random
         b.load(0, options)
-        b.run(self._reset_mask, 1)
-        info = self._info()
+        b.reset_flags[0] = 1.0
+        b.run(1)
+        b.reset_flags[0] = 0.0
+        info = self._info(self._out.tolist())
         info.update(b.reset_info(0))
         self._history = []
         if self.render_mode is not None:
             self._record(info)
-        return b.obs()[0], info
+        return b.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         b = self._batch
-        b.act[0] = check_action(action)
-        b.run(self._step_mask, 0)
-        out = b.out
-        info = self._info()
-        info["failure"] = K.FAILURES[int(out[K.O_FAIL, 0])]
-        info["clipped"] = bool(out[K.O_CLIPPED, 0])
+        # fast path for the usual (1,) array; anything else goes through the full check
+        if type(action) is np.ndarray and action.shape == (1,):
+            a = float(action[0])
+            if not math.isfinite(a):
+                raise ValueError(f"action must be finite, got {action!r}")
+        else:
+            a = check_action(action)
+        b.act[0] = a
+        b.run(0)
+        out = self._out.tolist()
+        info = self._info(out)
+        info["failure"] = K.FAILURES[int(out[K.O_FAIL - K.P_END])]
+        info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0.0
         if self.render_mode is not None:
             self._record(info)
-        return (out[K.O_OBS:K.O_OBS + b.n_obs, 0].astype(np.float32), float(out[K.O_REWARD, 0]),
-                bool(out[K.O_TERM, 0]), bool(out[K.O_TRUNC, 0]), info)
+        return (b.obs[0].copy(), out[0], out[K.O_TERM - K.P_END] != 0.0, out[K.O_TRUNC - K.P_END] != 0.0, info)
 
-    def _info(self) -> dict[str, Any]:
-        col = self._batch.out[:K.O_OBS, 0].tolist()
-        return {key: col[row] for key, row in INFO_KEYS.items()}
+    @staticmethod
+    def _info(out: list[float]) -> dict[str, Any]:
+        o = K.P_END
+        return {"t": out[K.O_T - o], "x": out[K.O_X - o], "v": out[K.O_V - o], "P1": out[K.O_P1 - o],
+                "P2": out[K.O_P2 - o], "x_ref": out[K.O_XREF - o], "error": out[K.O_ERR - o], "u": out[K.O_U - o],
+                "n_clipped": out[K.O_NCLIP - o]}
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))

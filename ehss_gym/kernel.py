@@ -1,10 +1,11 @@
 """The batched EHSS simulation core: one compiled function that resets and steps N environments.
 
-Everything that evolves lives in `state` (N_STATE, N), one column per environment; everything that does not
-lives in `par` (N_PAR, N) and `sig` (2, N, SIG_LEN) (reference trajectory and external force of each env).
-One call of `run` advances every env by one control period (or resets the masked ones) and writes the
-observation, reward, termination and info of each env into `out` (N_OUT, N). The single env is the batch of
-one, so single and vector envs run the same machine code and give bit-identical results.
+Everything of an env lives in one column of `buf` (N_ROWS, N): its evolving state, its parameters (written at
+reset), its outputs (reward, flags, info) and its inputs (action, reset flag); its reference trajectory and
+external force are the packed signals `sig[0, i]`, `sig[1, i]` (see `ehss_gym.signals`). One call of `run`
+advances every env by one control period (or resets the flagged ones) and writes outputs and the float32
+observation `obs[i]`. The single env is the batch of one, so single and vector envs run the same machine
+code and give bit-identical results.
 
 Why numba: the plant is 4 states with sqrt/sign nonlinearities and a time-varying force evaluated at every
 RK4 stage; in numpy, per-step dispatch of small arrays costs ~20x CartPole's step, while a compiled loop over
@@ -29,19 +30,23 @@ import numpy as np
 from .params import MAX_DELAY
 from .signals import signal_derivs, signal_value
 
-# state rows
-S_X, S_V, S_P1, S_P2, S_SPOOL, S_SPOOL_V, S_T, S_K, S_U, S_NCLIP, S_BUF = range(11)
+# Everything per env lives in one float64 buffer `buf` (N_ROWS, N), one column per env, in blocks:
+# state (what evolves), parameters (plant and task settings, written at reset), outputs (info, reward, flags),
+# and the inputs of a call (action, reset flag). One buffer keeps the kernel's call to four arguments, which is
+# most of what a single-env step costs in dispatch.
+S_X, S_V, S_P1, S_P2, S_SPOOL, S_SPOOL_V, S_T, S_K, S_U, S_F, S_NCLIP, S_RNG_SEED, S_RNG_COUNT, S_BUF = range(14)
 N_STATE = S_BUF + MAX_DELAY
 
-# parameter rows: plant (PlantParams), then task settings
 (P_M, P_A, P_K, P_FV, P_V01, P_V02, P_BETA, P_CT, P_KT, P_PS, P_PR, P_Q1, P_Q2, P_XS, P_PMIN,
  P_VORD, P_VTAU, P_VOM, P_VZ, P_VSIGN, P_VK, P_USAT, P_UDEAD, P_FC, P_FS, P_VS, P_VEPS,
  P_NX, P_QX, P_NP, P_QP, P_DELAY, P_NSUB,
- P_DT, P_UMAX, P_SENSORS, P_KMAX, P_E0, P_EMAX, P_CU, N_PAR) = range(41)
+ P_DT, P_UMAX, P_SENSORS, P_KMAX, P_E0, P_RSCALE, P_CU, P_END) = range(N_STATE, N_STATE + 41)
+N_PAR = P_END - N_STATE
 
-# out rows: info first (fixed), then the observation (its length depends on the sensor set)
 (O_REWARD, O_TERM, O_TRUNC, O_FAIL, O_T, O_X, O_V, O_P1, O_P2, O_XREF, O_ERR, O_U, O_NCLIP,
- O_CLIPPED, O_OBS) = range(15)
+ O_CLIPPED, O_END) = range(P_END, P_END + 15)
+I_ACT, I_RESET = O_END, O_END + 1
+N_ROWS = I_RESET + 1
 
 SENSORS = ("position", "pressure", "full")
 FAILURES = ("", "stroke_end", "non_finite")
@@ -59,7 +64,6 @@ OBS_LAYOUT = {
              ("P1", "MPa", 1e3), ("P2", "MPa", 1e3)] + _REF + _U,
 }
 MAX_OBS = max(len(v) for v in OBS_LAYOUT.values())
-N_OUT = O_OBS + MAX_OBS
 
 _TWO_OVER_PI = 2.0 / np.pi
 
@@ -99,10 +103,11 @@ def _rhs(x, v, P1, P2, sp, spv, u, f, p):
 
 
 @numba.njit(cache=True, inline="always")
-def _uniform(rng, i):
-    """splitmix64: a counter-based stream per env, so noise never depends on the batch it runs in."""
-    z = rng[i] + np.uint64(0x9E3779B97F4A7C15)
-    rng[i] = z
+def _uniform(buf, i):
+    """splitmix64 over a per-env counter: a stream that never depends on the batch it runs in."""
+    count = buf[S_RNG_COUNT, i] + 1.0
+    buf[S_RNG_COUNT, i] = count
+    z = np.uint64(buf[S_RNG_SEED, i]) + np.uint64(count) * np.uint64(0x9E3779B97F4A7C15)
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
     z = z ^ (z >> np.uint64(31))
@@ -110,115 +115,111 @@ def _uniform(rng, i):
 
 
 @numba.njit(cache=True, inline="always")
-def _normal(rng, i):
-    return np.sqrt(-2.0 * np.log(_uniform(rng, i))) * np.cos(2.0 * np.pi * _uniform(rng, i))
-
-
-@numba.njit(cache=True, inline="always")
-def _measure(value, noise, quant, rng, i):
+def _measure(value, noise, quant, buf, i):
     if noise > 0.0:
-        value += noise * _normal(rng, i)
+        # Box-Muller
+        value += noise * np.sqrt(-2.0 * np.log(_uniform(buf, i))) * np.cos(2.0 * np.pi * _uniform(buf, i))
     if quant > 0.0:
         value = quant * np.round(value / quant)
     return value
 
 
 @numba.njit(cache=True, inline="always")
-def _plant_tuple(par, i):
-    return (par[P_M, i], par[P_A, i], par[P_K, i], par[P_FV, i], par[P_V01, i], par[P_V02, i],
-            par[P_BETA, i], par[P_CT, i], par[P_KT, i], par[P_PS, i], par[P_PR, i], par[P_Q1, i],
-            par[P_Q2, i], int(par[P_VORD, i]), par[P_VTAU, i], par[P_VOM, i], par[P_VZ, i],
-            int(par[P_VSIGN, i]), par[P_VK, i], par[P_UDEAD, i], par[P_FC, i], par[P_FS, i],
-            par[P_VS, i], par[P_VEPS, i])
+def _plant_tuple(buf, i):
+    return (buf[P_M, i], buf[P_A, i], buf[P_K, i], buf[P_FV, i], buf[P_V01, i], buf[P_V02, i],
+            buf[P_BETA, i], buf[P_CT, i], buf[P_KT, i], buf[P_PS, i], buf[P_PR, i], buf[P_Q1, i],
+            buf[P_Q2, i], int(buf[P_VORD, i]), buf[P_VTAU, i], buf[P_VOM, i], buf[P_VZ, i],
+            int(buf[P_VSIGN, i]), buf[P_VK, i], buf[P_UDEAD, i], buf[P_FC, i], buf[P_FS, i],
+            buf[P_VS, i], buf[P_VEPS, i])
 
 
 @numba.njit(cache=True, inline="always")
-def _observe(state, par, sig, rng, out, i, ref):
+def _put(obs, i, j, value, bound):
+    """Observations stay finite and inside the space's bounds whatever the state does."""
+    if not np.isfinite(value):
+        value = 0.0
+    obs[i, j] = min(max(value, -bound), bound)
+
+
+@numba.njit(cache=True, inline="always")
+def _observe(buf, sig, obs, i, ref):
     """Sensors, reference and info of env i at its current state (after a step or a reset)."""
-    x = state[S_X, i]
-    v = state[S_V, i]
-    P1 = state[S_P1, i]
-    P2 = state[S_P2, i]
-    t = state[S_T, i]
+    x = buf[S_X, i]
+    v = buf[S_V, i]
+    P1 = buf[S_P1, i]
+    P2 = buf[S_P2, i]
+    t = buf[S_T, i]
     signal_derivs(sig[0, i], t, ref)
-    mode = int(par[P_SENSORS, i])
+    mode = int(buf[P_SENSORS, i])
     if mode == 2:
         xm, P1m, P2m = x, P1, P2
     else:
-        xm = _measure(x, par[P_NX, i], par[P_QX, i], rng, i)
-        P1m = _measure(P1, par[P_NP, i], par[P_QP, i], rng, i)
-        P2m = _measure(P2, par[P_NP, i], par[P_QP, i], rng, i)
-    o = O_OBS
-    out[o, i] = (xm - ref[0]) * 1e6
-    out[o + 1, i] = xm * 1e3
-    o += 2
+        xm = _measure(x, buf[P_NX, i], buf[P_QX, i], buf, i)
+        P1m = _measure(P1, buf[P_NP, i], buf[P_QP, i], buf, i)
+        P2m = _measure(P2, buf[P_NP, i], buf[P_QP, i], buf, i)
+    _put(obs, i, 0, (xm - ref[0]) * 1e6, 1e6)
+    _put(obs, i, 1, xm * 1e3, 1e3)
+    j = 2
     if mode == 2:
-        p = _plant_tuple(par, i)
-        _, a, _, _, _, _ = _rhs(x, v, P1, P2, state[S_SPOOL, i], state[S_SPOOL_V, i], state[S_U, i],
-                                signal_value(sig[1, i], t), p)
-        out[o, i] = v * 1e3
-        out[o + 1, i] = a * 1e3
-        o += 2
+        _, a, _, _, _, _ = _rhs(x, v, P1, P2, buf[S_SPOOL, i], buf[S_SPOOL_V, i], buf[S_U, i],
+                                signal_value(sig[1, i], t), _plant_tuple(buf, i))
+        _put(obs, i, 2, v * 1e3, 1e5)
+        _put(obs, i, 3, a * 1e3, 1e7)
+        j = 4
     if mode >= 1:
-        out[o, i] = P1m * 1e-6
-        out[o + 1, i] = P2m * 1e-6
-        o += 2
-    for j in range(5):
-        out[o + j, i] = ref[j] * 1e3
-    out[o + 5, i] = state[S_U, i] / par[P_UMAX, i]
-    n_obs = o + 6
-    bounds = (1e6, 1e3, 1e5, 1e7, 1e3, 1e3) if mode == 2 else ((1e6, 1e3, 1e3, 1e3, 0.0, 0.0) if mode == 1
-                                                               else (1e6, 1e3, 0.0, 0.0, 0.0, 0.0))
-    for j in range(O_OBS, n_obs):
-        r = j - O_OBS
-        if j >= o:
-            b = (1e3, 1e5, 1e7, 1e9, 1e11, 1.0)[j - o]
-        else:
-            b = bounds[r]
-        val = out[j, i]
-        if not np.isfinite(val):
-            val = 0.0
-        out[j, i] = min(max(val, -b), b)
-    out[O_T, i] = t
-    out[O_X, i] = x
-    out[O_V, i] = v
-    out[O_P1, i] = P1
-    out[O_P2, i] = P2
-    out[O_XREF, i] = ref[0]
-    out[O_ERR, i] = x - ref[0]
-    out[O_U, i] = state[S_U, i]
-    out[O_NCLIP, i] = state[S_NCLIP, i]
+        _put(obs, i, j, P1m * 1e-6, 1e3)
+        _put(obs, i, j + 1, P2m * 1e-6, 1e3)
+        j += 2
+    _put(obs, i, j, ref[0] * 1e3, 1e3)
+    _put(obs, i, j + 1, ref[1] * 1e3, 1e5)
+    _put(obs, i, j + 2, ref[2] * 1e3, 1e7)
+    _put(obs, i, j + 3, ref[3] * 1e3, 1e9)
+    _put(obs, i, j + 4, ref[4] * 1e3, 1e11)
+    _put(obs, i, j + 5, buf[S_U, i] / buf[P_UMAX, i], 1.0)
+    buf[O_T, i] = t
+    buf[O_X, i] = x
+    buf[O_V, i] = v
+    buf[O_P1, i] = P1
+    buf[O_P2, i] = P2
+    buf[O_XREF, i] = ref[0]
+    buf[O_ERR, i] = x - ref[0]
+    buf[O_U, i] = buf[S_U, i]
+    buf[O_NCLIP, i] = buf[S_NCLIP, i]
 
 
 @numba.njit(cache=True, inline="always")
-def _reset_env(state, par, i):
+def _reset_env(buf, sig, i):
+    seed = buf[S_RNG_SEED, i]
     for r in range(N_STATE):
-        state[r, i] = 0.0
-    state[S_P1, i] = 0.5 * (par[P_PS, i] + par[P_PR, i])
-    state[S_P2, i] = state[S_P1, i]
+        buf[r, i] = 0.0
+    buf[S_RNG_SEED, i] = seed
+    buf[S_P1, i] = 0.5 * (buf[P_PS, i] + buf[P_PR, i])
+    buf[S_P2, i] = buf[S_P1, i]
+    buf[S_F, i] = signal_value(sig[1, i], 0.0)
 
 
 @numba.njit(cache=True)
-def run(state, par, sig, rng, act, reset, mode, out):
-    """Reset the envs with reset[i] != 0; if mode == 0 also step every other env with action act[i].
+def run(buf, sig, obs, mode):
+    """Reset the envs with buf[I_RESET, i] != 0; if mode == 0 also step every other env by one control period
+    with the normalised valve command buf[I_ACT, i] (finite; outside [-1, 1] it is clipped and counted).
 
-    act: normalised valve commands in [-1, 1] (finite; out-of-range values are clipped and counted).
-    Writes out[:, i] for every env it touched. mode == 1 resets the masked envs and leaves the rest alone.
+    Writes the outputs rows of buf and obs[i] (float32) of every env it touched; mode == 1 resets the flagged
+    envs and leaves the others alone.
     """
     ref = np.empty(5)
-    for i in range(state.shape[1]):
-        if reset[i] != 0:
-            _reset_env(state, par, i)
-            _observe(state, par, sig, rng, out, i, ref)
-            out[O_REWARD, i] = 0.0
-            out[O_TERM, i] = 0.0
-            out[O_TRUNC, i] = 0.0
-            out[O_FAIL, i] = 0.0
-            out[O_CLIPPED, i] = 0.0
+    for i in range(buf.shape[1]):
+        if buf[I_RESET, i] != 0.0:
+            _reset_env(buf, sig, i)
+            _observe(buf, sig, obs, i, ref)
+            buf[O_REWARD, i] = 0.0
+            buf[O_TERM, i] = 0.0
+            buf[O_TRUNC, i] = 0.0
+            buf[O_FAIL, i] = 0.0
+            buf[O_CLIPPED, i] = 0.0
             continue
         if mode != 0:
             continue
-        a = act[i]
+        a = buf[I_ACT, i]
         clipped = 0.0
         if a > 1.0:
             a = 1.0
@@ -226,30 +227,36 @@ def run(state, par, sig, rng, act, reset, mode, out):
         elif a < -1.0:
             a = -1.0
             clipped = 1.0
-        state[S_NCLIP, i] += clipped
-        u_cmd = par[P_UMAX, i] * a
-        delay = int(par[P_DELAY, i])
-        u = u_cmd if delay == 0 else state[S_BUF + delay - 1, i]
-        for j in range(MAX_DELAY - 1, 0, -1):
-            state[S_BUF + j, i] = state[S_BUF + j - 1, i]
-        state[S_BUF, i] = u_cmd
-        usat = par[P_USAT, i]
+        buf[S_NCLIP, i] += clipped
+        u_cmd = buf[P_UMAX, i] * a
+        delay = int(buf[P_DELAY, i])
+        if delay == 0:
+            u = u_cmd
+        else:
+            u = buf[S_BUF + delay - 1, i]
+            for j in range(delay - 1, 0, -1):
+                buf[S_BUF + j, i] = buf[S_BUF + j - 1, i]
+            buf[S_BUF, i] = u_cmd
+        usat = buf[P_USAT, i]
         u = min(max(u, -usat), usat)
 
-        p = _plant_tuple(par, i)
+        p = _plant_tuple(buf, i)
         fsig = sig[1, i]
-        x = state[S_X, i]
-        v = state[S_V, i]
-        P1 = state[S_P1, i]
-        P2 = state[S_P2, i]
-        sp = state[S_SPOOL, i]
-        spv = state[S_SPOOL_V, i]
-        t0 = state[S_T, i]
-        dt = par[P_DT, i]
-        n_sub = int(par[P_NSUB, i])
+        x = buf[S_X, i]
+        v = buf[S_V, i]
+        P1 = buf[S_P1, i]
+        P2 = buf[S_P2, i]
+        sp = buf[S_SPOOL, i]
+        spv = buf[S_SPOOL_V, i]
+        k_step = buf[S_K, i]
+        dt = buf[P_DT, i]
+        t0 = k_step * dt
+        n_sub = int(buf[P_NSUB, i])
         h = dt / n_sub
-        Pmin = par[P_PMIN, i]
-        f0 = signal_value(fsig, t0)
+        Pmin = buf[P_PMIN, i]
+        # the force at the end of the last step is the force at the start of this one (saves a third of the
+        # force evaluations)
+        f0 = buf[S_F, i]
         for n in range(n_sub):
             t = t0 + n * h
             f_mid = signal_value(fsig, t + 0.5 * h)
@@ -273,28 +280,27 @@ def run(state, par, sig, rng, act, reset, mode, out):
         fail = 0.0
         if np.isfinite(x) and np.isfinite(v) and np.isfinite(P1) and np.isfinite(P2) \
                 and np.isfinite(sp) and np.isfinite(spv):
-            state[S_X, i] = x
-            state[S_V, i] = v
-            state[S_P1, i] = P1
-            state[S_P2, i] = P2
-            state[S_SPOOL, i] = sp
-            state[S_SPOOL_V, i] = spv
-            if abs(x) >= par[P_XS, i]:
+            buf[S_X, i] = x
+            buf[S_V, i] = v
+            buf[S_P1, i] = P1
+            buf[S_P2, i] = P2
+            buf[S_SPOOL, i] = sp
+            buf[S_SPOOL_V, i] = spv
+            if abs(x) >= buf[P_XS, i]:
                 fail = 1.0
         else:
             fail = 2.0
-        state[S_U, i] = u
-        k_step = state[S_K, i] + 1.0
-        state[S_K, i] = k_step
+        buf[S_U, i] = u
+        buf[S_F, i] = f0
+        k_step += 1.0
+        buf[S_K, i] = k_step
         # t from the step count, not by accumulation, so that t stays exactly k * dt over long episodes
-        state[S_T, i] = k_step * dt
-        _observe(state, par, sig, rng, out, i, ref)
+        buf[S_T, i] = k_step * dt
+        _observe(buf, sig, obs, i, ref)
 
-        err = abs(state[S_X, i] - ref[0])
-        e0 = par[P_E0, i]
-        track = np.log1p(err / e0) / np.log1p(par[P_EMAX, i] / e0)
-        out[O_REWARD, i] = 1.0 - min(track, 1.0) - par[P_CU, i] * a * a
-        out[O_TERM, i] = 1.0 if fail > 0.0 else 0.0
-        out[O_TRUNC, i] = 1.0 if (fail == 0.0 and k_step >= par[P_KMAX, i]) else 0.0
-        out[O_FAIL, i] = fail
-        out[O_CLIPPED, i] = clipped
+        track = np.log1p(abs(buf[O_ERR, i]) / buf[P_E0, i]) * buf[P_RSCALE, i]
+        buf[O_REWARD, i] = 1.0 - min(track, 1.0) - buf[P_CU, i] * a * a
+        buf[O_TERM, i] = 1.0 if fail > 0.0 else 0.0
+        buf[O_TRUNC, i] = 1.0 if (fail == 0.0 and k_step >= buf[P_KMAX, i]) else 0.0
+        buf[O_FAIL, i] = fail
+        buf[O_CLIPPED, i] = clipped

@@ -100,12 +100,11 @@ class Batch:
         self.config = config
         self.n = n
         self.n_obs = len(config.obs_layout())
-        self.state = np.zeros((K.N_STATE, n))
-        self.par = np.zeros((K.N_PAR, n))
+        self.buf = np.zeros((K.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
-        self.rng = np.zeros(n, dtype=np.uint64)
-        self.act = np.zeros(n)
-        self.out = np.zeros((K.N_OUT, n))
+        self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
+        self.act = self.buf[K.I_ACT]
+        self.reset_flags = self.buf[K.I_RESET]
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -124,35 +123,33 @@ class Batch:
         else:
             scenario = self.config.sampler.sample(rng)
         # the noise stream is drawn from the env's generator too, so one seed fixes the whole episode
-        self.rng[i] = np.uint64(rng.integers(0, 2**63))
+        self.buf[K.S_RNG_SEED, i] = float(rng.integers(0, 2**53))
         self._pack(i, scenario)
         self.scenarios[i] = scenario
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
-        p, c, col = sc.params, self.config, self.par[:, i]
-        col[:K.P_VORD] = (p.m_p, p.A_p, p.k, p.f_v, p.V_01, p.V_02, p.beta_e, p.C_t, p.k_t, p.P_s, p.P_r,
-                          p.q_1, p.q_2, p.x_stroke, p.P_min)
+        p, c, col = sc.params, self.config, self.buf[:, i]
+        col[K.P_M:K.P_VORD] = (p.m_p, p.A_p, p.k, p.f_v, p.V_01, p.V_02, p.beta_e, p.C_t, p.k_t, p.P_s, p.P_r,
+                               p.q_1, p.q_2, p.x_stroke, p.P_min)
         col[K.P_VORD:K.P_DT] = (p.valve_order, p.valve_tau, p.valve_omega, p.valve_zeta,
                                  0.0 if p.valve_sign == "sign" else 1.0, p.valve_K, p.u_sat, p.u_dead, p.F_c,
                                  p.F_s, p.v_s, p.v_eps, p.noise_x, p.quant_x, p.noise_P, p.quant_P,
                                  p.delay_steps, p.substeps(c.dt))
-        col[K.P_DT:] = (c.dt, c.u_max, K.SENSORS.index(c.sensors), c.max_steps, c.reward_e0, c.reward_emax,
-                        c.reward_effort)
+        col[K.P_DT:K.P_END] = (c.dt, c.u_max, K.SENSORS.index(c.sensors), c.max_steps, c.reward_e0,
+                               1.0 / math.log1p(c.reward_emax / c.reward_e0), c.reward_effort)
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
 
-    def run(self, reset: np.ndarray, mode: int) -> None:
-        K.run(self.state, self.par, self.sig, self.rng, self.act, reset, mode, self.out)
-
-    def obs(self) -> np.ndarray:
-        """Observations of all envs, shape (n, n_obs), float32."""
-        return self.out[K.O_OBS:K.O_OBS + self.n_obs].T.astype(np.float32)
+    def run(self, mode: int) -> None:
+        """One kernel call: reset the envs flagged in `reset_flags`, and step the others if mode == 0."""
+        K.run(self.buf, self.sig, self.obs, mode)
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
+#: info key -> row of `Batch.buf`
 INFO_KEYS = {"t": K.O_T, "x": K.O_X, "v": K.O_V, "P1": K.O_P1, "P2": K.O_P2, "x_ref": K.O_XREF,
              "error": K.O_ERR, "u": K.O_U, "n_clipped": K.O_NCLIP}

@@ -33,7 +33,7 @@ TRAJECTORY_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "steps": {"n_steps": (2, 6), "first_time": (0.5, 1.5), "spacing": (0.8, 3.0), "level": (-0.010, 0.010),
               "rise_time": (0.05, 0.3)},
     # Band-limited random multisine: component count, cutoff [Hz], true peak [m], ramp time constant [s].
-    "random": {"n_components": (12, 16), "cutoff": (0.5, 3.0), "peak": (0.004, 0.010),
+    "random": {"n_components": (6, 10), "cutoff": (0.5, 3.0), "peak": (0.004, 0.010),
                "ramp_tau": (0.5, 1.0)},
 }
 

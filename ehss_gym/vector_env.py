@@ -11,6 +11,8 @@ from gymnasium.vector.utils import batch_space
 from . import kernel as K
 from .task import INFO_KEYS, Batch, TaskConfig
 
+_FAILURES = np.array(K.FAILURES, dtype=object)
+
 
 class EHSSVectorEnv(VectorEnv):
     """N independent copies of `ehss_gym.EHSSEnv` (same task, spaces, reward and info; see its docstring),
@@ -54,7 +56,6 @@ class EHSSVectorEnv(VectorEnv):
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = Batch(self.config, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._no_reset = np.zeros(self.num_envs, dtype=np.uint8)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -84,13 +85,15 @@ class EHSSVectorEnv(VectorEnv):
             if seeds[i] is not None or b.rngs[i] is None:
                 b.seed(i, seeds[i])
             b.load(i, {"scenario": per_env[i]})
-        b.run(mask.astype(np.uint8), 1)
+        b.reset_flags[:] = mask
+        b.run(1)
+        b.reset_flags[:] = 0.0
         self._autoreset[mask] = False
         info = self._info()
         params = [b.scenarios[i].params.physical() for i in range(n)]
         info["params"] = {key: np.array([p[key] for p in params]) for key in params[0]}
         info["scenario"] = np.array([b.scenarios[i].to_dict() for i in range(n)], dtype=object)
-        return b.obs(), info
+        return b.obs.copy(), info
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, b = self.num_envs, self._batch
@@ -105,18 +108,22 @@ class EHSSVectorEnv(VectorEnv):
         resets = np.flatnonzero(self._autoreset)
         for i in resets:
             b.load(i)
-        b.run(self._autoreset.astype(np.uint8), 0)
-        reward = b.out[K.O_REWARD].copy()
-        terminated = b.out[K.O_TERM] != 0
-        truncated = b.out[K.O_TRUNC] != 0
+        if len(resets):
+            b.reset_flags[:] = self._autoreset
+        b.run(0)
+        if len(resets):
+            b.reset_flags[:] = 0.0
+        reward = b.buf[K.O_REWARD].copy()
+        terminated = b.buf[K.O_TERM] != 0
+        truncated = b.buf[K.O_TRUNC] != 0
         info = self._info()
-        info["failure"] = np.array(K.FAILURES, dtype=object)[b.out[K.O_FAIL].astype(np.intp)]
-        info["clipped"] = b.out[K.O_CLIPPED] != 0
+        info["failure"] = _FAILURES[b.buf[K.O_FAIL].astype(np.intp)]
+        info["clipped"] = b.buf[K.O_CLIPPED] != 0
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and ended.any():
-            final_obs = b.obs()
+            final_obs = b.obs.copy()
             info["final_obs"] = np.array([final_obs[i] if ended[i] else None for i in range(n)], dtype=object)
             info["_final_obs"] = ended.copy()
             info["final_info"] = {key: value.copy() for key, value in info.items() if not key.startswith("final")}
@@ -124,14 +131,16 @@ class EHSSVectorEnv(VectorEnv):
             ended_idx = np.flatnonzero(ended)
             for i in ended_idx:
                 b.load(i)
-            b.run(ended.astype(np.uint8), 1)
+            b.reset_flags[:] = ended
+            b.run(1)
+            b.reset_flags[:] = 0.0
             for key, row in INFO_KEYS.items():
-                info[key] = b.out[row].copy()
+                info[key] = b.buf[row].copy()
             self._add_scenarios(info, ended_idx)
             self._autoreset[:] = False
         else:
             self._autoreset = ended
-        return b.obs(), reward, terminated, truncated, info
+        return b.obs.copy(), reward, terminated, truncated, info
 
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
         scen = np.full(self.num_envs, None, dtype=object)
@@ -142,5 +151,5 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self) -> dict[str, Any]:
-        out = self._batch.out
-        return {key: out[row].copy() for key, row in INFO_KEYS.items()}
+        buf = self._batch.buf
+        return {key: buf[row].copy() for key, row in INFO_KEYS.items()}
