@@ -24,6 +24,13 @@ P_S_NOMINAL = 7.43e6
 
 VALVE_SIGNS = ("sign", "atan")
 
+#: Largest RK4 step, as h * omega_max [rad], that `PlantParams.substeps` allows. Measured against DOP853
+#: over 3 s (tests/test_kernel.py, README): a 0.08 V square-wave command (valve reversals as steps, the worst
+#: case for the hydraulic mode) gives 5.4e-9 m at h*omega = 0.22 and 3.3e-10 m at 0.11 (beta_e = 2e8), 1.3e-8 m
+#: at 0.26 and 8.1e-10 m at 0.13 (beta_e = 1.5e9); a smooth command gives 20-80x less. 0.15 keeps the worst
+#: case under 1 nm, a thousandth of the best controllers' error.
+RK4_H_OMEGA = 0.15
+
 #: Longest computation delay the kernel's delay line holds [control samples].
 MAX_DELAY = 8
 
@@ -74,7 +81,7 @@ class PlantParams:
     quant_P       0                   pressure sensor quantisation step [Pa] (0: none)
     delay_steps   0                   computation delay in whole control samples (0 .. MAX_DELAY)
     n_substeps    None                RK4 substeps per control period; None picks the fewest that keep
-                                      h * omega_max <= `rk4_h_omega` (omega_max: the fastest mode present)
+                                      h * omega_max <= RK4_H_OMEGA (omega_max: the fastest mode present)
     ============  ==================  ==========================================================================
     """
 
@@ -185,12 +192,10 @@ class PlantParams:
         stiff = self.beta_e * self.A_p**2 * (1.0 / self.V_01 + 1.0 / self.V_02) + self.k
         return math.sqrt(stiff / self.m_p)
 
-    def substeps(self, dt: float, rk4_h_omega: float = 0.3) -> int:
+    def substeps(self, dt: float, rk4_h_omega: float = RK4_H_OMEGA) -> int:
         """RK4 substeps per control period `dt` [s]: `n_substeps` if set, else the fewest with
-        h * omega_max <= rk4_h_omega, omega_max the fastest of the hydraulic mode and the spool mode.
-
-        0.3 rad keeps RK4's per-step error (h omega)^5 / 120 below 2e-5 of the mode amplitude; against DOP853
-        it gives under 1e-9 m of position error over 10 s from beta_e = 2e8 to 1.5e9 Pa (tests/test_kernel.py).
+        h * omega_max <= rk4_h_omega, omega_max the fastest of the hydraulic mode and the spool mode (see
+        `RK4_H_OMEGA` for the measured accuracy). At 1 kHz: 2 substeps for the article's plant, 4 at 1.5e9 Pa.
         """
         if self.n_substeps is not None:
             return self.n_substeps

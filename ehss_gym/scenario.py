@@ -1,4 +1,5 @@
-"""A scenario is everything one episode is run with: plant parameters, reference trajectory, external force.
+"""A scenario is everything one episode is run with: plant parameters, reference trajectory, external force
+and the seed of the sensor-noise stream.
 
 Domain randomisation is sampling a scenario from a `numpy.random.Generator`: the plant parameters theta
 (through ranges over the physical parameters), the lumped disturbance Delta (the external force class and the
@@ -64,20 +65,26 @@ def validate_ranges(ranges: dict[str, tuple[float, float, str]]) -> dict[str, tu
 
 @dataclass(frozen=True)
 class Scenario:
-    """Plant parameters, reference trajectory x_d(t) [m] and external force f(t) [N] of one episode."""
+    """Plant parameters, reference trajectory x_d(t) [m] and external force f(t) [N] of one episode, and the
+    seed of its sensor-noise stream (None: drawn from the env's generator at reset)."""
 
     params: PlantParams
     trajectory: Signal
     force: Signal
+    noise_seed: int | None = None
 
     def __post_init__(self) -> None:
         for name, kind in (("params", PlantParams), ("trajectory", Signal), ("force", Signal)):
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"Scenario.{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        seed = self.noise_seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or not 0 <= seed < 2**53):
+            raise ValueError(f"Scenario.noise_seed must be None or an integer in [0, 2**53), got {seed!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return {"params": self.params.to_dict(), "trajectory": self.trajectory.to_dict(),
-                "force": self.force.to_dict()}
+                "force": self.force.to_dict(), "noise_seed": self.noise_seed}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Scenario:
@@ -88,13 +95,13 @@ class Scenario:
             raise TypeError(f"a scenario must be a Scenario or a dict with keys params, trajectory, force; "
                             f"got {type(d).__name__}")
         keys = {"params", "trajectory", "force"}
-        if set(d) != keys:
-            raise ValueError(f"a scenario dict needs exactly the keys {sorted(keys)}; "
-                             f"missing {sorted(keys - set(d))}, unknown {sorted(set(d) - keys)}")
+        if not keys <= set(d) <= keys | {"noise_seed"}:
+            raise ValueError(f"a scenario dict needs the keys {sorted(keys)} (and optionally 'noise_seed'); "
+                             f"missing {sorted(keys - set(d))}, unknown {sorted(set(d) - keys - {'noise_seed'})}")
         params = d["params"] if isinstance(d["params"], PlantParams) else PlantParams.from_dict(d["params"])
         traj = d["trajectory"] if isinstance(d["trajectory"], Signal) else signal_from_dict(d["trajectory"])
         force = d["force"] if isinstance(d["force"], Signal) else signal_from_dict(d["force"])
-        return cls(params, traj, force)
+        return cls(params, traj, force, d.get("noise_seed"))
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ the state, so that a step costs one compiled call; their definitions are documen
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -122,8 +123,10 @@ class Batch:
             scenario = Scenario.from_dict(options["scenario"])
         else:
             scenario = self.config.sampler.sample(rng)
-        # the noise stream is drawn from the env's generator too, so one seed fixes the whole episode
-        self.buf[K.S_RNG_SEED, i] = float(rng.integers(0, 2**53))
+        if scenario.noise_seed is None:
+            # drawn from the env's generator, so one seed fixes the whole episode, noise included
+            scenario = dataclasses.replace(scenario, noise_seed=int(rng.integers(0, 2**53)))
+        self.buf[K.S_RNG_SEED, i] = float(scenario.noise_seed)
         self._pack(i, scenario)
         self.scenarios[i] = scenario
         return scenario

@@ -124,7 +124,9 @@ class EHSSVectorEnv(VectorEnv):
         ended = terminated | truncated
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and ended.any():
             final_obs = b.obs.copy()
-            info["final_obs"] = np.array([final_obs[i] if ended[i] else None for i in range(n)], dtype=object)
+            info["final_obs"] = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                info["final_obs"][i] = final_obs[i]
             info["_final_obs"] = ended.copy()
             info["final_info"] = {key: value.copy() for key, value in info.items() if not key.startswith("final")}
             info["_final_info"] = ended.copy()
