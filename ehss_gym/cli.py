@@ -20,6 +20,15 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
+    if not args.quiet:
+        print(f"wrote {args.out}/metrics.json, tables.md, README.md and the figures")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -45,6 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.set_defaults(func=_bench)
+    rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
+    rep.add_argument("--out", default="results/paper", help="output folder")
+    rep.add_argument("--duration-scale", type=_positive_float, default=1.0,
+                     help="scale of the episode lengths, in (0, 1] (shortened horizons for tests)")
+    rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
+    rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    rep.set_defaults(func=_reproduce)
     return parser
 
 

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from .params import MAX_DELAY
-from .signals import signal_derivs, signal_value
+from .signals import signal_jet, signal_value
 
 # Everything per env lives in one float64 buffer `buf` (N_ROWS, N), one column per env, in blocks:
 # state (what evolves), parameters (plant and task settings, written at reset), outputs (info, reward, flags),
@@ -102,12 +102,22 @@ def _rhs(x, v, P1, P2, sp, spv, u, f, p):
     return v, dv, dP1, dP2, dsp, dspv
 
 
-@numba.njit(cache=True, inline="always")
-def _uniform(buf, i):
-    """splitmix64 over a per-env counter: a stream that never depends on the batch it runs in."""
-    count = buf[S_RNG_COUNT, i] + 1.0
-    buf[S_RNG_COUNT, i] = count
-    z = np.uint64(buf[S_RNG_SEED, i]) + np.uint64(count) * np.uint64(0x9E3779B97F4A7C15)
+@numba.njit(cache=True)
+def _gauss(buf, i):
+    """A standard normal draw (Box-Muller over splitmix64 of a per-env counter: the stream never depends on the
+    batch it runs in). Not inlined: kept out of the noise-free hot path, where it cost ~60 ns per env-step."""
+    seed = np.uint64(buf[S_RNG_SEED, i])
+    count = buf[S_RNG_COUNT, i]
+    buf[S_RNG_COUNT, i] = count + 2.0
+    u1 = _splitmix(seed, np.uint64(count + 1.0))
+    u2 = _splitmix(seed, np.uint64(count + 2.0))
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+@numba.njit(cache=True)
+def _splitmix(seed, count):
+    """Uniform in (0, 1) from draw number `count` of stream `seed` (splitmix64 finaliser)."""
+    z = seed + count * np.uint64(0x9E3779B97F4A7C15)
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
     z = z ^ (z >> np.uint64(31))
@@ -117,8 +127,7 @@ def _uniform(buf, i):
 @numba.njit(cache=True, inline="always")
 def _measure(value, noise, quant, buf, i):
     if noise > 0.0:
-        # Box-Muller
-        value += noise * np.sqrt(-2.0 * np.log(_uniform(buf, i))) * np.cos(2.0 * np.pi * _uniform(buf, i))
+        value += noise * _gauss(buf, i)
     if quant > 0.0:
         value = quant * np.round(value / quant)
     return value
@@ -149,7 +158,7 @@ def _observe(buf, sig, obs, i, ref):
     P1 = buf[S_P1, i]
     P2 = buf[S_P2, i]
     t = buf[S_T, i]
-    signal_derivs(sig[0, i], t, ref)
+    signal_jet(sig[0, i], t, ref, 5)
     mode = int(buf[P_SENSORS, i])
     if mode == 2:
         xm, P1m, P2m = x, P1, P2

@@ -116,8 +116,8 @@ def signal_value(p: np.ndarray, t: float) -> float:
     return p[1] + shape * _envelope(p[2], t)
 
 
-@numba.njit(cache=True)
-def signal_derivs(p: np.ndarray, t: float, out: np.ndarray) -> None:
+@numba.njit(cache=True, inline="always")
+def signal_jet(p: np.ndarray, t: float, out: np.ndarray, m: int) -> None:
     """Fill ``out[k]`` with the exact k-th time derivative of signal ``p`` at ``t`` (s), k < len(out) <= 6.
 
     Units are the signal's unit per s**k. The derivatives come from truncated Taylor series (jets): the
@@ -125,7 +125,6 @@ def signal_derivs(p: np.ndarray, t: float, out: np.ndarray) -> None:
     y' = u' / (1 + u^2), tanh through y' = u' (1 - y^2)), multiplied by the envelope's series (Cauchy
     product) and finally scaled by k!. ``out[0]`` equals :func:`signal_value` up to rounding.
     """
-    m = out.shape[0]
     if m > _JET:
         raise ValueError("signal_derivs: len(out) must be <= 6")
     if m == 0:
@@ -248,6 +247,12 @@ def signal_derivs(p: np.ndarray, t: float, out: np.ndarray) -> None:
                 acc += s[j] * b[k - j]
             out[k] = acc * _FACT[k]
     out[0] += p[1]
+
+
+@numba.njit(cache=True)
+def signal_derivs(p: np.ndarray, t: float, out: np.ndarray) -> None:
+    """`signal_jet` for orders 0 .. len(out) - 1 (len(out) <= 6)."""
+    signal_jet(p, t, out, out.shape[0])
 
 
 @numba.njit(cache=True)

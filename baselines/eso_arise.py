@@ -1,0 +1,164 @@
+"""Controller I of the article ("eso-arise"): adaptive RISE with ESO compensation (eqs 18, 24-31 with the
+corrections of NOTES.md), batched over N envs.
+
+Error signals (eq 28), with e = x - x_d [m]:
+
+    z1 = e,  z2 = z1' + k1 z1,  z3 = z2' + k2 z2 = e'' + (k1 + k2) e' + k1 k2 e      [m/s^2]
+
+where e' = v - x_d' and e'' = a - x_d'' use the measured v, a with sensors="full" and the ESO's estimates
+x2_hat, x3_hat otherwise. Control law (eq 31):
+
+    u = alpha_hat . Phi2 - alpha1_hat x4_hat - k3 z3 + u_s2                               [V]
+    u_s2 = -kr (z3 - z3(0)) - integral_0^t (kr k3r z3 + beta sign(z3)) dt
+    Phi2 = [x_d''', x_d, x_d', x_d'']
+
+with x4_hat the ESO's estimate of the lumped disturbance. k3 (of u_s1, V/(m/s^2)) and k3r (of
+r = z3' + k3r z3, 1/s) are different gains that the article both sets to 0.08.
+
+Adaptation (eq 25, tau = -r R): r contains the jerk and is not measurable, but r dt = dz3 + k3r z3 dt, so over
+one control period Ts the update is realised as
+
+    alpha_hat[k] = clip(alpha_hat[k-1] - Gamma R[k-1] (z3[k] - z3[k-1] + k3r z3[k-1] Ts), alpha_min, alpha_max)
+
+i.e. the discontinuous projection of eq 24 in discrete time (a step that would cross a bound stops on it).
+R is `regressor`: "phi2" (default) is Phi2 as printed in Theorem 1 and the one that appears multiplied by
+alpha_tilde in the closed-loop error equation (eq 32), so -Gamma Phi2 r is the gradient step on the
+parametric error the controller actually sees; "phi2_dot" is Phi2' = [x_d'''', x_d', x_d'', x_d'''], which
+the printed proof (eq 33, appendix) needs. The RISE integral uses the same left-rectangle rule. The ESO uses
+theta_hat = (1, alpha2, alpha3, alpha4) / alpha1 of the current estimate and is fed the command that was
+actually applied (the observation's u_prev, after saturation), never this controller's unsaturated output.
+
+The output is saturated to the valve range: action = clip(u / u_max, -1, 1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .base import BatchPolicy, Signals, as_vector, check_gain
+from .eso import ExtendedStateObserver, theta_from_alpha
+
+#: The article's bounds, initial estimate and adaptation rates (section 6). alpha1 [V s^3/m], alpha2 [V/m],
+#: alpha3 [V s/m], alpha4 [V s^2/m]; Gamma in [alpha unit / (regressor unit * m/s)].
+ALPHA_MIN = (5e-5, 0.03, 2.5, 8e-3)
+ALPHA_MAX = (7e-5, 0.07, 3.5, 20.2e-3)
+ALPHA_0 = (6.5e-5, 0.04, 3.0, 8.2e-3)
+GAMMA = (1e-15, 2e-2, 1e-3, 5e-10)
+
+REGRESSORS = ("phi2", "phi2_dot")
+#: rows of `Signals.xd` (x_d and its derivatives 0..4) forming Phi2 = [x_d''', x_d, x_d', x_d''] and
+#: Phi2' = [x_d'''', x_d', x_d'', x_d''']
+_PHI2_ROWS = [3, 0, 1, 2]
+_PHI2_DOT_ROWS = [4, 1, 2, 3]
+
+
+class EsoArise(BatchPolicy):
+    """Controller I: ARISE with ESO compensation (module docstring). Gains default to the article's.
+
+    Args:
+        obs_index, sensors, dt, u_max, num_envs: see `baselines.base.BatchPolicy`.
+        k1: gain of z2 = z1' + k1 z1 [1/s] (200).
+        k2: gain of z3 = z2' + k2 z2 [1/s] (180).
+        k3: linear feedback u_s1 = -k3 z3 [V/(m/s^2)] (0.08).
+        k3r: gain of r = z3' + k3r z3 [1/s], in the RISE integral and the adaptation (0.08).
+        kr: RISE gain [V/(m/s^2)] (0.012).
+        beta: robust gain of the sign term [V/s] (0.05).
+        omega0: ESO bandwidth [rad/s] (100).
+        alpha_min, alpha_max: projection bounds of alpha_hat (see `ALPHA_MIN`, `ALPHA_MAX` for units).
+        alpha0: initial estimate alpha_hat(0), inside the bounds.
+        gamma: diagonal of the adaptation rate Gamma.
+        regressor: "phi2" (as printed, default) or "phi2_dot" (as the proof needs).
+
+    Attributes:
+        alpha_hat: (N, 4) current parameter estimates.
+        eso: the `ExtendedStateObserver` (its `z` holds the state and disturbance estimates).
+    """
+
+    name = "eso-arise"
+    compensate = True
+
+    def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1, *,
+                 k1: float = 200.0, k2: float = 180.0, k3: float = 0.08, k3r: float = 0.08, kr: float = 0.012,
+                 beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
+                 alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
+                 gamma: Sequence[float] = GAMMA, regressor: str = "phi2") -> None:
+        super().__init__(obs_index, sensors, dt, u_max, num_envs)
+        self.k1, self.k2 = check_gain(k1, "k1"), check_gain(k2, "k2")
+        self.k3, self.k3r = check_gain(k3, "k3"), check_gain(k3r, "k3r")
+        self.kr, self.beta = check_gain(kr, "kr"), check_gain(beta, "beta")
+        self.alpha_min = as_vector(alpha_min, 4, "alpha_min")
+        self.alpha_max = as_vector(alpha_max, 4, "alpha_max")
+        self.alpha0 = as_vector(alpha0, 4, "alpha0")
+        self.gamma = as_vector(gamma, 4, "gamma")
+        if not (self.alpha_min[0] > 0 and np.all(self.alpha_min <= self.alpha_max)):
+            raise ValueError(f"alpha_min must be <= alpha_max with alpha_min[0] > 0, got alpha_min={alpha_min!r}, "
+                             f"alpha_max={alpha_max!r}")
+        if not np.all((self.alpha_min <= self.alpha0) & (self.alpha0 <= self.alpha_max)):
+            raise ValueError(f"alpha0 must lie inside [alpha_min, alpha_max], got alpha0={alpha0!r}")
+        if np.any(self.gamma < 0):
+            raise ValueError(f"gamma must be >= 0, got {gamma!r}")
+        if regressor not in REGRESSORS:
+            raise ValueError(f"regressor must be one of {REGRESSORS}, got {regressor!r}")
+        self.regressor = regressor
+        self._gamma_col, self._min_col, self._max_col = (c[:, None] for c in (self.gamma, self.alpha_min,
+                                                                                self.alpha_max))
+        self.eso = ExtendedStateObserver(omega0, dt, self.measured_rates, self.num_envs)
+        n = self.num_envs
+        # internal arrays are (4, N): one row per parameter keeps the per-step numpy calls few
+        self._alpha = np.tile(self.alpha0[:, None], (1, n))
+        self._z3_0 = np.zeros(n)
+        self._z3_prev = np.zeros(n)
+        self._integral = np.zeros(n)
+        self._reg_prev = np.zeros((4, n))
+
+    @property
+    def alpha_hat(self) -> np.ndarray:
+        """(N, 4) current estimates of (alpha1, ..., alpha4) (a copy)."""
+        return self._alpha.T.copy()
+
+    def _rates(self, s: Signals) -> tuple[np.ndarray, np.ndarray]:
+        if self.measured_rates:
+            return s.v, s.a
+        return self.eso.z[1], self.eso.z[2]
+
+    def _z3(self, s: Signals) -> np.ndarray:
+        v, a = self._rates(s)
+        xd = s.xd
+        return (a - xd[2]) + (self.k1 + self.k2) * (v - xd[1]) + (self.k1 * self.k2) * s.e
+
+    def _regressor(self, s: Signals) -> np.ndarray:
+        return s.xd[_PHI2_ROWS if self.regressor == "phi2" else _PHI2_DOT_ROWS]
+
+    def _start(self, mask: np.ndarray, s: Signals) -> None:
+        self.eso.start(mask, s.x, s.v, s.a)
+        self._alpha[:, mask] = self.alpha0[:, None]
+        z3 = self._z3(s)
+        self._z3_0[mask] = z3[mask]
+        self._z3_prev[mask] = z3[mask]
+        self._integral[mask] = 0.0
+        self._reg_prev[:, mask] = self._regressor(s)[:, mask]
+
+    def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
+        any_start = bool(start.any())
+        self.eso.update(s.x, s.u_prev, theta_from_alpha(self._alpha), s.v, s.a, mask=~start if any_start else None)
+        z3 = self._z3(s)
+        z3p = self._z3_prev
+        # r Ts = dz3 + k3r z3 Ts: the realisable form of tau = -r R
+        r_ts = z3 - z3p + (self.k3r * self.dt) * z3p
+        d_alpha = self._gamma_col * self._reg_prev * r_ts
+        d_integral = (self.kr * self.k3r * self.dt) * z3p + (self.beta * self.dt) * np.sign(z3p)
+        if any_start:
+            d_alpha = d_alpha * ~start
+            d_integral = d_integral * ~start
+        self._alpha = np.minimum(np.maximum(self._alpha - d_alpha, self._min_col), self._max_col)
+        self._integral = self._integral + d_integral
+        al, phi2 = self._alpha, s.xd[_PHI2_ROWS]
+        u = (al[0] * phi2[0] + al[1] * phi2[1] + al[2] * phi2[2] + al[3] * phi2[3]
+             - self.k3 * z3 - self.kr * (z3 - self._z3_0) - self._integral)
+        if self.compensate:
+            u = u - al[0] * self.eso.z[3]
+        self._z3_prev = z3
+        self._reg_prev = self._regressor(s)
+        return u
