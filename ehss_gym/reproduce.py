@@ -180,12 +180,15 @@ def write_figures(results: dict[tuple[str, str, str], dict[str, Any]], out: Path
 
         tr = results[(sensors, "normal", "eso-arise")]
         fig, axes = plt.subplots(4, 1, figsize=(7, 7), sharex=True)
+        alpha0 = tr["alpha_hat"][0, 0]
         for j, ax in enumerate(axes):
-            ax.plot(tr["t"], tr["alpha_hat"][:, 0, j], "g", lw=0.8)
-            ax.set_ylabel(f"alpha{j + 1}")
-            ax.ticklabel_format(axis="y", useOffset=False, style="sci", scilimits=(-3, 3))
+            # relative change in ppm: with the article's Gamma the estimates move by parts per million
+            ax.plot(tr["t"], (tr["alpha_hat"][:, 0, j] / alpha0[j] - 1) * 1e6, "g", lw=0.8)
+            ax.set_ylabel(f"alpha{j + 1} [ppm]")
         axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"Parameter adaptation of controller I, normal motion (sensors={sensors})")
+        fig.suptitle(f"Parameter adaptation of controller I, normal motion (sensors={sensors}):\n"
+                     f"change from alpha_hat(0) = {', '.join(f'{a:.3g}' for a in alpha0)}")
+        fig.tight_layout()
         save(fig, f"adaptation_normal_{sensors}.png")
     return names
 

@@ -56,6 +56,7 @@ class EHSSVectorEnv(VectorEnv):
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = Batch(self.config, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._no_failure = np.full(self.num_envs, "", dtype=object)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -98,14 +99,14 @@ class EHSSVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, b = self.num_envs, self._batch
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape not in ((n, 1), (n,)):
+        if a.shape != (n, 1) and a.shape != (n,):
             raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
         a = a.reshape(n)
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a))
             raise ValueError(f"actions must be finite; env(s) {bad.tolist()} got {a[bad].tolist()}")
         b.act[:] = a
-        resets = np.flatnonzero(self._autoreset)
+        resets = np.flatnonzero(self._autoreset) if self._autoreset.any() else ()
         for i in resets:
             b.load(i)
         if len(resets):
@@ -113,12 +114,9 @@ class EHSSVectorEnv(VectorEnv):
         b.run(0)
         if len(resets):
             b.reset_flags[:] = 0.0
-        reward = b.buf[K.O_REWARD].copy()
-        terminated = b.buf[K.O_TERM] != 0
-        truncated = b.buf[K.O_TRUNC] != 0
-        info = self._info()
-        info["failure"] = _FAILURES[b.buf[K.O_FAIL].astype(np.intp)]
-        info["clipped"] = b.buf[K.O_CLIPPED] != 0
+        out, info = self._outputs()
+        reward, terminated, truncated = out[K.O_REWARD - K.P_END], out[K.O_TERM - K.P_END] != 0, \
+            out[K.O_TRUNC - K.P_END] != 0
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
@@ -144,6 +142,15 @@ class EHSSVectorEnv(VectorEnv):
             self._autoreset = ended
         return b.obs.copy(), reward, terminated, truncated, info
 
+    def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """One copy of the output rows, and the step info as views into it."""
+        out = self._batch.buf[K.P_END:K.O_END].copy()
+        info = {key: out[row - K.P_END] for key, row in INFO_KEYS.items()}
+        fail = out[K.O_FAIL - K.P_END]
+        info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
+        info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0
+        return out, info
+
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
         scen = np.full(self.num_envs, None, dtype=object)
         mask = np.zeros(self.num_envs, dtype=bool)
@@ -153,5 +160,4 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self) -> dict[str, Any]:
-        buf = self._batch.buf
-        return {key: buf[row].copy() for key, row in INFO_KEYS.items()}
+        return {key: value for key, value in self._outputs()[1].items() if key in INFO_KEYS}
