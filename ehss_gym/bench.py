@@ -47,11 +47,13 @@ def _rate_vector(env: gym.vector.VectorEnv, actions: np.ndarray, seconds: float)
 
 def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progress: bool = True
               ) -> dict[str, Any]:
-    """Measure steps/s of EHSS-v0 (gym.make), EHSSVectorEnv at each size in `sizes`, and CartPole-v1 (gym.make
+    """Measure steps/s of EHSS-v0 (gym.make), EHSSVectorEnv of EHSS-v0 at each size in `sizes` and of
+    EHSS-Paper-Normal-v0 at 1024 envs (nominal plant, fixed signals: the cheapest task), and CartPole-v1 (gym.make
     and its native vector env at 1024 envs), each for about `seconds`; returns the figures and ratios."""
     rng = np.random.default_rng(0)
     jobs: list[tuple[str, Any]] = [("ehss_single", None), ("cartpole_single", None)]
-    jobs += [(f"ehss_vector_{n}", n) for n in sizes] + [("cartpole_vector_1024", 1024)]
+    jobs += [(f"ehss_vector_{n}", n) for n in sizes] + [("ehss_paper_vector_1024", 1024),
+                                                        ("cartpole_vector_1024", 1024)]
     try:
         from tqdm.auto import tqdm
 
@@ -68,8 +70,9 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
         elif name == "cartpole_single":
             env = gym.make("CartPole-v1")
             rates[name] = _rate_single(env, rng.integers(0, 2, 4096), seconds)
-        elif name.startswith("ehss_vector"):
-            env = gym.make_vec("ehss_gym/EHSS-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        elif name.startswith("ehss_"):
+            env_id = "ehss_gym/EHSS-Paper-Normal-v0" if "paper" in name else "ehss_gym/EHSS-v0"
+            env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
             rates[name] = _rate_vector(env, rng.uniform(-1, 1, (64, n, 1)).astype(np.float32), seconds)
         else:
             env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
@@ -95,8 +98,15 @@ def format_markdown(result: dict[str, Any]) -> str:
              "| environment | env-steps/s |", "|---|---:|"]
     names = {"ehss_single": "EHSS-v0 via gym.make (single)", "cartpole_single": "CartPole-v1 via gym.make"}
     for key, value in r.items():
-        label = names.get(key) or (f"EHSSVectorEnv, {key.rsplit('_', 1)[1]} envs" if key.startswith("ehss")
-                                   else f"CartPole-v1 native vector env, {key.rsplit('_', 1)[1]} envs")
+        n = key.rsplit("_", 1)[1]
+        if key in names:
+            label = names[key]
+        elif key.startswith("ehss_paper"):
+            label = f"EHSSVectorEnv of EHSS-Paper-Normal-v0, {n} envs"
+        elif key.startswith("ehss"):
+            label = f"EHSSVectorEnv of EHSS-v0, {n} envs"
+        else:
+            label = f"CartPole-v1 native vector env, {n} envs"
         lines.append(f"| {label} | {value:,.0f} |")
     lines += ["", "| ratio | measured | target |", "|---|---:|---:|"]
     for key, value in q.items():

@@ -162,14 +162,15 @@ class PlantParams:
 
     def replace(self, **changes: Any) -> PlantParams:
         """A copy with some fields changed (validated again); unknown names raise `TypeError`."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        unknown = set(changes) - set(_FIELD_NAMES)
         if unknown:
             raise TypeError(f"PlantParams has no field(s) {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """All fields as a plain, JSON-serialisable dict (inf saturation as the float inf)."""
-        return dataclasses.asdict(self)
+        """All fields as a plain dict (JSON-serialisable, with u_sat = inf as the float inf)."""
+        # not dataclasses.asdict: its deep copy of every field costs ~0.5 ms, a third of a reset
+        return {name: getattr(self, name) for name in _FIELD_NAMES}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PlantParams:
@@ -205,6 +206,9 @@ class PlantParams:
         elif self.valve_order == 2:
             omega = max(omega, self.valve_omega)
         return max(1, math.ceil(dt * omega / rk4_h_omega - 1e-9))
+
+
+_FIELD_NAMES = tuple(f.name for f in dataclasses.fields(PlantParams))
 
 
 def theta(p: PlantParams, x: float = 0.0, P1: float | None = None, P2: float | None = None,
