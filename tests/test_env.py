@@ -222,3 +222,18 @@ def test_unknown_reset_option_raises():
         EHSSEnv().reset(options={"colour": "red"})
     with pytest.raises(ValueError, match="reset_mask"):
         EHSSVectorEnv(num_envs=2).reset(options={"reset_mask": [True]})
+
+
+def test_native_vector_env_equals_gymnasium_sync_vector_env():
+    kwargs = {"duration": 0.03, "params": ehss_gym.DEFAULT_SENSOR_NOISE}
+    native = gym.make_vec("ehss_gym/EHSS-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec("ehss_gym/EHSS-v0", num_envs=3, vectorization_mode="sync", **kwargs)
+    obs_n, _ = native.reset(seed=4)
+    obs_s, _ = sync.reset(seed=4)
+    actions = np.random.default_rng(0).uniform(-1, 1, (70, 3, 1)).astype(np.float32)
+    for a in actions:  # 70 steps of 30-step episodes: both autoreset (next step) twice
+        assert obs_n.tobytes() == obs_s.tobytes()
+        obs_n, r_n, te_n, tr_n, info_n = native.step(a)
+        obs_s, r_s, te_s, tr_s, info_s = sync.step(a)
+        assert np.array_equal(r_n, r_s) and np.array_equal(te_n, te_s) and np.array_equal(tr_n, tr_s)
+        assert np.array_equal(info_n["x"], info_s["x"])

@@ -196,3 +196,29 @@ def test_full_sensors_report_true_velocity_and_acceleration():
     v, a = np.array(vs, dtype=np.float64), np.array(accs, dtype=np.float64)
     deviation = np.diff(v) / dt - 0.5 * (a[1:] + a[:-1])
     assert np.max(np.abs(deviation)) < 0.01 * np.max(np.abs(a))
+
+
+def test_closed_valve_is_a_mass_on_the_oil_and_load_springs():
+    """Valve closed (u = 0) and a step force F: the piston is a mass on the load spring k plus the oil springs
+    beta_e A^2 (1/V_01 + 1/V_02), damped by f_v. It settles at F / stiffness and rings at the damped hydraulic
+    frequency (PlantParams.hydraulic_omega); leakage is switched off so that the chambers are sealed."""
+    params = PlantParams(C_t=0.0, q_1=0.0, q_2=0.0)
+    force = 20.0
+    env = EHSSEnv(trajectory="normal", force={"kind": "constant", "amplitude": force, "offset": 0.0,
+                                              "ramp_tau": 0.0},
+                  randomize=False, params=params, duration=1.0, control_rate=10000.0)
+    env.reset(seed=0)
+    xs, vs = [], []
+    for _ in range(env.config.max_steps):
+        _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        xs.append(info["x"])
+        vs.append(info["v"])
+    stiffness = params.beta_e * params.A_p**2 * (1 / params.V_01 + 1 / params.V_02) + params.k
+    assert xs[-1] == pytest.approx(force / stiffness, rel=1e-6)
+    omega = params.hydraulic_omega()
+    zeta = params.f_v / (2 * params.m_p * omega)
+    # velocity zero crossings are half a damped period apart
+    v = np.array(vs)
+    crossings = np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[:6]
+    half_periods = np.diff(crossings) * env.config.dt
+    assert np.mean(half_periods) == pytest.approx(np.pi / (omega * np.sqrt(1 - zeta**2)), rel=5e-3)
