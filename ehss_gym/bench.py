@@ -114,5 +114,6 @@ def format_markdown(result: dict[str, Any]) -> str:
     m = result["machine"]
     lines += ["", f"Machine: Python {m['python']} on {m['processor']}, numpy {m['numpy']}, gymnasium "
               f"{m['gymnasium']}, ehss-gym {m['ehss_gym']}; {result['seconds_per_measurement']} s per "
-              "measurement, best of three rounds. Timings on a shared 2-core machine vary by about 20 %.", ""]
+              "measurement, best of three rounds. Timings on a shared 2-core machine vary from run to run; "
+              "the ratios, measured in the same run, vary less.", ""]
     return "\n".join(lines)

@@ -1,0 +1,31 @@
+"""`ehss-gym bench`: runs end to end and writes what it prints (timings themselves are never asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ehss_gym.cli import main
+
+
+def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
+    json_path, md_path = tmp_path / "bench.json", tmp_path / "bench.md"
+    assert main(["bench", "--seconds", "0.05", "--sizes", "1", "4", "--quiet", "--json", str(json_path),
+                 "--markdown", str(md_path)]) == 0
+    result = json.loads(json_path.read_text())
+    rates = result["steps_per_second"]
+    assert set(rates) == {"ehss_single", "cartpole_single", "ehss_vector_1", "ehss_vector_4",
+                          "ehss_paper_vector_1024", "cartpole_vector_1024"}
+    assert all(rate > 0 for rate in rates.values())
+    assert result["ratios"]["single_vs_cartpole"] == rates["ehss_single"] / rates["cartpole_single"]
+    markdown = md_path.read_text()
+    assert "| CartPole-v1 via gym.make |" in markdown and "single_vs_cartpole" in markdown
+    assert markdown.strip() in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["bench", "--seconds", "0"], ["bench", "--sizes", "0"]])
+def test_bench_rejects_bad_arguments(argv, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert "expected" in capsys.readouterr().err
