@@ -9,8 +9,9 @@ code and give bit-identical results.
 
 Why numba: the plant is 4 states with sqrt/sign nonlinearities and a time-varying force evaluated at every
 RK4 stage; in numpy, per-step dispatch of small arrays costs ~20x CartPole's step, while a compiled loop over
-envs (env-outer, substeps inner, each env in registers) costs well under a microsecond per env-step. Each env
-is integrated independently, with its own number of substeps, so a batch result never depends on the others.
+envs (env-outer, substeps inner, each env in registers) costs about a microsecond per env-step on the article's
+task, Python side included (results/benchmarks.md). Each env is integrated independently, with its own number
+of substeps, so a batch result never depends on the others.
 
 Integration: fixed-step RK4, `n_sub` substeps per control period, so step edges coincide with control
 sample edges and the zero-order-held valve command is smooth inside every step. The external force is a
@@ -41,7 +42,6 @@ N_STATE = S_BUF + MAX_DELAY
  P_VORD, P_VTAU, P_VOM, P_VZ, P_VSIGN, P_VK, P_USAT, P_UDEAD, P_FC, P_FS, P_VS, P_VEPS,
  P_NX, P_QX, P_NP, P_QP, P_DELAY, P_NSUB,
  P_DT, P_UMAX, P_SENSORS, P_KMAX, P_E0, P_RSCALE, P_CU, P_END) = range(N_STATE, N_STATE + 41)
-N_PAR = P_END - N_STATE
 
 (O_REWARD, O_TERM, O_TRUNC, O_FAIL, O_T, O_X, O_V, O_P1, O_P2, O_XREF, O_ERR, O_U, O_NCLIP,
  O_CLIPPED, O_END) = range(P_END, P_END + 15)
@@ -63,7 +63,6 @@ OBS_LAYOUT = {
     "full": [("error", "um", 1e6), ("x", "mm", 1e3), ("v", "mm/s", 1e5), ("a", "mm/s^2", 1e7),
              ("P1", "MPa", 1e3), ("P2", "MPa", 1e3)] + _REF + _U,
 }
-MAX_OBS = max(len(v) for v in OBS_LAYOUT.values())
 
 _TWO_OVER_PI = 2.0 / np.pi
 
