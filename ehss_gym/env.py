@@ -14,7 +14,9 @@ from .task import Batch, TaskConfig
 
 def check_action(action: Any) -> float:
     """The single env's action as a float; a non-finite or misshapen action raises `ValueError`."""
-    if isinstance(action, np.ndarray):
+    if type(action) is np.ndarray and action.shape == (1,):  # the usual case, first and cheapest
+        a = float(action[0])
+    elif isinstance(action, np.ndarray):
         if action.size != 1:
             raise ValueError(f"action must have shape (1,), got shape {action.shape}")
         a = float(action.reshape(-1)[0])
@@ -139,9 +141,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b = self._batch
         b.rngs[0] = self.np_random
         b.load(0, options)
-        b.reset_flags[0] = 1.0
-        b.run(1)
-        b.reset_flags[0] = 0.0
+        b.run(1, reset=1.0)
         info = self._info(self._out.tolist())
         info.update(b.reset_info(0))
         self._history = []
@@ -151,14 +151,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         b = self._batch
-        # fast path for the usual (1,) array; anything else goes through the full check
-        if type(action) is np.ndarray and action.shape == (1,):
-            a = float(action[0])
-            if not math.isfinite(a):
-                raise ValueError(f"action must be finite, got {action!r}")
-        else:
-            a = check_action(action)
-        b.act[0] = a
+        b.act[0] = check_action(action)
         b.run(0)
         out = self._out.tolist()
         info = self._info(out)
@@ -170,6 +163,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @staticmethod
     def _info(out: list[float]) -> dict[str, Any]:
+        # the keys of task.INFO_KEYS, spelt out: a dict literal is the cheapest way to build the step's info
         o = K.P_END
         return {"t": out[K.O_T - o], "x": out[K.O_X - o], "v": out[K.O_V - o], "P1": out[K.O_P1 - o],
                 "P2": out[K.O_P2 - o], "x_ref": out[K.O_XREF - o], "error": out[K.O_ERR - o], "u": out[K.O_U - o],

@@ -54,14 +54,18 @@ FAILURES = ("", "stroke_end", "non_finite")
 # observation layout per sensor set: (name, unit, bound); kinematic entries in mm-based units so that float32
 # keeps nanometre resolution over the stroke, the error in micrometres so that it keeps 1e-7 relative
 # precision however small it gets.
-_REF = [("x_ref", "mm", 1e3), ("dx_ref", "mm/s", 1e5), ("d2x_ref", "mm/s^2", 1e7),
-        ("d3x_ref", "mm/s^3", 1e9), ("d4x_ref", "mm/s^4", 1e11)]
+# bounds of the observation entries, in their observation units; the kernel clips to them
+B_ERROR, B_X, B_V, B_A, B_P = 1e6, 1e3, 1e5, 1e7, 1e3
+B_REF = (1e3, 1e5, 1e7, 1e9, 1e11)
+_REF = [("x_ref", "mm", B_REF[0]), ("dx_ref", "mm/s", B_REF[1]), ("d2x_ref", "mm/s^2", B_REF[2]),
+        ("d3x_ref", "mm/s^3", B_REF[3]), ("d4x_ref", "mm/s^4", B_REF[4])]
+_HEAD = [("error", "um", B_ERROR), ("x", "mm", B_X)]
+_PRESSURES = [("P1", "MPa", B_P), ("P2", "MPa", B_P)]
 _U = [("u_prev", "u/u_max", 1.0)]
 OBS_LAYOUT = {
-    "position": [("error", "um", 1e6), ("x", "mm", 1e3)] + _REF + _U,
-    "pressure": [("error", "um", 1e6), ("x", "mm", 1e3), ("P1", "MPa", 1e3), ("P2", "MPa", 1e3)] + _REF + _U,
-    "full": [("error", "um", 1e6), ("x", "mm", 1e3), ("v", "mm/s", 1e5), ("a", "mm/s^2", 1e7),
-             ("P1", "MPa", 1e3), ("P2", "MPa", 1e3)] + _REF + _U,
+    "position": _HEAD + _REF + _U,
+    "pressure": _HEAD + _PRESSURES + _REF + _U,
+    "full": _HEAD + [("v", "mm/s", B_V), ("a", "mm/s^2", B_A)] + _PRESSURES + _REF + _U,
 }
 
 _TWO_OVER_PI = 2.0 / np.pi
@@ -165,24 +169,21 @@ def _observe(buf, sig, obs, i, ref):
         xm = _measure(x, buf[P_NX, i], buf[P_QX, i], buf, i)
         P1m = _measure(P1, buf[P_NP, i], buf[P_QP, i], buf, i)
         P2m = _measure(P2, buf[P_NP, i], buf[P_QP, i], buf, i)
-    _put(obs, i, 0, (xm - ref[0]) * 1e6, 1e6)
-    _put(obs, i, 1, xm * 1e3, 1e3)
+    _put(obs, i, 0, (xm - ref[0]) * 1e6, B_ERROR)
+    _put(obs, i, 1, xm * 1e3, B_X)
     j = 2
     if mode == 2:
         _, a, _, _, _, _ = _rhs(x, v, P1, P2, buf[S_SPOOL, i], buf[S_SPOOL_V, i], buf[S_U, i],
                                 signal_value(sig[1, i], t), _plant_tuple(buf, i))
-        _put(obs, i, 2, v * 1e3, 1e5)
-        _put(obs, i, 3, a * 1e3, 1e7)
+        _put(obs, i, 2, v * 1e3, B_V)
+        _put(obs, i, 3, a * 1e3, B_A)
         j = 4
     if mode >= 1:
-        _put(obs, i, j, P1m * 1e-6, 1e3)
-        _put(obs, i, j + 1, P2m * 1e-6, 1e3)
+        _put(obs, i, j, P1m * 1e-6, B_P)
+        _put(obs, i, j + 1, P2m * 1e-6, B_P)
         j += 2
-    _put(obs, i, j, ref[0] * 1e3, 1e3)
-    _put(obs, i, j + 1, ref[1] * 1e3, 1e5)
-    _put(obs, i, j + 2, ref[2] * 1e3, 1e7)
-    _put(obs, i, j + 3, ref[3] * 1e3, 1e9)
-    _put(obs, i, j + 4, ref[4] * 1e3, 1e11)
+    for r in range(5):
+        _put(obs, i, j + r, ref[r] * 1e3, B_REF[r])
     _put(obs, i, j + 5, buf[S_U, i] / buf[P_UMAX, i], 1.0)
     buf[O_T, i] = t
     buf[O_X, i] = x

@@ -20,15 +20,15 @@ from typing import Any
 import numpy as np
 
 from .io import write_atomic, write_json
+from .trajectories import PAPER_CASES
 
 SENSOR_SETTINGS = ("pressure", "full")
 CASES = ("normal", "low", "fast")
 POLICIES = ("eso-arise", "arise", "pi", "bp-pid")
 ROMAN = {"eso-arise": "I", "arise": "II", "pi": "III", "bp-pid": "IV"}
-ENV_IDS = {"normal": "ehss_gym/EHSS-Paper-Normal-v0", "low": "ehss_gym/EHSS-Paper-Low-v0",
-           "fast": "ehss_gym/EHSS-Paper-Fast-v0"}
-#: reference period of each case [s] (x_d = 10 atan(sin(omega t)) (1 - e^-t) / 0.7854 mm)
-PERIODS = {"normal": 2.0, "low": 10.0, "fast": 0.5}
+ENV_IDS = {case: f"ehss_gym/EHSS-Paper-{case.capitalize()}-v0" for case in CASES}
+#: reference period of each case [s] (x_d = 10 atan(sin(omega t)) (1 - e^-t) / 0.7854 mm): 2, 10 and 0.5 s
+PERIODS = {case: 2.0 * np.pi / PAPER_CASES[case] for case in CASES}
 TABLE_OF_CASE = {"normal": 2, "low": 3, "fast": 4}
 INDICES = ("Me_mm", "mu_mm", "sigma_mm")
 

@@ -105,6 +105,7 @@ class Batch:
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
         self.act = self.buf[K.I_ACT]
+        # set only inside `run`, so that a step never resets an env by accident
         self.reset_flags = self.buf[K.I_RESET]
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
@@ -144,9 +145,17 @@ class Batch:
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
 
-    def run(self, mode: int) -> None:
-        """One kernel call: reset the envs flagged in `reset_flags`, and step the others if mode == 0."""
-        K.run(self.buf, self.sig, self.obs, mode)
+    def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
+        """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
+        mode == 0 step the others; with mode == 1 only the resets happen."""
+        if reset is None:
+            K.run(self.buf, self.sig, self.obs, mode)
+            return
+        self.reset_flags[:] = reset
+        try:
+            K.run(self.buf, self.sig, self.obs, mode)
+        finally:
+            self.reset_flags[:] = 0.0
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]

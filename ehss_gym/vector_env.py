@@ -86,9 +86,7 @@ class EHSSVectorEnv(VectorEnv):
             if seeds[i] is not None or b.rngs[i] is None:
                 b.seed(i, seeds[i])
             b.load(i, {"scenario": per_env[i]})
-        b.reset_flags[:] = mask
-        b.run(1)
-        b.reset_flags[:] = 0.0
+        b.run(1, reset=mask)
         self._autoreset[mask] = False
         info = self._info()
         params = [b.scenarios[i].params.physical() for i in range(n)]
@@ -109,11 +107,7 @@ class EHSSVectorEnv(VectorEnv):
         resets = np.flatnonzero(self._autoreset) if self._autoreset.any() else ()
         for i in resets:
             b.load(i)
-        if len(resets):
-            b.reset_flags[:] = self._autoreset
-        b.run(0)
-        if len(resets):
-            b.reset_flags[:] = 0.0
+        b.run(0, reset=self._autoreset if len(resets) else None)
         out, info = self._outputs()
         reward, terminated, truncated = out[K.O_REWARD - K.P_END], out[K.O_TERM - K.P_END] != 0, \
             out[K.O_TRUNC - K.P_END] != 0
@@ -131,11 +125,8 @@ class EHSSVectorEnv(VectorEnv):
             ended_idx = np.flatnonzero(ended)
             for i in ended_idx:
                 b.load(i)
-            b.reset_flags[:] = ended
-            b.run(1)
-            b.reset_flags[:] = 0.0
-            for key, row in INFO_KEYS.items():
-                info[key] = b.buf[row].copy()
+            b.run(1, reset=ended)
+            info.update(self._info())
             self._add_scenarios(info, ended_idx)
             self._autoreset[:] = False
         else:
@@ -145,7 +136,7 @@ class EHSSVectorEnv(VectorEnv):
     def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """One copy of the output rows, and the step info as views into it."""
         out = self._batch.buf[K.P_END:K.O_END].copy()
-        info = {key: out[row - K.P_END] for key, row in INFO_KEYS.items()}
+        info = self._info(out)
         fail = out[K.O_FAIL - K.P_END]
         info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
         info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0
@@ -159,5 +150,8 @@ class EHSSVectorEnv(VectorEnv):
             mask[i] = True
         info["scenario"], info["_scenario"] = scen, mask
 
-    def _info(self) -> dict[str, Any]:
-        return {key: value for key, value in self._outputs()[1].items() if key in INFO_KEYS}
+    def _info(self, out: np.ndarray | None = None) -> dict[str, Any]:
+        """The INFO_KEYS entries as views into `out` (a copy of the output rows; made here if not given)."""
+        if out is None:
+            out = self._batch.buf[K.P_END:K.O_END].copy()
+        return {key: out[row - K.P_END] for key, row in INFO_KEYS.items()}
