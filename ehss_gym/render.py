@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .extras import require
+
 
 def render_history(history: np.ndarray, u_max: float) -> np.ndarray:
     """Plot reference vs position, tracking error and valve command of rows (t, x, x_ref, error, u) in SI
     units; returns an (H, W, 3) uint8 image. matplotlib is imported here so the env runs without it."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ImportError("render_mode='rgb_array' needs matplotlib: pip install 'ehss-gym[plot]'") from exc
+    FigureCanvasAgg = require("matplotlib.backends.backend_agg", "plot", "render_mode='rgb_array'").FigureCanvasAgg
+    from matplotlib.figure import Figure
     fig = Figure(figsize=(6.4, 4.8), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax_x, ax_e, ax_u = fig.subplots(3, 1, sharex=True)

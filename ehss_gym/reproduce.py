@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .extras import require
 from .io import write_atomic, write_json
 from .trajectories import PAPER_CASES
 
@@ -76,7 +77,7 @@ def run_all(duration_scale: float = 1.0, jobs: int | None = None, progress: bool
             ) -> dict[tuple[str, str, str], dict[str, Any]]:
     """Every (sensor setting, case, policy) run, in `jobs` worker processes (default: the CPU count, at most
     4); a tqdm bar counts finished runs unless `progress` is False."""
-    from tqdm import tqdm
+    tqdm = require("tqdm", "tools", "ehss-gym reproduce").tqdm
 
     work = [(s, c, p, duration_scale) for s in SENSOR_SETTINGS for c in CASES for p in POLICIES]
     # the long runs first, so that the workers finish together
@@ -135,9 +136,7 @@ def _png(fig: Any) -> bytes:
 
 def write_figures(results: dict[tuple[str, str, str], dict[str, Any]], out: Path) -> list[str]:
     """The article's Figures 3-12 for both sensor settings; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    require("matplotlib", "tools", "ehss-gym reproduce").use("Agg")
     import matplotlib.pyplot as plt
 
     names = []
@@ -311,6 +310,9 @@ def reproduce(out: str | os.PathLike = "results/paper", duration_scale: float = 
         raise ValueError(f"duration_scale must be in (0, 1], got {duration_scale!r}")
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs must be an integer >= 1 or None, got {jobs!r}")
+    # fail before the long run, not after it
+    for module in ("tqdm", "matplotlib"):
+        require(module, "tools", "ehss-gym reproduce")
     start = time.perf_counter()
     out = Path(out)
     results = run_all(duration_scale, jobs, progress)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -54,3 +55,12 @@ def test_reproduce_rejects_bad_arguments(tmp_path):
         reproduce(out=tmp_path, duration_scale=2.0)
     with pytest.raises(ValueError, match="jobs"):
         reproduce(out=tmp_path, duration_scale=0.02, jobs=0)
+
+
+def test_reproduce_without_its_extra_names_the_extra(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm now raises ImportError
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == ("error: ehss-gym reproduce needs tqdm, which is not installed: "
+                           "pip install 'ehss-gym[tools]'")
+    assert not any(tmp_path.iterdir())
