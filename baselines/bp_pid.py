@@ -12,8 +12,8 @@ The classic BP-PID (e.g. Liu Jinkun's textbook form), batched over N envs:
   `momentum`; the plant Jacobian dy/du is replaced by sign((y_k - y_{k-1}) (u_{k-1} - u_{k-2})) and the command
   is normalised by u_max, so that the step is dimensionless.
 
-Scaling (why not gains in (0, 1)): NOTES.md shows the plant needs about 400 V/m of proportional gain, so
-sigmoid outputs used directly as gains in V/m cannot control it. As a practitioner would, the network tunes
+Scaling (why not gains in (0, 1)): the plant needs about 400 V/m of proportional gain (docs/model.md, "PI and
+BP-PID"), so sigmoid outputs used directly as gains in V/m cannot control it. As a practitioner would, the network tunes
 around a working PI: by default center = (410, 10, 0.05) and span = (10, 10, 0.05), i.e. Kp in (400, 420),
 Ki in (0, 20) and Kd in (0, 0.1), a box inside the closed loop's stability region (kP = 410 V/m is already
 close to the limit of about 425 V/m at Ps = 7.43 MPa and 1 kHz). With these defaults the weights barely move

@@ -2,7 +2,8 @@
 
 Model (eq 17): x1' = x2, x2' = x3, x3' = theta1 u - theta2 x1 - theta3 x2 - theta4 x3 + x4, x4' = delta,
 with x1 the position [m], x2 the velocity [m/s], x3 the acceleration [m/s^2] and x4 the lumped disturbance
-Delta [m/s^3]. Observer, with the corrections of NOTES.md (theta4_hat multiplies x3 in the third line):
+Delta [m/s^3]. Observer, with the corrections of docs/model.md ("Corrections of the article": theta4_hat
+multiplies x3 in the third line):
 
     x1h' = x2h + 4 w0 (x1 - x1h)
     x2h' = x3h + 6 w0^2 (x1 - x1h)

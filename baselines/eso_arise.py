@@ -1,5 +1,5 @@
 """Controller I of the article ("eso-arise"): adaptive RISE with ESO compensation (eqs 18, 24-31 with the
-corrections of NOTES.md), batched over N envs.
+corrections of docs/model.md, "Corrections of the article"), batched over N envs.
 
 Error signals (eq 28), with e = x - x_d [m]:
 

@@ -1,9 +1,9 @@
 """Controller III of the article ("pi"): a PI controller on the position error, batched over N envs.
 
 u = -(kP e + kI integral_0^t e dt) [V], e = x - x_d [m] (the observation's measured error), the integral by
-the right-rectangle rule (it includes the current sample). Article: kP = 410 V/m, kI = 10 V/(m s). NOTES.md:
-on this plant kP = 410 V/m sits close to the stability limit (about 425 V/m with a 1 kHz zero-order hold at
-Ps = 7.43 MPa), so PI is the baseline most sensitive to the plant.
+the right-rectangle rule (it includes the current sample). Article: kP = 410 V/m, kI = 10 V/(m s). On this
+plant kP = 410 V/m sits close to the stability limit (about 425 V/m with a 1 kHz zero-order hold at
+Ps = 7.43 MPa), so PI is the baseline most sensitive to the plant (docs/model.md, "PI and BP-PID").
 """
 
 from __future__ import annotations

@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
-#: Nominal supply pressure [Pa]. Table 1 gives none. NOTES.md: all four true alpha = (1/theta1, theta2/theta1,
-#: theta3/theta1, theta4/theta1) lie inside the article's bounds only for Ps in about 7.4-9.8 MPa, and the
-#: article's PI gain kP = 410 V/m limit-cycles from about 8.0 MPa at 1 kHz; 7.43 MPa makes alpha2 equal to
-#: its initial estimate 0.04 exactly and keeps every alpha inside its bounds.
+#: Nominal supply pressure [Pa]. Table 1 gives none (docs/model.md, "Modelling choices"): all four true
+#: alpha = (1/theta1, theta2/theta1, theta3/theta1, theta4/theta1) lie inside the article's bounds only for Ps
+#: in about 7.4-9.8 MPa, and the article's PI gain kP = 410 V/m limit-cycles from about 8.0 MPa at 1 kHz;
+#: 7.43 MPa makes alpha2 equal to its initial estimate 0.04 (to 2e-4 relative) and keeps every alpha inside
+#: its bounds.
 P_S_NOMINAL = 7.43e6
 
 VALVE_SIGNS = ("sign", "atan")

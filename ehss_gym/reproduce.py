@@ -270,8 +270,8 @@ def readme_markdown(metrics: dict[str, Any], results: dict[tuple[str, str, str],
     r2 = pi_ratios["normal"]
     lines.append(f"- PI (III), Table 2 (normal): ours/article = {r2[0]:.3f} (Me), {r2[1]:.3f} (mu), {r2[2]:.3f} "
                  "(sigma). The article's Tables 2-4 cannot all come from one plant: with one plant that matches "
-                 "Tables 3 and 4 the normal-motion PI error comes out different. NOTES.md records this; the "
-                 "plant and gains were not tuned to hit the digits.")
+                 "Tables 3 and 4 the normal-motion PI error comes out different (docs/model.md, section \"The "
+                 "article's tables\"); the plant and gains were not tuned to hit the digits.")
     ratios_i = ", ".join(f"{ratio('full', c, 'eso-arise', 'Me_mm'):.3g} ({c})" for c in CASES)
     ratios_ii = ", ".join(f"{ratio('full', c, 'arise', 'Me_mm'):.3g} ({c})" for c in CASES)
     lines.append(f"- ARISE errors (`full`): ours/article Me = {ratios_i} for I and {ratios_ii} for II. These "

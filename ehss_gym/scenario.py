@@ -24,8 +24,8 @@ from .trajectories import make_trajectory
 #: Default randomisation ranges: name -> (low, high, "uniform" | "log"), over PlantParams fields, in SI units.
 #: The article's alpha bounds (alpha_max/alpha_min = 1.4 on alpha1) imply about +-15 % on theta1; mass, spring,
 #: damping, valve gain and leakage get about that, supply pressure stays in the band where the article's PI
-#: gain is still stable (NOTES.md), and the bulk modulus spans entrained air (2e8 Pa) to clean oil (1.5e9 Pa),
-#: log-uniformly because it scales the hydraulic stiffness.
+#: gain is still stable (docs/model.md, "Modelling choices"), and the bulk modulus spans entrained air (2e8 Pa)
+#: to clean oil (1.5e9 Pa), log-uniformly because it scales the hydraulic stiffness.
 DEFAULT_RANGES: dict[str, tuple[float, float, str]] = {
     "m_p": (0.65, 0.88, "uniform"),
     "k": (9000.0, 13000.0, "uniform"),

@@ -15,7 +15,7 @@ from ehss_gym.disturbances import paper_force
 
 
 def _reference_rhs(p: PlantParams, u: float, force):
-    """The physical model of NOTES.md, written out independently of the kernel."""
+    """The plant of docs/model.md ("Plant"), written out independently of the kernel."""
     s = float(np.sign(u))
 
     def rhs(t, y):
