@@ -70,13 +70,17 @@ def test_same_seed_gives_bit_identical_episodes():
     assert a[-1][0].tobytes() != c[-1][0].tobytes()
 
 
-def test_scenario_from_info_replays_the_episode():
+def test_scenario_from_info_replays_the_episode_whatever_the_seed():
+    """The scenario dict alone fixes the episode (plant, reference, force, sensor noise): replayed from another
+    seed it gives the recorded episode bit for bit, while that seed alone gives a different one."""
     env = gym.make("ehss_gym/EHSS-v0")
     actions = np.full((200, 1), 0.05, dtype=np.float32)
     _, info = env.reset(seed=3)
     first = _episode(env, 3, actions)
-    replay = _episode(gym.make("ehss_gym/EHSS-v0"), 3, actions, options={"scenario": info["scenario"]})
+    replay = _episode(gym.make("ehss_gym/EHSS-v0"), 4, actions, options={"scenario": info["scenario"]})
     _assert_same(first, replay)
+    other = _episode(gym.make("ehss_gym/EHSS-v0"), 4, actions)
+    assert other[-1][0].tobytes() != first[-1][0].tobytes()
 
 
 def test_reset_info_carries_true_parameters_and_scenario():
