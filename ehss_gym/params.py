@@ -35,6 +35,9 @@ RK4_H_OMEGA = 0.15
 #: Longest computation delay the kernel's delay line holds [control samples].
 MAX_DELAY = 8
 
+#: Most RK4 substeps per control period, set (`n_substeps`) or derived (`PlantParams.substeps`).
+MAX_SUBSTEPS = 1000
+
 
 @dataclass(frozen=True)
 class PlantParams:
@@ -156,8 +159,8 @@ class PlantParams:
         object.__setattr__(self, "delay_steps", int(self.delay_steps))
         if self.n_substeps is not None:
             if isinstance(self.n_substeps, bool) or not isinstance(self.n_substeps, (int, np.integer)) \
-                    or not 1 <= self.n_substeps <= 1000:
-                raise ValueError(f"PlantParams.n_substeps must be None or an integer in [1, 1000], "
+                    or not 1 <= self.n_substeps <= MAX_SUBSTEPS:
+                raise ValueError(f"PlantParams.n_substeps must be None or an integer in [1, {MAX_SUBSTEPS}], "
                                  f"got {self.n_substeps!r}")
             object.__setattr__(self, "n_substeps", int(self.n_substeps))
 
@@ -198,6 +201,7 @@ class PlantParams:
         """RK4 substeps per control period `dt` [s]: `n_substeps` if set, else the fewest with
         h * omega_max <= rk4_h_omega, omega_max the fastest of the hydraulic mode and the spool mode (see
         `RK4_H_OMEGA` for the measured accuracy). At 1 kHz: 2 substeps for the article's plant, 4 at 1.5e9 Pa.
+        More than `MAX_SUBSTEPS` raises `ValueError` (the kernel would otherwise get a count it cannot hold).
         """
         if self.n_substeps is not None:
             return self.n_substeps
@@ -206,7 +210,12 @@ class PlantParams:
             omega = max(omega, 1.0 / self.valve_tau)
         elif self.valve_order == 2:
             omega = max(omega, self.valve_omega)
-        return max(1, math.ceil(dt * omega / rk4_h_omega - 1e-9))
+        n = max(1, math.ceil(dt * omega / rk4_h_omega - 1e-9))
+        if n > MAX_SUBSTEPS:
+            raise ValueError(f"the fastest mode ({omega:.4g} rad/s) needs {n} RK4 substeps per control period of "
+                             f"{dt!r} s, more than {MAX_SUBSTEPS}: lower beta_e or the spool's speed, raise the "
+                             f"control rate, or set n_substeps")
+        return n
 
 
 _FIELD_NAMES = tuple(f.name for f in dataclasses.fields(PlantParams))

@@ -38,6 +38,11 @@ def test_substeps_follow_the_fastest_mode():
     assert PlantParams(beta_e=1.5e9).substeps(1e-3) == 4
     assert PlantParams(valve_order=2, valve_omega=2000.0).substeps(1e-3) == 14
     assert PlantParams(n_substeps=3).substeps(1e-3) == 3
+    # a mode too fast for MAX_SUBSTEPS is refused rather than handed to the kernel (1e300 Pa once gave 8.5e145
+    # substeps, which the kernel's int conversion turned into a step that silently did nothing)
+    with pytest.raises(ValueError, match=r"needs \d+ RK4 substeps per control period of 0.001 s, more than 1000"):
+        PlantParams(beta_e=1e300).substeps(1e-3)
+    assert PlantParams(valve_order=1, valve_tau=1e-3 / 150).substeps(1e-3) == 1000
 
 
 @pytest.mark.parametrize(("changes", "match"), [
