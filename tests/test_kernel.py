@@ -101,24 +101,69 @@ def _cases(draw):
     actions = draw(st.lists(st.one_of(st.floats(-1.0, 1.0), st.sampled_from([-1e9, -1.0, 0.0, 1.0, 1e9, 1e-300])),
                             min_size=1, max_size=60))
     sensors = draw(st.sampled_from(["position", "pressure", "full"]))
-    return params, actions, sensors
+    # 100 Hz needs up to 34 substeps (stiff oil): there a broken substep rule blows the integration up
+    control_rate = draw(st.sampled_from([100.0, 1000.0]))
+    return params, actions, sensors, control_rate
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def _assert_physical(params: PlantParams, info: dict, dt: float, u_max: float) -> None:
+    """States a correct integration of an in-range plant keeps: pressures in [P_min, 1.5 P_s] and speeds under
+    2 v_max, v_max = k_t u_max sqrt(P_s - P_r) / A_p (the full-open valve with the whole pressure difference
+    across one edge). Measured over 450 random cases of `_random_params` at 100 Hz and 1 kHz with +-1 and random
+    commands: at most 0.994 P_s and 1.13 v_max (spool overshoot and the load's inertia exceed the steady-flow
+    speed a little); a blown-up integration exceeds both many times over within two steps
+    (`test_physical_bounds_catch_a_blown_up_integration`)."""
+    v_max = params.k_t * u_max * math.sqrt(params.P_s - params.P_r) / params.A_p
+    assert info["failure"] in ("", "stroke_end"), info["failure"]
+    assert params.P_min <= info["P1"] <= 1.5 * params.P_s and params.P_min <= info["P2"] <= 1.5 * params.P_s
+    assert abs(info["v"]) <= 2.0 * v_max
+    # the stroke end is where the episode stops: never crossed by more than one step at the speed bound
+    assert abs(info["x"]) < params.x_stroke + 2.0 * v_max * dt
+    assert (info["failure"] == "stroke_end") == (abs(info["x"]) >= params.x_stroke)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(_cases())
-def test_observations_stay_finite_and_in_space(case):
-    params, actions, sensors = case
+def test_integration_stays_physical_and_observations_in_space(case):
+    """In-range plants at 100 Hz or 1 kHz with the default substep rule, any command: no non-finite state,
+    physically bounded pressures, speed and travel, finite observations inside the space, reward in [-c_u, 1]."""
+    params, actions, sensors, control_rate = case
     env = EHSSEnv(params=params, randomize=False, sensors=sensors, duration=0.5, trajectory="mixed",
-                  force="mixed")
+                  force="mixed", control_rate=control_rate)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     for a in actions * 3:
         obs, reward, term, trunc, info = env.step(np.array([a], dtype=np.float32))
         assert np.isfinite(obs).all() and env.observation_space.contains(obs)
-        assert math.isfinite(reward) and -0.011 <= reward <= 1.0
-        assert math.isfinite(info["x"]) and info["P1"] >= params.P_min and info["P2"] >= params.P_min
+        assert -0.01 <= reward <= 1.0
+        _assert_physical(params, info, env.config.dt, env.config.u_max)
         if term or trunc:
             break
+
+
+def test_physical_bounds_catch_a_blown_up_integration():
+    """One substep at 100 Hz on stiff oil (h omega = 5.1, beyond RK4's stability limit 2.8): the pressures and
+    the speed leave the bounds of `_assert_physical` within two steps, so the property test above can fail."""
+    params = PlantParams(beta_e=1.5e9, n_substeps=1)
+    env = EHSSEnv(params=params, randomize=False, trajectory="normal", force="paper", control_rate=100.0)
+    env.reset(seed=0)
+    with pytest.raises(AssertionError):
+        for _ in range(2):
+            _, _, _, _, info = env.step(np.array([0.1], dtype=np.float32))
+            _assert_physical(params, info, env.config.dt, env.config.u_max)
+
+
+def test_a_non_finite_state_is_discarded_and_terminates():
+    """A force of 1e308 N overflows the acceleration: the step is discarded (state as at reset), the episode
+    terminates with failure "non_finite", and the observation stays finite and inside the space."""
+    env = EHSSEnv(randomize=False, trajectory="normal", sensors="full",
+                  force={"kind": "constant", "amplitude": 1e308, "offset": 0.0, "ramp_tau": 0.0})
+    _, start = env.reset(seed=0)
+    obs, reward, term, trunc, info = env.step(np.array([0.5], dtype=np.float32))
+    assert term and not trunc and info["failure"] == "non_finite"
+    assert (info["x"], info["v"], info["P1"], info["P2"]) == (start["x"], start["v"], start["P1"], start["P2"])
+    assert info["t"] == env.config.dt
+    assert np.isfinite(obs).all() and env.observation_space.contains(obs) and -0.01 <= reward <= 1.0
 
 
 def _run(env, actions, seed=0):
