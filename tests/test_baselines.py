@@ -13,6 +13,7 @@ from baselines.eso import ExtendedStateObserver
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym.evaluation import rollout
 from ehss_gym.metrics import last_periods_indices, tracking_indices
+from ehss_gym.signals import MultiSine
 from ehss_gym.trajectories import TRAJECTORY_CLASSES
 
 POLICIES = baselines.list_policies()
@@ -218,3 +219,66 @@ def test_metrics_of_a_sine():
         last_periods_indices(t, e, period=3.0)
     with pytest.raises(ValueError, match="same length"):
         last_periods_indices(t[:-1], e, period=1.0)
+
+
+def _adaptation_run(gamma_scale: float, steps: int = 5000) -> tuple[np.ndarray, float]:
+    """Controller II with sensors="full" (no ESO in the loop) and its RISE terms off (kr = beta = 0), so that the
+    adaptation alone supplies the feedforward, on a three-tone reference (persistently exciting for the four
+    regressor entries), regressor Phi2' (the proof's). alpha_hat(0) is 10-15 % off the true alpha; Gamma_i =
+    gamma_scale / (theta1 Ts mean(Phi2'_i^2)) normalises the four rates. Returns the final relative error of
+    alpha_hat and the mean |e| [m] over the last second."""
+    traj = MultiSine(amplitudes=(0.004, 0.003, 0.002), omegas=(np.pi, 2.6 * np.pi, 6.2 * np.pi), phases=(0, 1, 2),
+                     ramp_tau=0.5)
+    plant = ehss_gym.PlantParams()
+    true, theta1 = ehss_gym.alpha(plant), ehss_gym.theta(plant)[0]
+    jet = traj.derivatives(np.arange(2.0, 22.0, 1e-3), 4)[[4, 1, 2, 3]]
+    gamma = gamma_scale / (theta1 * 1e-3 * (jet**2).mean(axis=1))
+    env = gym.make("ehss_gym/EHSS-v0", trajectory=traj.to_dict(), force="none", randomize=False, params=None,
+                   sensors="full", duration=steps * 1e-3)
+    policy = baselines.make_policy("arise", env, gamma=gamma, regressor="phi2_dot", kr=0.0, beta=0.0,
+                                   alpha0=true * np.array([0.9, 1.15, 0.9, 1.15]))
+    trace = rollout(env, policy, seed=0)
+    return (policy.alpha_hat[0] - true) / true, float(np.mean(np.abs(trace["error"][-1000:])))
+
+
+def test_adaptation_identifies_alpha3_and_lowers_the_error():
+    """With Gamma raised, alpha3 (the velocity feedforward, the largest term) goes from 10 % off to within 0.5 %
+    of its true value in 5 s (measured 0.32 %) and the tracking error falls by more than 5x (measured 11x)
+    against gamma = 0, which leaves alpha_hat where it started. (alpha1, alpha2, alpha4 converge more slowly
+    and are not asserted; with the printed regressor Phi2 the estimates drift instead: see docs/model.md.)"""
+    frozen, e_frozen = _adaptation_run(0.0)
+    adapted, e_adapted = _adaptation_run(1.0)
+    assert np.allclose(frozen, [-0.1, 0.15, -0.1, 0.15], atol=1e-12)
+    print(f"alpha3 relative error {adapted[2]:.2e}, mean |e| {e_adapted:.3g} m against {e_frozen:.3g} m")
+    assert abs(adapted[2]) < 5e-3
+    assert e_adapted < e_frozen / 5
+
+
+@pytest.mark.parametrize(("error_um", "dx_mm"), [(50.0, 0.01), (50.0, -0.01), (-50.0, 0.01), (-50.0, -0.01)])
+def test_bp_network_moves_the_gains_to_lower_the_error(error_um, dx_mm):
+    """One learning step of the BP-PID, seen through the gains it gives for the same inputs before and after:
+    the increment (K_after - K_before) . dU/dK has the sign of eps * sign(dy/du), i.e. the next command moves
+    the output toward the reference (gradient descent on J = eps^2 / 2, with the plant's Jacobian replaced by
+    its sign). Both signs of the error and of the estimated Jacobian are covered."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    policy = baselines.make_policy("bp-pid", env, momentum=0.0)
+    index, dt, u_max = env.unwrapped.obs_index, env.unwrapped.config.dt, env.unwrapped.config.u_max
+
+    def obs(x_mm: float, e_um: float) -> np.ndarray:
+        o = np.zeros(policy.n_obs, dtype=np.float32)
+        o[index["x"]], o[index["error"]], o[index["x_ref"]] = x_mm, e_um, x_mm - e_um * 1e-3
+        return o
+
+    # a history with eps, the output and the command all changing, then the same observation twice
+    history = [obs(0.0, 0.0), obs(dx_mm, 0.3 * error_um), obs(2 * dx_mm, 0.6 * error_um), obs(3 * dx_mm, error_um)]
+    actions = [policy.predict(o, episode_start=np.array([k == 0]))[0][0] for k, o in enumerate(history)]
+    gains_before = policy.gains[0].copy()
+    policy.predict(history[-1])
+    gains_after = policy.gains[0]
+    eps = -np.array([history[k][index["error"]] for k in (3, 2, 1)], dtype=np.float64) * 1e-6
+    du_dk = np.array([eps[0] - eps[1], dt * eps[0], (eps[0] - 2 * eps[1] + eps[2]) / dt])
+    u_applied = np.clip(np.array(actions, dtype=np.float64) * u_max, -u_max, u_max)
+    jacobian_sign = np.sign(dx_mm) * np.sign(u_applied[2] - u_applied[1])
+    assert jacobian_sign != 0
+    change = float((gains_after - gains_before) @ du_dk)
+    assert change != 0.0 and np.sign(change) == np.sign(eps[0] * jacobian_sign)
