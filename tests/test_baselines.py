@@ -19,12 +19,15 @@ from ehss_gym.trajectories import TRAJECTORY_CLASSES
 POLICIES = baselines.list_policies()
 CLASSES = sorted(TRAJECTORY_CLASSES)
 DURATION = 4.0
-#: bound on max |e| [m] over an episode of every trajectory class, by (policy, sensors). PI and BP-PID lag
-#: fast references by about 10 % of their amplitude (1.3 mm on the article's 2 Hz case); ARISE with
-#: measured states tracks to micrometres, with ESO estimates to about a tenth of a millimetre.
-ERROR_BOUND = {("eso-arise", "full"): 1e-4, ("arise", "full"): 1e-4, ("eso-arise", "pressure"): 1e-3,
-               ("arise", "pressure"): 1e-3, ("pi", "full"): 3e-3, ("pi", "pressure"): 3e-3,
-               ("bp-pid", "full"): 3e-3, ("bp-pid", "pressure"): 3e-3}
+#: max |e| [m] over an episode of the trajectory classes, measured on main: (worst class, median class) by
+#: (policy, sensors). PI and BP-PID lag fast references by about 10 % of their amplitude; ARISE with measured
+#: states tracks to tens of micrometres at worst, with ESO estimates to about 0.16 mm. The test allows
+#: ERROR_MARGIN times these: the scenarios are fixed, so only a change of the code moves them.
+MEASURED_ERROR = {("eso-arise", "full"): (1.98e-5, 4.51e-7), ("arise", "full"): (1.98e-5, 1.59e-6),
+                  ("eso-arise", "pressure"): (1.57e-4, 3.41e-5), ("arise", "pressure"): (1.58e-4, 3.55e-5),
+                  ("pi", "full"): (1.25e-3, 3.40e-4), ("pi", "pressure"): (1.25e-3, 3.40e-4),
+                  ("bp-pid", "full"): (1.28e-3, 3.36e-4), ("bp-pid", "pressure"): (1.28e-3, 3.36e-4)}
+ERROR_MARGIN = 1.5
 
 
 def _scenarios(sensors: str) -> list[dict]:
@@ -65,8 +68,10 @@ def test_every_controller_stabilises_every_trajectory_class(name, sensors):
     policy = baselines.make_policy(name, env)
     errors, clipped, _ = _run_vector(env, policy, options={"scenario": _scenarios(sensors)})
     worst = np.abs(errors).max(axis=0)
-    bad = {cls: float(w) for cls, w in zip(CLASSES, worst, strict=True) if not w < ERROR_BOUND[(name, sensors)]}
-    assert not bad, f"{name} ({sensors}): max |e| [m] above {ERROR_BOUND[(name, sensors)]} for {bad}"
+    measured_worst, measured_median = MEASURED_ERROR[(name, sensors)]
+    print(f"{name} ({sensors}): max |e| worst class {worst.max():.3g} m, median class {np.median(worst):.3g} m")
+    assert worst.max() < ERROR_MARGIN * measured_worst, dict(zip(CLASSES, worst.tolist(), strict=True))
+    assert np.median(worst) < ERROR_MARGIN * measured_median, dict(zip(CLASSES, worst.tolist(), strict=True))
     assert clipped.mean(axis=0).max() <= 0.01, "saturation storm"
 
 
@@ -282,3 +287,16 @@ def test_bp_network_moves_the_gains_to_lower_the_error(error_um, dx_mm):
     assert jacobian_sign != 0
     change = float((gains_after - gains_before) @ du_dk)
     assert change != 0.0 and np.sign(change) == np.sign(eps[0] * jacobian_sign)
+
+
+def test_pi_law_on_a_constant_error():
+    """u = -(kP e + kI sum(e) Ts), the integral by the right-rectangle rule: with e = 2 um held, the k-th call
+    (k = 1, 2, ...) gives -(kP e + kI k e Ts) / u_max."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    policy = baselines.make_policy("pi", env, kP=400.0, kI=50.0)
+    obs = np.zeros(policy.n_obs, dtype=np.float32)
+    obs[env.unwrapped.obs_index["error"]] = 2.0
+    e, dt, u_max = 2e-6, env.unwrapped.config.dt, env.unwrapped.config.u_max
+    for k in range(1, 4):
+        action, _ = policy.predict(obs)
+        assert action[0] == pytest.approx(-(400.0 * e + 50.0 * k * e * dt) / u_max, rel=1e-6)

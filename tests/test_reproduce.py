@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from ehss_gym import cli
-from ehss_gym.reproduce import CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce
+from ehss_gym.reproduce import ARTICLE, CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce, run_one
 
 
 def test_reproduce_writes_valid_files(tmp_path):
@@ -23,8 +23,12 @@ def test_reproduce_writes_valid_files(tmp_path):
             for policy in POLICIES:
                 m = on_disk[sensors][case][policy]
                 assert list(m) == list(INDICES)
-                assert all(0 <= m[k] < 10 for k in INDICES)
-                assert m["mu_mm"] <= m["Me_mm"]
+                # a variable in [0, Me] has 0 < mean <= Me and standard deviation <= Me / 2
+                assert 0 < m["mu_mm"] <= m["Me_mm"] and 0 <= m["sigma_mm"] <= m["Me_mm"] / 2
+        for case in CASES:
+            # measured states: ARISE beats PI by 85-16000x in mu even on these short horizons (30x allowed)
+            pi_mu = on_disk["full"][case]["pi"]["mu_mm"]
+            assert all(on_disk["full"][case][p]["mu_mm"] < pi_mu / 30 for p in ("eso-arise", "arise")), case
     tables = (tmp_path / "tables.md").read_text()
     for n in (2, 3, 4):
         assert tables.count(f"## Table {n} ") == 2
@@ -64,3 +68,15 @@ def test_reproduce_without_its_extra_names_the_extra(monkeypatch, tmp_path, caps
     assert err.strip() == ("error: ehss-gym reproduce needs tqdm, which is not installed: "
                            "pip install 'ehss-gym[tools]'")
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(("case", "tolerance"), [("low", 0.15), ("fast", 0.10)])
+def test_pi_reproduces_the_articles_tables_3_and_4(case, tolerance):
+    """The PI rows are the most plant-dependent entries of the article's tables, so the best check of the
+    simulator (docs/model.md, "The article's tables"). Over the full horizons ours/article is measured at
+    1.04-1.10 (Table 3, low) and 1.02-1.06 (Table 4, fast); Table 2 (normal, 0.52) does not reproduce and is
+    not asserted."""
+    m = run_one("pressure", case, "pi")["metrics"]
+    ratios = [m[k] / article for k, article in zip(INDICES, ARTICLE[case]["pi"], strict=True)]
+    print(case, "ours/article", ratios)
+    assert all(abs(r - 1) < tolerance for r in ratios), ratios
