@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from ehss_gym import DEFAULT_RANGES, EHSSEnv, PlantParams
+from ehss_gym import DEFAULT_RANGES, EHSSEnv, PlantParams, kernel
 from ehss_gym.disturbances import paper_force
 
 
@@ -198,28 +198,78 @@ def test_delay_shifts_the_applied_command_by_whole_samples():
     assert [r[1] for r in plain] == [r[1] for r in delayed]
 
 
-def test_valve_saturation_and_dead_zone():
+def test_valve_saturation_clips_both_sides():
+    """u_sat = 2.5 V: commands of +-5 V reach the valve as +-2.5 V and move the rod exactly as +-2.5 V commands
+    do; a 1.25 V command passes unchanged. (Actions are exact in float32, so the volts are exact.)"""
     base = dict(trajectory="normal", force="none", randomize=False)
-    sat = _run(EHSSEnv(**base, params={"u_sat": 2.0}), [0.5] * 5)
-    assert all(r[1] == 2.0 for r in sat)
-    dead = _run(EHSSEnv(**base, params={"u_dead": 1.0, "q_1": 0.0, "q_2": 0.0}), [0.05] * 20)
-    assert all(r[0] == 0.0 for r in dead)  # 0.5 V inside a 1 V dead zone (and no leakage): no flow, no motion
+    for sign in (1.0, -1.0):
+        sat = _run(EHSSEnv(**base, params={"u_sat": 2.5}), [0.5 * sign] * 20)
+        plain = _run(EHSSEnv(**base), [0.25 * sign] * 20)
+        assert [r[1] for r in sat] == [2.5 * sign] * 20
+        assert [r[0] for r in sat] == [r[0] for r in plain]
+    assert [r[1] for r in _run(EHSSEnv(**base, params={"u_sat": 2.5}), [0.125] * 3)] == [1.25] * 3
 
 
-@pytest.mark.parametrize("valve", [{"valve_order": 1, "valve_tau": 5e-3}, {"valve_order": 2}])
-def test_spool_dynamics_slow_the_response(valve):
+def test_dead_zone_removes_its_width_from_the_opening():
+    """u_dead = 1.25 V: inside the zone (0.5 V, no leakage) nothing moves; outside, +-3.75 V open the valve as
+    +-2.5 V do without a dead zone (the rod moves exactly alike)."""
     base = dict(trajectory="normal", force="none", randomize=False)
-    ideal = _run(EHSSEnv(**base), [0.05] * 10)
-    slow = _run(EHSSEnv(**base, params=valve), [0.05] * 10)
-    assert 0 < slow[2][0] < ideal[2][0]
-    assert slow[-1][0] > 0
+    dead = _run(EHSSEnv(**base, params={"u_dead": 1.25, "q_1": 0.0, "q_2": 0.0}), [0.05] * 20)
+    assert all(r[0] == 0.0 for r in dead)
+    for sign in (1.0, -1.0):
+        offset = _run(EHSSEnv(**base, params={"u_dead": 1.25}), [0.375 * sign] * 50)
+        plain = _run(EHSSEnv(**base), [0.25 * sign] * 50)
+        assert [r[0] for r in offset] == [r[0] for r in plain] and abs(offset[-1][0]) > 1e-3
 
 
-def test_friction_opposes_motion():
-    base = dict(trajectory="normal", force="none", randomize=False)
-    free = _run(EHSSEnv(**base), [0.02] * 200)
-    rubbing = _run(EHSSEnv(**base, params={"F_c": 30.0, "F_s": 40.0}), [0.02] * 200)
-    assert 0 < rubbing[-1][0] < free[-1][0]
+def _spool_trace(valve: dict, steps: int = 40, action: float = 0.05) -> np.ndarray:
+    env = EHSSEnv(trajectory="normal", force="none", randomize=False, params=valve)
+    env.reset(seed=0)
+    spool = []
+    for _ in range(steps):
+        env.step(np.array([action], dtype=np.float32))
+        spool.append(env._batch.buf[kernel.S_SPOOL, 0])
+    return np.array(spool)
+
+
+def test_first_order_spool_step_response():
+    """A 0.5 V step from rest: spool = 0.5 (1 - exp(-t/tau)) V; measured deviation 3.2e-7 of the step (RK4),
+    allowed 1e-6."""
+    tau = 5e-3
+    t = 1e-3 * np.arange(1, 41)
+    spool = _spool_trace({"valve_order": 1, "valve_tau": tau})
+    assert np.max(np.abs(spool - 0.5 * (1 - np.exp(-t / tau)))) < 1e-6 * 0.5
+
+
+def test_second_order_spool_step_response():
+    """A 0.5 V step from rest at omega = 2 pi 120 rad/s, zeta = 0.7: spool = 0.5 (1 - exp(-zeta omega t)
+    (cos(omega_d t) + zeta / sqrt(1 - zeta^2) sin(omega_d t))) V; measured deviation 1.5e-6 of the step, allowed
+    5e-6."""
+    omega, zeta = 2 * math.pi * 120.0, 0.7
+    omega_d = omega * math.sqrt(1 - zeta**2)
+    t = 1e-3 * np.arange(1, 41)
+    exact = 0.5 * (1 - np.exp(-zeta * omega * t) * (np.cos(omega_d * t)
+                                                    + zeta / math.sqrt(1 - zeta**2) * np.sin(omega_d * t)))
+    spool = _spool_trace({"valve_order": 2, "valve_omega": omega, "valve_zeta": zeta})
+    assert np.max(np.abs(spool - exact)) < 5e-6 * 0.5
+
+
+@pytest.mark.parametrize("action", [0.004, -0.004, 0.006, -0.006])
+def test_stribeck_friction_at_steady_velocity(action):
+    """No spring (k = 0), a constant opening: the rod settles at a constant velocity where the hydraulic force
+    balances viscous and Stribeck friction, A_p P_L = f_v v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps).
+    At 0.017 and 0.026 m/s the Stribeck part is 16-18 % of the friction; the balance is measured to 1.7e-5
+    relative after 0.6 s (the rest is residual acceleration), allowed 1e-4."""
+    p = PlantParams(k=0.0, F_c=20.0, F_s=25.0, v_s=0.05)
+    env = EHSSEnv(trajectory="normal", force="none", randomize=False, params=p, sensors="full")
+    env.reset(seed=0)
+    for _ in range(600):
+        _, _, _, _, info = env.step(np.array([action], dtype=np.float32))
+    v = info["v"]
+    friction = p.A_p * (info["P1"] - info["P2"]) - p.f_v * v
+    stribeck = (p.F_c + (p.F_s - p.F_c) * math.exp(-(v / p.v_s) ** 2)) * math.tanh(v / p.v_eps)
+    assert 0.015 < abs(v) < 0.03 and np.sign(v) == np.sign(action)
+    assert friction == pytest.approx(stribeck, rel=1e-4)
 
 
 def test_sensor_noise_and_quantisation():
