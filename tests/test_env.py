@@ -15,7 +15,6 @@ import ehss_gym
 from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
-PARAM_KEYS = ("m_p", "A_p", "k", "f_v", "V_01", "V_02", "beta_e", "C_t", "k_t", "P_s", "P_r", "q_1", "q_2")
 
 
 @pytest.mark.parametrize("env_id", ehss_gym.ENV_IDS)
@@ -26,8 +25,11 @@ def test_both_checkers_pass_without_warnings(env_id):
         check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
         vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
-        vec.reset(seed=0)
-        vec.step(vec.action_space.sample())
+        obs, info = vec.reset(seed=0)
+        assert vec.observation_space.contains(obs) and info["x"].shape == (3,)
+        obs, reward, terminated, truncated, info = vec.step(vec.action_space.sample())
+    assert vec.observation_space.contains(obs)
+    assert reward.shape == terminated.shape == truncated.shape == (3,) and list(info["failure"]) == [""] * 3
     assert isinstance(vec.unwrapped, EHSSVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
 
@@ -83,16 +85,45 @@ def test_scenario_from_info_replays_the_episode_whatever_the_seed():
     assert other[-1][0].tobytes() != first[-1][0].tobytes()
 
 
+#: Table 1 of the article, with P_s = 7.43 MPa and P_r = 0 (docs/model.md), in the order of info["params"]
+TABLE_1 = {"m_p": 0.76167, "A_p": 2.5e-4, "k": 10900.0, "f_v": 100.0, "V_01": 1e-3, "V_02": 1e-3, "beta_e": 2e8,
+           "C_t": 1e-13, "k_t": 5.656e-8, "P_s": 7.43e6, "P_r": 0.0, "q_1": 1e-12, "q_2": 1e-12}
+
+
 def test_reset_info_carries_true_parameters_and_scenario():
+    _, info = gym.make("ehss_gym/EHSS-Paper-Normal-v0").reset(seed=0)
+    assert info["params"] == TABLE_1 and tuple(info["params"]) == tuple(TABLE_1)
     env = gym.make("ehss_gym/EHSS-v0")
     _, info = env.reset(seed=0)
-    assert tuple(info["params"]) == PARAM_KEYS
-    assert info["params"] == env.unwrapped.scenario.params.physical()
     assert set(info["scenario"]) == {"params", "trajectory", "force", "noise_seed"}
+    assert info["params"] == {k: info["scenario"]["params"][k] for k in TABLE_1}
+    for name, (low, high, _) in ehss_gym.DEFAULT_RANGES.items():
+        assert low <= info["params"][name] <= high
+    _, other = env.reset(seed=1)
+    assert all(other["params"][name] != info["params"][name] for name in ehss_gym.DEFAULT_RANGES)
     for key in INFO_KEYS:
         assert isinstance(info[key], float)
     _, _, _, _, step_info = env.step(np.zeros(1, dtype=np.float32))
     assert step_info["failure"] == "" and step_info["clipped"] is False
+
+
+def test_episodes_start_at_rest_at_mid_pressure():
+    """x = 0, v = 0, P1 = P2 = (P_s + P_r)/2 whatever the (randomised) supply and return pressures."""
+    env = EHSSEnv(params={"P_r": 2e5, "P_min": 0.0}, sensors="full")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        p = env.scenario.params
+        assert (info["x"], info["v"], info["t"]) == (0.0, 0.0, 0.0)
+        assert info["P1"] == info["P2"] == 0.5 * (p.P_s + p.P_r)
+        assert obs[env.obs_index["P1"]] == np.float32(0.5 * (p.P_s + p.P_r) * 1e-6)
+
+
+def test_params_kwarg_replaces_the_registered_default():
+    """EHSS-v0 registers the sensor noise as its default `params`; a `params` kwarg replaces it whole."""
+    noisy = gym.make("ehss_gym/EHSS-v0").unwrapped.config.params
+    assert (noisy.noise_x, noisy.quant_x, noisy.noise_P, noisy.quant_P) == (2e-7, 1e-7, 1e4, 1e3)
+    replaced = gym.make("ehss_gym/EHSS-v0", params={"beta_e": 1e9}).unwrapped.config.params
+    assert replaced == PlantParams(beta_e=1e9)
 
 
 @pytest.mark.parametrize("mode", ["next_step", "same_step"])
@@ -117,6 +148,9 @@ def test_vector_env_matches_single_envs_bit_for_bit(mode):
                 o, r, te, tr, inf = env.step(actions[k, i])
             if mode == "same_step" and (te or tr):
                 assert info["final_obs"][i].tobytes() == o.tobytes()
+                final = info["final_info"]
+                assert info["_final_obs"][i] and info["_final_info"][i]
+                assert all(final[key][i] == inf[key] for key in INFO_KEYS + ("failure", "clipped", "n_clipped"))
                 o, inf = env.reset()
             assert o.tobytes() == obs[i].tobytes(), (k, i)
             assert r == reward[i] and te == term[i] and tr == trunc[i]
@@ -130,7 +164,7 @@ def test_vector_seed_list_and_reset_mask():
     single = EHSSEnv(duration=0.1)
     assert obs[0].tobytes() == single.reset(seed=5)[0].tobytes()
     assert obs[2].tobytes() == single.reset(seed=7)[0].tobytes()
-    assert set(info["params"]) == set(PARAM_KEYS) and info["params"]["m_p"].shape == (3,)
+    assert set(info["params"]) == set(TABLE_1) and info["params"]["m_p"].shape == (3,)
     vec.step(np.full((3, 1), 0.2))
     x_before = vec._batch.buf[ehss_gym.kernel.S_X].copy()
     vec.reset(options={"reset_mask": np.array([False, True, False])})
@@ -174,13 +208,18 @@ def test_truncation_after_duration():
     assert flags == [False] * 9 + [True]
 
 
-def test_reward_scale():
-    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full")
+@pytest.mark.parametrize(("kwargs", "action"), [({}, 0.0), ({}, 0.5), ({"reward_effort": 0.1}, -0.5),
+                                                ({"reward_effort": 0.1}, 3.0),
+                                                ({"reward_e0": 1e-5, "reward_emax": 1e-3}, 0.25)])
+def test_reward_is_log_tracking_minus_effort(kwargs, action):
+    """r = 1 - min(1, ln(1 + |e|/e0) / ln(1 + e_max/e0)) - c_u a^2, a the action after clipping to [-1, 1]."""
+    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full", **kwargs)
     env.reset(seed=0)
-    _, reward, _, _, info = env.step(np.zeros(1, dtype=np.float32))
-    e = abs(info["error"])
-    expected = 1 - np.log1p(e / 1e-6) / np.log1p(1e-2 / 1e-6)
-    assert reward == pytest.approx(expected, rel=1e-12)
+    e0, emax, cu = kwargs.get("reward_e0", 1e-6), kwargs.get("reward_emax", 1e-2), kwargs.get("reward_effort", 0.01)
+    for _ in range(3):
+        _, reward, _, _, info = env.step(np.array([action], dtype=np.float32))
+        track = min(1.0, np.log1p(abs(info["error"]) / e0) / np.log1p(emax / e0))
+        assert reward == pytest.approx(1 - track - cu * min(abs(action), 1.0) ** 2, rel=1e-12, abs=1e-15)
 
 
 def test_render_rgb_array():

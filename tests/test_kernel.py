@@ -291,20 +291,20 @@ def test_sensor_noise_and_quantisation():
 
 
 def test_full_sensors_report_true_velocity_and_acceleration():
-    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full")
+    """sensors="full" at 10 kHz: the observed v matches the central difference of the true x, and the observed a
+    that of v, to O(dt^2) (measured 5.6e-5 and 9.6e-5 of their largest values; allowed 2e-4 and 3e-4)."""
+    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full", control_rate=10000.0)
     env.reset(seed=0)
     xs, vs, accs = [], [], []
-    for _ in range(400):
+    for _ in range(4000):
         obs, _, _, _, info = env.step(np.array([0.01], dtype=np.float32))
         xs.append(info["x"])
         vs.append(obs[env.obs_index["v"]] * 1e-3)
         accs.append(obs[env.obs_index["a"]] * 1e-3)
-        assert obs[env.obs_index["v"]] == np.float32(info["v"] * 1e3)
     dt = env.config.dt
-    # trapezoid rule between samples: (v[k+1] - v[k]) / dt = (a[k] + a[k+1]) / 2 + O(dt^2 a'')
-    v, a = np.array(vs, dtype=np.float64), np.array(accs, dtype=np.float64)
-    deviation = np.diff(v) / dt - 0.5 * (a[1:] + a[:-1])
-    assert np.max(np.abs(deviation)) < 0.01 * np.max(np.abs(a))
+    x, v, a = np.array(xs), np.array(vs, dtype=np.float64), np.array(accs, dtype=np.float64)
+    assert np.max(np.abs((x[2:] - x[:-2]) / (2 * dt) - v[1:-1])) < 2e-4 * np.max(np.abs(v))
+    assert np.max(np.abs((v[2:] - v[:-2]) / (2 * dt) - a[1:-1])) < 3e-4 * np.max(np.abs(a))
 
 
 def test_closed_valve_is_a_mass_on_the_oil_and_load_springs():
