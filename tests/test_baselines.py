@@ -3,6 +3,8 @@ convergence, batch/single equality, resets, and argument errors."""
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -189,24 +191,32 @@ def test_make_policy_reads_env_and_wrappers():
     assert baselines.make_policy("bp-pid", vec).num_envs == 4
 
 
-def test_bad_arguments_raise_errors_naming_them():
+@pytest.mark.parametrize(("name", "gains", "error", "message"), [
+    ("nope", {}, ValueError, "unknown policy 'nope'; valid names: ['eso-arise', 'arise', 'pi', 'bp-pid']"),
+    ("pi", {"kP": -1.0}, ValueError, "kP must be a finite number >= 0, got -1.0"),
+    ("eso-arise", {"omega0": 0.0}, ValueError, "omega0 must be a finite number > 0, got 0.0"),
+    ("eso-arise", {"alpha0": [1e-4, 0.04, 3.0, 8.2e-3]}, ValueError,
+     "alpha0 must lie inside [alpha_min, alpha_max], got alpha0=[0.0001, 0.04, 3.0, 0.0082]"),
+    ("eso-arise", {"alpha_min": [8e-5, 0.03, 2.5, 8e-3]}, ValueError,
+     "alpha_min must be <= alpha_max with alpha_min[0] > 0, got alpha_min=[8e-05, 0.03, 2.5, 0.008]"),
+    ("arise", {"regressor": "phi3"}, ValueError, "regressor must be one of ('phi2', 'phi2_dot'), got 'phi3'"),
+    ("eso-arise", {"gamma": [1.0, 2.0]}, ValueError, "gamma must be 4 finite number(s), got [1.0, 2.0]"),
+    ("eso-arise", {"gamma": [-1.0, 0, 0, 0]}, ValueError, "gamma must be >= 0, got [-1.0, 0, 0, 0]"),
+    ("bp-pid", {"momentum": 1.5}, ValueError, "momentum must be < 1, got 1.5"),
+    ("bp-pid", {"span": [-1, 0, 0]}, ValueError, "span must be >= 0, got [-1, 0, 0]"),
+    ("bp-pid", {"seed": 1.5}, ValueError, "seed must be an integer, got 1.5"),
+    ("eso-arise", {"k9": 1.0}, TypeError, "got an unexpected keyword argument 'k9'"),
+])
+def test_bad_arguments_raise_errors_naming_them(name, gains, error, message):
     env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
-    with pytest.raises(ValueError, match="'nope'.*eso-arise"):
-        baselines.make_policy("nope", env)
-    with pytest.raises(ValueError, match="kP"):
-        baselines.make_policy("pi", env, kP=-1.0)
-    with pytest.raises(ValueError, match="alpha0"):
-        baselines.make_policy("eso-arise", env, alpha0=[1e-4, 0.04, 3.0, 8.2e-3])
-    with pytest.raises(ValueError, match="regressor"):
-        baselines.make_policy("arise", env, regressor="phi3")
-    with pytest.raises(ValueError, match="gamma"):
-        baselines.make_policy("eso-arise", env, gamma=[1.0, 2.0])
-    with pytest.raises(ValueError, match="momentum"):
-        baselines.make_policy("bp-pid", env, momentum=1.5)
-    with pytest.raises(TypeError, match="k9"):
-        baselines.make_policy("eso-arise", env, k9=1.0)
-    policy = baselines.make_policy("pi", env)
-    with pytest.raises(ValueError, match="observation must have shape"):
+    with pytest.raises(error, match=re.escape(message)):
+        baselines.make_policy(name, env, **gains)
+
+
+def test_misshapen_observation_raises():
+    policy = baselines.make_policy("pi", gym.make("ehss_gym/EHSS-Paper-Normal-v0"))
+    with pytest.raises(ValueError, match=re.escape("observation must have shape (10,) or (1, 10) for this pi policy "
+                                                   "of num_envs=1, got (3,)")):
         policy.predict(np.zeros(3, dtype=np.float32))
 
 
@@ -220,10 +230,16 @@ def test_metrics_of_a_sine():
     # only the last two periods count
     e_late = np.where(t < 2.0, 100.0, e)
     assert last_periods_indices(t, e_late, period=1.0)["Me"] == pytest.approx(2.0, rel=1e-6)
-    with pytest.raises(ValueError, match="shorter"):
+    with pytest.raises(ValueError, match=re.escape("the record (4 s) is shorter than 2.0 period(s) of 3.0 s")):
         last_periods_indices(t, e, period=3.0)
-    with pytest.raises(ValueError, match="same length"):
+    with pytest.raises(ValueError, match=re.escape("t and error must have the same length, got (40000,) and (40001,)")):
         last_periods_indices(t[:-1], e, period=1.0)
+    with pytest.raises(ValueError, match=re.escape("period and n_periods must be finite numbers > 0, got 0.0, 2.0")):
+        last_periods_indices(t, e, period=0.0)
+    with pytest.raises(ValueError, match="error must hold at least one sample"):
+        tracking_indices([])
+    with pytest.raises(ValueError, match="error must be finite"):
+        tracking_indices([0.0, np.nan])
 
 
 def _adaptation_run(gamma_scale: float, steps: int = 5000) -> tuple[np.ndarray, float]:

@@ -24,8 +24,11 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     assert markdown.strip() in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv", [["bench", "--seconds", "0"], ["bench", "--sizes", "0"]])
-def test_bench_rejects_bad_arguments(argv, capsys):
+@pytest.mark.parametrize(("argv", "message"), [
+    (["bench", "--seconds", "0"], "argument --seconds: expected a number > 0, got '0'"),
+    (["bench", "--sizes", "0"], "argument --sizes: expected an integer >= 1, got '0'"),
+])
+def test_bench_rejects_bad_arguments(argv, message, capsys):
     with pytest.raises(SystemExit):
         main(argv)
-    assert "expected" in capsys.readouterr().err
+    assert message in capsys.readouterr().err

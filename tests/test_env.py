@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -179,14 +180,16 @@ def test_action_clipping_is_counted_and_nan_raises():
     assert info["clipped"] and info["n_clipped"] == 1.0 and info["u"] == pytest.approx(10.0)
     _, _, _, _, info = env.step(np.array([-0.5], dtype=np.float32))
     assert not info["clipped"] and info["n_clipped"] == 1.0 and info["u"] == pytest.approx(-5.0)
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match=re.escape("action must be finite, got array([nan], dtype=float32)")):
         env.step(np.array([np.nan], dtype=np.float32))
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=re.escape("action must have shape (1,), got shape (2,)")):
         env.step(np.zeros(2, dtype=np.float32))
     vec = EHSSVectorEnv(num_envs=2)
     vec.reset(seed=0)
-    with pytest.raises(ValueError, match=r"env\(s\) \[1\]"):
+    with pytest.raises(ValueError, match=re.escape("actions must be finite; env(s) [1] got [inf]")):
         vec.step(np.array([[0.0], [np.inf]]))
+    with pytest.raises(ValueError, match=re.escape("actions must have shape (2, 1), got (3, 1)")):
+        vec.step(np.zeros((3, 1)))
 
 
 def test_stroke_end_terminates_with_failure():
@@ -232,38 +235,72 @@ def test_render_rgb_array():
     assert frame.std() > 0
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"trajectory": "zigzag"}, "zigzag"),
-    ({"force": "earthquake"}, "earthquake"),
-    ({"sensors": "sonar"}, "sonar"),
-    ({"params": {"m_p": -1.0}}, "m_p"),
-    ({"params": {"mass": 1.0}}, "mass"),
-    ({"control_rate": 0.0}, "control_rate"),
-    ({"duration": 0.0105}, "duration"),
-    ({"ranges": {"m_p": (2.0, 1.0)}}, "m_p"),
-    ({"ranges": {"valve_sign": (0, 1)}}, "valve_sign"),
-    ({"render_mode": "human"}, "human"),
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"trajectory": "zigzag"}, ValueError, "unknown trajectory class 'zigzag'; valid names: ['chirp',"),
+    ({"force": "earthquake"}, ValueError, "unknown force class 'earthquake'; valid names: ['constant',"),
+    ({"sensors": "sonar"}, ValueError, "sensors must be one of ('position', 'pressure', 'full'), got 'sonar'"),
+    ({"params": {"m_p": -1.0}}, ValueError, "PlantParams.m_p must be > 0, got -1.0"),
+    ({"params": {"mass": 1.0}}, ValueError, "unknown plant parameter(s) ['mass']; valid: ['m_p',"),
+    ({"params": 3}, TypeError, "params must be a PlantParams, a dict of its fields or None, got int"),
+    ({"control_rate": 0.0}, ValueError, "control_rate must be a finite number > 0, got 0.0"),
+    ({"duration": 0.0105}, ValueError, "duration * control_rate must be a whole number of steps >= 1, got 0.0105 s"),
+    ({"u_max": 0.0}, ValueError, "u_max must be a finite number > 0, got 0.0"),
+    ({"u_max": float("inf")}, ValueError, "u_max must be a finite number > 0, got inf"),
+    ({"reward_e0": -1.0}, ValueError, "reward_e0 must be a finite number > 0, got -1.0"),
+    ({"reward_emax": 0.0}, ValueError, "reward_emax must be a finite number > 0, got 0.0"),
+    ({"reward_effort": -0.1}, ValueError, "reward_effort must be a finite number >= 0, got -0.1"),
+    ({"randomize": 1}, TypeError, "randomize must be True or False, got 1"),
+    ({"ranges": {"m_p": (2.0, 1.0)}}, ValueError, "range of 'm_p' must have finite low <= high, got (2.0, 1.0)"),
+    ({"ranges": {"beta_e": (0.0, 1e9, "log")}}, ValueError,
+     "range of 'beta_e': a log-uniform range needs low > 0, got 0.0"),
+    ({"ranges": {"beta_e": (1e8, 1e9, "normal")}}, ValueError,
+     "range of 'beta_e': distribution must be 'uniform' or 'log', got 'normal'"),
+    ({"ranges": {"valve_sign": (0, 1)}}, ValueError, "cannot randomise 'valve_sign': not a real-valued PlantParams"),
+    ({"render_mode": "human"}, ValueError, "render_mode must be None or one of ['rgb_array'], got 'human'"),
 ])
-def test_bad_arguments_name_the_bad_value(kwargs, match):
-    with pytest.raises((ValueError, TypeError), match=match):
+def test_bad_arguments_name_the_bad_value(kwargs, error, message):
+    with pytest.raises(error, match=re.escape(message)):
         EHSSEnv(**kwargs)
 
 
-@pytest.mark.parametrize(("scenario", "match"), [
-    ({"params": {}, "trajectory": {"kind": "atan_sine"}}, "force"),
-    ({"params": {"k": "stiff"}, "trajectory": {}, "force": {}}, "k"),
-    ("normal", "scenario"),
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"num_envs": 0}, "num_envs must be an integer >= 1, got 0"),
+    ({"num_envs": 2.5}, "num_envs must be an integer >= 1, got 2.5"),
+    ({"autoreset_mode": "later"}, "autoreset_mode must be one of ['next_step', 'same_step'], got 'later'"),
+    ({"autoreset_mode": 3}, "autoreset_mode must be one of ['next_step', 'same_step'], got 3"),
 ])
-def test_malformed_scenario_raises(scenario, match):
+def test_bad_vector_arguments_name_the_bad_value(kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        EHSSVectorEnv(**kwargs)
+
+
+def test_vector_reset_rejects_lists_of_the_wrong_length():
+    vec = EHSSVectorEnv(num_envs=3)
+    with pytest.raises(ValueError, match=re.escape("seed must be None, an int or a list of 3 ints/None, got [1, 2]")):
+        vec.reset(seed=[1, 2])
+    scenario = EHSSEnv().reset(seed=0)[1]["scenario"]
+    with pytest.raises(ValueError, match=re.escape("options['scenario'] must be one scenario or a list of 3, got 2")):
+        vec.reset(seed=0, options={"scenario": [scenario, scenario]})
+
+
+@pytest.mark.parametrize(("scenario", "error", "message"), [
+    ({"params": {}, "trajectory": {"kind": "atan_sine"}}, ValueError,
+     "a scenario dict needs the keys ['force', 'params', 'trajectory'] (and optionally 'noise_seed'); "
+     "missing ['force']"),
+    ({"params": {"k": "stiff"}, "trajectory": {}, "force": {}}, TypeError, "PlantParams.k must be a real number, "
+                                                                          "got 'stiff'"),
+    ("normal", TypeError, "a scenario must be a Scenario or a dict with keys params, trajectory, force; got str"),
+])
+def test_malformed_scenario_raises(scenario, error, message):
     env = EHSSEnv()
-    with pytest.raises((ValueError, TypeError), match=match):
+    with pytest.raises(error, match=re.escape(message)):
         env.reset(seed=0, options={"scenario": scenario})
 
 
 def test_unknown_reset_option_raises():
-    with pytest.raises(ValueError, match="colour"):
+    with pytest.raises(ValueError, match=re.escape("unknown reset option(s) ['colour']; valid: ['scenario']")):
         EHSSEnv().reset(options={"colour": "red"})
-    with pytest.raises(ValueError, match="reset_mask"):
+    with pytest.raises(ValueError, match=re.escape("reset_mask must be a bool array of shape (2,), got [True]")):
         EHSSVectorEnv(num_envs=2).reset(options={"reset_mask": [True]})
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -45,30 +46,31 @@ def test_substeps_follow_the_fastest_mode():
     assert PlantParams(valve_order=1, valve_tau=1e-3 / 150).substeps(1e-3) == 1000
 
 
-@pytest.mark.parametrize(("changes", "match"), [
-    ({"m_p": -1.0}, "m_p"),
-    ({"beta_e": float("nan")}, "beta_e"),
-    ({"C_t": -1e-13}, "C_t"),
-    ({"P_s": 0.0}, "P_s"),
-    ({"x_stroke": 5.0}, "x_stroke"),
-    ({"valve_order": 3}, "valve_order"),
-    ({"valve_sign": "tanh"}, "valve_sign"),
-    ({"delay_steps": 9}, "delay_steps"),
-    ({"n_substeps": 0}, "n_substeps"),
-    ({"F_c": 10.0, "F_s": 5.0}, "F_s"),
-    ({"k": "stiff"}, "k"),
+@pytest.mark.parametrize(("changes", "error", "message"), [
+    ({"m_p": -1.0}, ValueError, "PlantParams.m_p must be > 0, got -1.0"),
+    ({"beta_e": float("nan")}, ValueError, "PlantParams.beta_e must be finite, got nan"),
+    ({"C_t": -1e-13}, ValueError, "PlantParams.C_t must be >= 0, got -1e-13"),
+    ({"P_s": 0.0}, ValueError, "PlantParams.P_s must exceed P_r, got P_s=0.0, P_r=0.0"),
+    ({"P_min": 1.0}, ValueError, "PlantParams.P_min must be <= P_r, got P_min=1.0, P_r=0.0"),
+    ({"x_stroke": 5.0}, ValueError, "PlantParams.x_stroke=5.0 m would empty a chamber"),
+    ({"valve_order": 3}, ValueError, "PlantParams.valve_order must be 0, 1 or 2, got 3"),
+    ({"valve_sign": "tanh"}, ValueError, "PlantParams.valve_sign must be one of ('sign', 'atan'), got 'tanh'"),
+    ({"delay_steps": 9}, ValueError, "PlantParams.delay_steps must be an integer in [0, 8], got 9"),
+    ({"n_substeps": 0}, ValueError, "PlantParams.n_substeps must be None or an integer in [1, 1000], got 0"),
+    ({"F_c": 10.0, "F_s": 5.0}, ValueError, "PlantParams.F_s=5.0 must be >= F_c=10.0 (static >= Coulomb)"),
+    ({"k": "stiff"}, TypeError, "PlantParams.k must be a real number, got 'stiff'"),
 ])
-def test_bad_parameters_name_themselves(changes, match):
-    with pytest.raises((ValueError, TypeError), match=match):
+def test_bad_parameters_name_themselves(changes, error, message):
+    with pytest.raises(error, match=re.escape(message)):
         PlantParams(**changes)
 
 
 def test_dict_round_trip_and_unknown_keys():
     p = PlantParams(beta_e=1e9, valve_order=1, delay_steps=2)
     assert PlantParams.from_dict(p.to_dict()) == p
-    with pytest.raises(ValueError, match="Beta"):
+    with pytest.raises(ValueError, match=re.escape("unknown plant parameter(s) ['Beta']; valid: ['m_p',")):
         PlantParams.from_dict({"Beta": 1.0})
-    with pytest.raises(TypeError, match="colour"):
+    with pytest.raises(TypeError, match=re.escape("PlantParams has no field(s) ['colour']")):
         p.replace(colour="red")
 
 

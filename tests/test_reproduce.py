@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 
 import pytest
@@ -45,19 +46,21 @@ def test_cli_reproduce(tmp_path, capsys):
     assert (tmp_path / "metrics.json").exists()
 
 
-@pytest.mark.parametrize("argv, word", [(["--duration-scale", "0"], "duration-scale"),
-                                        (["--duration-scale", "x"], "duration-scale"),
-                                        (["--jobs", "0"], "jobs")])
-def test_cli_rejects_bad_arguments(tmp_path, capsys, argv, word):
+@pytest.mark.parametrize("argv, message", [
+    (["--duration-scale", "0"], "argument --duration-scale: expected a number > 0, got '0'"),
+    (["--duration-scale", "x"], "argument --duration-scale: invalid"),
+    (["--jobs", "0"], "argument --jobs: expected an integer >= 1, got '0'"),
+])
+def test_cli_rejects_bad_arguments(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         cli.main(["reproduce", "--out", str(tmp_path)] + argv)
-    assert word in capsys.readouterr().err
+    assert message in capsys.readouterr().err
 
 
 def test_reproduce_rejects_bad_arguments(tmp_path):
-    with pytest.raises(ValueError, match="duration_scale"):
+    with pytest.raises(ValueError, match=re.escape("duration_scale must be in (0, 1], got 2.0")):
         reproduce(out=tmp_path, duration_scale=2.0)
-    with pytest.raises(ValueError, match="jobs"):
+    with pytest.raises(ValueError, match=re.escape("jobs must be an integer >= 1 or None, got 0")):
         reproduce(out=tmp_path, duration_scale=0.02, jobs=0)
 
 
