@@ -272,20 +272,35 @@ def test_stribeck_friction_at_steady_velocity(action):
     assert friction == pytest.approx(stribeck, rel=1e-4)
 
 
-def test_sensor_noise_and_quantisation():
-    base = dict(trajectory="normal", force="none", randomize=False, sensors="pressure")
-    env = EHSSEnv(**base, params={"noise_x": 1e-6, "quant_x": 1e-7})
-    rows = _run(env, [0.0] * 2000)
-    x_idx, err_idx = env.obs_index["x"], env.obs_index["error"]
-    measured = np.array([r[2][x_idx] for r in rows], dtype=np.float64) * 1e-3
-    true = np.array([r[0] for r in rows])
-    noise = measured - true
-    assert np.std(noise) == pytest.approx(1e-6, rel=0.1)
-    assert abs(np.mean(noise)) < 1e-7
-    steps = measured / 1e-7
-    assert np.allclose(steps, np.round(steps), atol=1e-3)
-    assert np.isfinite([r[2][err_idx] for r in rows]).all()
-    exact = EHSSEnv(**{**base, "sensors": "full"}, params={"noise_x": 1e-6})
+def test_sensor_noise_is_white_gaussian_with_its_deviation_and_quantised():
+    """Position noise 1 um on a 0.1 um grid, pressure noise 10 kPa on a 1 kPa grid, 4000 samples: each noise
+    has its standard deviation (within 6 %, about 4 standard errors), zero mean (within 4 standard errors), no
+    correlation with the previous sample or with the other sensors (|rho| < 4 / sqrt(N)), Gaussian tails (the share
+    beyond 2 sigma: measured 4.4-4.5 %, the normal law 4.55 %, allowed 1.5 points), and every reading on its
+    grid."""
+    n = 4000
+    env = EHSSEnv(trajectory="normal", force="none", randomize=False, sensors="pressure",
+                  params={"noise_x": 1e-6, "quant_x": 1e-7, "noise_P": 1e4, "quant_P": 1e3})
+    env.reset(seed=0)
+    measured, true = np.zeros((n, 3)), np.zeros((n, 3))
+    for k in range(n):
+        obs, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        measured[k] = np.array([obs[env.obs_index[key]] for key in ("x", "P1", "P2")], dtype=np.float64) * [1e-3, 1e6,
+                                                                                                        1e6]
+        true[k] = info["x"], info["P1"], info["P2"]
+    noise = (measured - true) / [1e-6, 1e4, 1e4]  # in units of the standard deviation
+    limit = 4 / math.sqrt(n)
+    for j in range(3):
+        assert np.std(noise[:, j]) == pytest.approx(1.0, rel=0.06)
+        assert abs(np.mean(noise[:, j])) < limit
+        assert abs(np.corrcoef(noise[1:, j], noise[:-1, j])[0, 1]) < limit
+        assert abs(np.mean(np.abs(noise[:, j]) > 2) - 0.0455) < 0.015
+    assert abs(np.corrcoef(noise[:, 0], noise[:, 1])[0, 1]) < limit
+    assert abs(np.corrcoef(noise[:, 1], noise[:, 2])[0, 1]) < limit
+    # float32 observation of the grid points: the x grid in mm, the pressures in MPa
+    for j, step in ((0, 1e-7), (1, 1e3), (2, 1e3)):
+        assert np.allclose(measured[:, j] / step, np.round(measured[:, j] / step), atol=2e-2)
+    exact = EHSSEnv(trajectory="normal", force="none", randomize=False, sensors="full", params={"noise_x": 1e-6})
     rows = _run(exact, [0.0] * 50)
     assert [float(r[2][exact.obs_index["x"]]) for r in rows] == [np.float32(r[0] * 1e3) for r in rows]
 
