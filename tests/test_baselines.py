@@ -90,14 +90,13 @@ def test_adaptation_never_leaves_its_bounds(regressor):
     assert at_bound.any(), "the test did not reach any bound: it proves nothing"
 
 
-@pytest.mark.parametrize("measured_rates", [False, True])
-def test_eso_converges_on_a_known_plant(measured_rates):
-    """x''' = theta1 u - theta2 x - theta3 v - theta4 a + Delta with the ESO's own model and constant Delta:
-    the estimates must converge to the true states and Delta. Position-only, the error dynamics have a slow
-    pole near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+def _eso_on_its_own_model(measured_rates: bool, steps: int, delta: float = 50.0
+                          ) -> tuple[ExtendedStateObserver, np.ndarray, np.ndarray]:
+    """The ESO on the model x^(3) = theta1 u - theta2 x - theta3 v - theta4 a + Delta (its own, nominal theta),
+    constant Delta [m/s^3], a 2 Hz command, integrated finely (RK4, 20 substeps per 1 ms). Returns the ESO, the
+    final true (x, v, a) and the disturbance estimate x4h after every step."""
     theta = ehss_gym.theta(ehss_gym.PlantParams())
-    delta, dt, n_fine = 50.0, 1e-3, 20
-    steps = 1000 if measured_rates else 3000
+    dt, n_fine = 1e-3, 20
     eso = ExtendedStateObserver(100.0, dt, measured_rates=measured_rates)
     state = np.zeros(3)
 
@@ -106,6 +105,7 @@ def test_eso_converges_on_a_known_plant(measured_rates):
 
     eso.start(np.array([True]), state[:1], state[1:2], state[2:3])
     th = np.tile(theta[:, None], (1, 1))
+    x4 = np.zeros(steps)
     for k in range(steps):
         u = 1e-3 * np.sin(2 * np.pi * 2.0 * k * dt)
         h = dt / n_fine
@@ -116,10 +116,35 @@ def test_eso_converges_on_a_known_plant(measured_rates):
             k4 = rhs(state + h * k3, u)
             state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         eso.update(state[:1], np.array([u]), th, state[1:2], state[2:3])
+        x4[k] = eso.z[3, 0]
+    return eso, state, x4
+
+
+@pytest.mark.parametrize("measured_rates", [False, True])
+def test_eso_converges_on_a_known_plant(measured_rates):
+    """The estimates converge to the true states and Delta. Position-only, the error dynamics have a slow pole
+    near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+    delta = 50.0
+    eso, state, _ = _eso_on_its_own_model(measured_rates, 1000 if measured_rates else 3000, delta)
     est = eso.xhat[0]
     assert abs(est[3] - delta) < 1e-3 * delta
     assert abs(est[1] - state[1]) < 1e-3 * max(abs(state[1]), 1e-3)
     assert abs(est[2] - state[2]) < 1e-3 * max(abs(state[2]), 1e-1)
+
+
+def test_position_only_eso_disturbance_time_constant():
+    """Position-only, the model part moves the ESO's error poles to about -327, -100 +- 287j and -3.31 rad/s on
+    the nominal plant (docs/model.md, "Extended state observer"): once the fast modes have died out, the
+    disturbance error decays as exp(-t / 0.302 s). Measured from the log-slope between 0.5 and 1.5 s: 0.3021 s;
+    allowed 2 %. With measured rates the error is gone within 0.2 s (quadruple pole -100 rad/s)."""
+    delta = 50.0
+    _, _, x4 = _eso_on_its_own_model(False, 1500, delta)
+    error = np.abs(x4 - delta)
+    tau = 1.0 / (np.log(error[499]) - np.log(error[1499]))
+    print(f"disturbance time constant {tau:.4f} s")
+    assert tau == pytest.approx(0.302, rel=0.02)
+    _, _, x4_rates = _eso_on_its_own_model(True, 200, delta)
+    assert abs(x4_rates[-1] - delta) < 1e-2 * delta
 
 
 @pytest.mark.parametrize("sensors", ["full", "pressure"])
