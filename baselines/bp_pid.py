@@ -18,8 +18,9 @@ around a working PI: by default center = (410, 10, 0.05) and span = (10, 10, 0.0
 Ki in (0, 20) and Kd in (0, 0.1), a box inside the closed loop's stability region (kP = 410 V/m is already
 close to the limit of about 425 V/m at Ps = 7.43 MPa and 1 kHz). With these defaults the weights barely move
 within an episode: the gradient is proportional to eps_k times the one-sample change of the error, both
-small at 1 kHz, so controller IV behaves as the PID at the box centre, i.e. almost as controller III
-(the article's Tables 2-4 also list IV within 0.1 % of III). The initial weights are uniform in
+small at 1 kHz, so controller IV behaves as the PID at the box centre, close to controller III: the largest
+relative difference of an index is 0.7 % on the article's normal case and 6 % on the fast one (measured in
+tests/test_baselines.py; the article lists IV within 0.1 % of III). The initial weights are uniform in
 [-init_scale, init_scale] from `seed`, identical for every env of the batch.
 """
 

@@ -15,6 +15,7 @@ from baselines.eso import ExtendedStateObserver
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym.evaluation import rollout
 from ehss_gym.metrics import last_periods_indices, tracking_indices
+from ehss_gym.reproduce import INDICES, run_one
 from ehss_gym.signals import MultiSine
 from ehss_gym.trajectories import TRAJECTORY_CLASSES
 
@@ -341,3 +342,16 @@ def test_pi_law_on_a_constant_error():
     for k in range(1, 4):
         action, _ = policy.predict(obs)
         assert action[0] == pytest.approx(-(400.0 * e + 50.0 * k * e * dt) / u_max, rel=1e-6)
+
+
+@pytest.mark.parametrize(("case", "measured"), [("normal", 0.0065), ("fast", 0.057)])
+def test_bp_pid_stays_close_to_pi(case, measured):
+    """With the default box around the PI gains the network's gains move little within an episode (Kp by at most
+    4.1 V/m of its +-10, measured on the fast case), so controller IV stays close to III: the largest relative
+    difference of an index is `measured` (Me; mu and sigma differ by under 0.6 %), allowed 1.5x. (The article
+    lists IV within 0.1 % of III; ours is a different network tuning, see `baselines.bp_pid`.)"""
+    bp, pi = run_one("pressure", case, "bp-pid"), run_one("pressure", case, "pi")
+    differences = [abs(bp["metrics"][k] / pi["metrics"][k] - 1) for k in INDICES]
+    assert max(differences) < 1.5 * measured
+    moved = np.abs(bp["gains"] - bp["gains"][0]).max(axis=0)
+    assert np.all(moved < 1.5 * np.array([4.1, 2.5, 0.016]))
