@@ -18,31 +18,28 @@ from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
 
 
-@pytest.mark.parametrize("env_id", ehss_gym.ENV_IDS)
-def test_both_checkers_pass_without_warnings(env_id):
+CHECKED = [(env_id, {}) for env_id in ehss_gym.ENV_IDS] + [("ehss_gym/EHSS-v0", {"sensors": s})
+                                                           for s in ("position", "full")]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CHECKED)
+def test_both_checkers_pass_without_warnings(env_id, kwargs):
+    """Every registered id, and every sensor set (EHSS-v0's default is "pressure"): Gymnasium's and SB3's checkers
+    with warnings as errors, and a vector reset and step inside the batched spaces."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id)
+        env = gym.make(env_id, **kwargs)
         check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
-        vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+        vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
         obs, info = vec.reset(seed=0)
         assert vec.observation_space.contains(obs) and info["x"].shape == (3,)
         obs, reward, terminated, truncated, info = vec.step(vec.action_space.sample())
+    assert env.observation_space.shape == (len(env.unwrapped.obs_index),)
     assert vec.observation_space.contains(obs)
     assert reward.shape == terminated.shape == truncated.shape == (3,) and list(info["failure"]) == [""] * 3
     assert isinstance(vec.unwrapped, EHSSVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-
-
-@pytest.mark.parametrize("sensors", ["position", "pressure", "full"])
-def test_checkers_pass_for_every_sensor_set(sensors):
-    env = gym.make("ehss_gym/EHSS-v0", sensors=sensors, duration=0.2).unwrapped
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env)
-        sb3_check_env(env)
-    assert env.observation_space.shape == (len(env.obs_index),)
 
 
 def _episode(env, seed, actions, options=None):

@@ -7,16 +7,14 @@ import re
 
 import pytest
 
+from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym import PlantParams, alpha, theta
 from ehss_gym.params import P_S_NOMINAL
 from ehss_gym.scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
 
-# the article's adaptation bounds (section 6); the true alpha of the nominal plant must lie inside them
-ALPHA_MIN = (5e-5, 0.03, 2.5, 8e-3)
-ALPHA_MAX = (7e-5, 0.07, 3.5, 20.2e-3)
 
-
-def test_theta_at_the_operating_point_matches_notes():
+def test_theta_at_the_operating_point_matches_the_derivation():
+    """The values of docs/model.md ("Modelling choices") at x = 0, P1 = P2 = (P_s + P_r)/2."""
     p = PlantParams()
     th = theta(p)
     assert th[0] == pytest.approx(7.4258 * math.sqrt((p.P_s - p.P_r) / 2), rel=1e-4)
