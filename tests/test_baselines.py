@@ -256,6 +256,9 @@ def test_metrics_of_a_sine():
     # only the last two periods count
     e_late = np.where(t < 2.0, 100.0, e)
     assert last_periods_indices(t, e_late, period=1.0)["Me"] == pytest.approx(2.0, rel=1e-6)
+    # a record exactly n_periods long is accepted and used whole (its first sample included)
+    whole = last_periods_indices(t[:20001], np.where(t[:20001] == 0.0, 100.0, e[:20001]), period=1.0)
+    assert whole["Me"] == 100.0
     with pytest.raises(ValueError, match=re.escape("the record (4 s) is shorter than 2.0 period(s) of 3.0 s")):
         last_periods_indices(t, e, period=3.0)
     with pytest.raises(ValueError, match=re.escape("t and error must have the same length, got (40000,) and (40001,)")):

@@ -189,6 +189,25 @@ def test_action_clipping_is_counted_and_nan_raises():
         vec.step(np.zeros((3, 1)))
 
 
+def test_actions_in_every_accepted_form_act_alike():
+    """(1,) float32 (the fast path), (1, 1) and 0-d arrays, a one-entry list and a Python float give the same
+    step; a list of two entries is refused. The vector env accepts (N, 1) and (N,)."""
+    def first_step(action):
+        env = EHSSEnv(trajectory="normal", force="paper", randomize=False)
+        env.reset(seed=0)
+        return env.step(action)[0].tobytes()
+
+    reference = first_step(np.array([0.25], dtype=np.float32))
+    for action in (np.array([[0.25]]), np.array(0.25), [0.25], (0.25,), 0.25):
+        assert first_step(action) == reference, action
+    with pytest.raises(ValueError, match=re.escape("action must have one entry, got [0.25, 0.5]")):
+        first_step([0.25, 0.5])
+    vectors = [EHSSVectorEnv(num_envs=2, trajectory="normal", force="paper", randomize=False) for _ in range(2)]
+    for vec in vectors:
+        vec.reset(seed=0)
+    assert vectors[0].step(np.full((2, 1), 0.25))[0].tobytes() == vectors[1].step(np.full(2, 0.25))[0].tobytes()
+
+
 def test_stroke_end_terminates_with_failure():
     env = EHSSEnv(trajectory="normal", force="none", randomize=False)
     env.reset(seed=0)

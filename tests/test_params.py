@@ -84,3 +84,24 @@ def test_sampler_draws_inside_ranges_and_is_reproducible():
         for name, (low, high, _) in DEFAULT_RANGES.items():
             assert low <= getattr(sc.params, name) <= high
         assert Scenario.from_dict(sc.to_dict()) == sc
+
+
+@pytest.mark.parametrize("u_sign", [1.0, -1.0])
+def test_theta_away_from_the_operating_point(u_sign):
+    """theta of docs/model.md ("Design model") written out at x = 10 mm, P1 = 5 MPa, P2 = 2 MPa with unequal
+    chamber volumes: for u > 0 chamber 1 is fed from supply (g1 = sqrt(P_s - P1)) and chamber 2 drains
+    (g2 = sqrt(P2 - P_r)); for u < 0 the other way round."""
+    p = PlantParams(V_02=1.2e-3, P_r=1e5)
+    x, P1, P2 = 0.01, 5e6, 2e6
+    V1, V2 = p.V_01 + p.A_p * x, p.V_02 - p.A_p * x
+    g1, g2 = (math.sqrt(p.P_s - P1), math.sqrt(P2 - p.P_r)) if u_sign > 0 else (math.sqrt(P1 - p.P_r),
+                                                                                   math.sqrt(p.P_s - P2))
+    inv = 1 / V1 + 1 / V2
+    expected = [p.A_p * p.beta_e * p.k_t * (g1 / V1 + g2 / V2) / p.m_p,
+                p.beta_e * p.C_t * inv * p.k / p.m_p,
+                (p.A_p**2 * p.beta_e * inv + p.f_v * p.beta_e * p.C_t * inv + p.k) / p.m_p,
+                (p.m_p * p.beta_e * p.C_t * inv + p.f_v) / p.m_p]
+    assert theta(p, x=x, P1=P1, P2=P2, u_sign=u_sign) == pytest.approx(expected, rel=1e-12)
+    th = expected
+    assert alpha(p, x=x, P1=P1, P2=P2, u_sign=u_sign) == pytest.approx(
+        [1 / th[0], th[1] / th[0], th[2] / th[0], th[3] / th[0]], rel=1e-12)
