@@ -358,3 +358,45 @@ def test_bp_pid_stays_close_to_pi(case, measured):
     assert max(differences) < 1.5 * measured
     moved = np.abs(bp["gains"] - bp["gains"][0]).max(axis=0)
     assert np.all(moved < 1.5 * np.array([4.1, 2.5, 0.016]))
+
+
+def test_defaults_are_the_articles_gains():
+    """Section 6 of the article (and the documented BP-PID box around its PI gains)."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    for name in ("eso-arise", "arise"):
+        p = baselines.make_policy(name, env)
+        assert (p.k1, p.k2, p.k3, p.k3r, p.kr, p.beta, p.eso.omega0) == (200.0, 180.0, 0.08, 0.08, 0.012, 0.05, 100.0)
+        assert p.alpha_min.tolist() == [5e-5, 0.03, 2.5, 8e-3] and p.alpha_max.tolist() == [7e-5, 0.07, 3.5, 20.2e-3]
+        assert p.alpha0.tolist() == [6.5e-5, 0.04, 3.0, 8.2e-3] and p.gamma.tolist() == [1e-15, 2e-2, 1e-3, 5e-10]
+        assert p.regressor == "phi2" and p.alpha_hat.tolist() == [p.alpha0.tolist()]
+    pi = baselines.make_policy("pi", env)
+    assert (pi.kP, pi.kI) == (410.0, 10.0)
+    bp = baselines.make_policy("bp-pid", env)
+    assert (bp.lr, bp.momentum, bp.x_scale, bp.error_scale, bp.init_scale) == (0.28, 0.3, 0.01, 1e-3, 0.5)
+    assert bp.center.tolist() == [410.0, 10.0, 0.05] and bp.span.tolist() == [10.0, 10.0, 0.05]
+    assert np.abs(bp.w_hidden).max() <= 0.5 and np.abs(bp.w_hidden).max() > 0.4
+    # constructed directly, a policy is for one env
+    assert baselines.PI(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+    assert baselines.BPPID(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+    assert baselines.EsoArise(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+
+
+GAINS = {"eso-arise": ("k1", "k2", "k3", "k3r", "kr", "beta", "omega0"), "pi": ("kP", "kI"),
+         "bp-pid": ("lr", "momentum", "x_scale", "error_scale", "init_scale")}
+
+
+@pytest.mark.parametrize(("name", "gain"), [(name, gain) for name, gains in GAINS.items() for gain in gains])
+def test_every_gain_is_checked_by_name(name, gain):
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    with pytest.raises(ValueError, match=re.escape(f"{gain} must be a finite number ")):
+        baselines.make_policy(name, env, **{gain: -1.0})
+
+
+@pytest.mark.parametrize(("name", "vector"), [("eso-arise", "alpha_min"), ("eso-arise", "alpha_max"),
+                                              ("eso-arise", "alpha0"), ("eso-arise", "gamma"),
+                                              ("bp-pid", "center"), ("bp-pid", "span")])
+def test_every_vector_gain_is_checked_by_name(name, vector):
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    n = 4 if name == "eso-arise" else 3
+    with pytest.raises(ValueError, match=re.escape(f"{vector} must be {n} finite number(s), got [1.0, 2.0]")):
+        baselines.make_policy(name, env, **{vector: [1.0, 2.0]})
