@@ -124,13 +124,14 @@ def _eso_on_its_own_model(measured_rates: bool, steps: int, delta: float = 50.0
 @pytest.mark.parametrize("measured_rates", [False, True])
 def test_eso_converges_on_a_known_plant(measured_rates):
     """The estimates converge to the true states and Delta. Position-only, the error dynamics have a slow pole
-    near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+    near -3.3 rad/s (see `baselines.eso`), hence the longer run. Relative errors at the end measured at
+    3e-5 to 7e-5 (the ESO's RK4 step over the 1 ms period), allowed 2e-4."""
     delta = 50.0
     eso, state, _ = _eso_on_its_own_model(measured_rates, 1000 if measured_rates else 3000, delta)
     est = eso.xhat[0]
-    assert abs(est[3] - delta) < 1e-3 * delta
-    assert abs(est[1] - state[1]) < 1e-3 * max(abs(state[1]), 1e-3)
-    assert abs(est[2] - state[2]) < 1e-3 * max(abs(state[2]), 1e-1)
+    assert abs(est[3] - delta) < 2e-4 * delta
+    assert abs(est[1] - state[1]) < 2e-4 * max(abs(state[1]), 1e-3)
+    assert abs(est[2] - state[2]) < 2e-4 * max(abs(state[2]), 1e-1)
 
 
 def test_position_only_eso_disturbance_time_constant():
@@ -400,3 +401,25 @@ def test_every_vector_gain_is_checked_by_name(name, vector):
     n = 4 if name == "eso-arise" else 3
     with pytest.raises(ValueError, match=re.escape(f"{vector} must be {n} finite number(s), got [1.0, 2.0]")):
         baselines.make_policy(name, env, **{vector: [1.0, 2.0]})
+
+
+@pytest.mark.parametrize("sensors", ["position", "pressure", "full"])
+def test_observation_columns_reach_the_controllers_in_si_units(sensors):
+    """Every entry a controller reads, from its own column and scaled to SI: error um -> m, x and the reference
+    jet mm -> m (per s^k), u_prev a fraction of u_max -> V, v and a (full only) mm -> m."""
+    env = gym.make("ehss_gym/EHSS-v0", sensors=sensors)
+    index = env.unwrapped.obs_index
+    policy = baselines.make_policy("pi", env)
+    obs = np.zeros(len(index))
+    for j, name in enumerate(index):
+        obs[index[name]] = j + 1.0
+    s = policy._signals(obs[None, :])
+    value = {name: index[name] + 1.0 for name in index}
+    assert s.e[0] == pytest.approx(value["error"] * 1e-6) and s.x[0] == pytest.approx(value["x"] * 1e-3)
+    refs = ("x_ref", "dx_ref", "d2x_ref", "d3x_ref", "d4x_ref")
+    assert s.xd[:, 0] == pytest.approx([value[k] * 1e-3 for k in refs])
+    assert s.u_prev[0] == pytest.approx(value["u_prev"] * 10.0)
+    if sensors == "full":
+        assert (s.v[0], s.a[0]) == pytest.approx((value["v"] * 1e-3, value["a"] * 1e-3))
+    else:
+        assert s.v is None and s.a is None
