@@ -333,3 +333,18 @@ def test_native_vector_env_equals_gymnasium_sync_vector_env():
         obs_s, r_s, te_s, tr_s, info_s = sync.step(a)
         assert np.array_equal(r_n, r_s) and np.array_equal(te_n, te_s) and np.array_equal(tr_n, tr_s)
         assert np.array_equal(info_n["x"], info_s["x"])
+
+
+def test_vector_reset_seeds_and_scenarios():
+    """reset(seed=s) re-seeds every env (the same episodes again after any history), reset() continues each env's
+    generator (two fresh copies agree), and options["scenario"] with one scenario per env replays those
+    scenarios whatever the seed."""
+    a, b = EHSSVectorEnv(num_envs=2, duration=0.1), EHSSVectorEnv(num_envs=2, duration=0.1)
+    first, info = a.reset(seed=5)
+    a.step(np.full((2, 1), 0.3))
+    assert a.reset(seed=5)[0].tobytes() == first.tobytes()
+    b.reset(seed=5)
+    assert a.reset()[0].tobytes() == b.reset()[0].tobytes()
+    scenarios = list(info["scenario"])
+    replay, replay_info = EHSSVectorEnv(num_envs=2, duration=0.1).reset(seed=99, options={"scenario": scenarios})
+    assert replay.tobytes() == first.tobytes() and list(replay_info["scenario"]) == scenarios
