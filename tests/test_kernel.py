@@ -346,3 +346,26 @@ def test_closed_valve_is_a_mass_on_the_oil_and_load_springs():
     crossings = np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[:6]
     half_periods = np.diff(crossings) * env.config.dt
     assert np.mean(half_periods) == pytest.approx(np.pi / (omega * np.sqrt(1 - zeta**2)), rel=5e-3)
+
+
+@pytest.mark.parametrize(("P1", "P2", "u"), [(5e6, 2e6, 2.0), (8e6, 2e6, 2.0), (5e6, 8e6, -2.0),
+                                             (0.5e5, 2e6, -2.0), (5e6, 0.5e5, 2.0)])
+def test_valve_flow_and_chamber_equations(P1, P2, u):
+    """The right-hand side against docs/model.md ("Plant"), with P_r = 1e5 Pa: the edge that feeds a chamber
+    from supply gives k_t sqrt(P_s - P) o, the edge that drains it k_t sqrt(P - P_r) o, and a chamber above
+    supply (8 MPa > 7.43 MPa) or below return (0.5e5 Pa) gets no flow from that edge (the sqrt clamp)."""
+    p = PlantParams(P_r=1e5, C_t=2e-13, q_1=3e-12, q_2=2e-12)
+    env = EHSSEnv(trajectory="normal", force="none", randomize=False, params=p)
+    env.reset(seed=0)
+    x, v, f = 0.01, 0.02, 5.0
+    rhs = kernel._rhs.py_func(x, v, P1, P2, 0.0, 0.0, u, f, kernel._plant_tuple.py_func(env._batch.buf, 0))
+    if u > 0:
+        g1, g2 = math.sqrt(max(0.0, p.P_s - P1)), math.sqrt(max(0.0, P2 - p.P_r))
+    else:
+        g1, g2 = math.sqrt(max(0.0, P1 - p.P_r)), math.sqrt(max(0.0, p.P_s - P2))
+    PL = P1 - P2
+    V1, V2 = p.V_01 + p.A_p * x, p.V_02 - p.A_p * x
+    expected = (v, (p.A_p * PL - p.k * x - p.f_v * v + f) / p.m_p,
+                p.beta_e / V1 * (p.k_t * g1 * u - p.A_p * v - p.C_t * PL + p.q_1),
+                p.beta_e / V2 * (p.A_p * v + p.C_t * PL - p.k_t * g2 * u - p.q_2))
+    assert rhs[:4] == pytest.approx(expected, rel=1e-12)
