@@ -369,3 +369,14 @@ def test_valve_flow_and_chamber_equations(P1, P2, u):
                 p.beta_e / V1 * (p.k_t * g1 * u - p.A_p * v - p.C_t * PL + p.q_1),
                 p.beta_e / V2 * (p.A_p * v + p.C_t * PL - p.k_t * g2 * u - p.q_2))
     assert rhs[:4] == pytest.approx(expected, rel=1e-12)
+
+
+def test_cavitation_floor_holds_an_expanding_chamber():
+    """Valve closed, P_s = 1 MPa (chambers start at 0.55 MPa), a 400 N pull expands chamber 1 faster than its
+    oil can follow: its pressure falls to the floor P_min = 50 kPa, stays there for several steps and never
+    goes below (without the floor it would go negative)."""
+    env = EHSSEnv(trajectory="normal", randomize=False, sensors="full", params={"P_s": 1e6, "P_r": 1e5, "P_min": 5e4},
+                  force={"kind": "constant", "amplitude": 400.0, "offset": 0.0, "ramp_tau": 0.0})
+    env.reset(seed=0)
+    P1 = [env.step(np.zeros(1, dtype=np.float32))[4]["P1"] for _ in range(200)]
+    assert min(P1) == 5e4 and sum(p == 5e4 for p in P1) >= 3
