@@ -2,6 +2,7 @@
 
 from gymnasium.envs.registration import register, registry
 
+from .distributions import DEFAULT_SENSOR_NOISE, TRAINING_ENVS
 from .env import EHSSEnv
 from .params import PlantParams, alpha, theta
 from .scenario import DEFAULT_RANGES, Scenario
@@ -13,19 +14,16 @@ __version__ = "0.1.0"
 #: the article's metrics over the last two reference periods after the (1 - e^-t) ramp has settled.
 PAPER_TASKS = {"Normal": ("normal", 10.0), "Low": ("low", 30.0), "Fast": ("fast", 5.0)}
 
-#: Realistic sensors of the randomised default task: a 0.1 um encoder with 0.2 um noise, pressure
-#: transducers with 10 kPa noise (about 0.1 % of a 10 MPa range) and 1 kPa resolution.
-DEFAULT_SENSOR_NOISE = {"noise_x": 2e-7, "quant_x": 1e-7, "noise_P": 1e4, "quant_P": 1e3}
-
-ENV_IDS = ["ehss_gym/EHSS-v0"] + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PAPER_TASKS]
+#: The randomised training distributions first (`ehss_gym.distributions`), then the article's cases.
+ENV_IDS = list(TRAINING_ENVS) + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PAPER_TASKS]
 
 
 def _register() -> None:
     if ENV_IDS[0] in registry:
         return
-    register(id=ENV_IDS[0], entry_point="ehss_gym.env:EHSSEnv",
-             vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv",
-             kwargs={"params": dict(DEFAULT_SENSOR_NOISE)})
+    for env_id, kwargs in TRAINING_ENVS.items():
+        register(id=env_id, entry_point="ehss_gym.env:EHSSEnv",
+                 vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv", kwargs=kwargs)
     for case, (trajectory, duration) in PAPER_TASKS.items():
         register(id=f"ehss_gym/EHSS-Paper-{case}-v0", entry_point="ehss_gym.env:EHSSEnv",
                  vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv",
@@ -34,5 +32,5 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["DEFAULT_RANGES", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS", "PlantParams", "Scenario",
-           "__version__", "alpha", "theta"]
+__all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS",
+           "PlantParams", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "theta"]

@@ -29,6 +29,24 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _suites(args: argparse.Namespace) -> int:
+    from .suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+
+    if args.action == "build":
+        for name, digest in build_all(args.out or SUITE_DIR).items():
+            print(f"{name:13s} {digest}")
+        return 0
+    if args.action == "check":
+        stale = [name for name in list_suites() if load_suite(name).sha256 != build_suite(name)["sha256"]]
+        for name in stale:
+            print(f"{name}: the committed file differs from its rebuild (run `ehss-gym suites build`)")
+        return 1 if stale else 0
+    for name in list_suites():
+        suite = load_suite(name)
+        print(f"{name:13s} {len(suite):4d} scenarios  train: {suite.training_env['id']:28s} {suite.sha256[:12]}")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -61,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
+    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/suites/)")
+    suites.add_argument("action", choices=["list", "build", "check"], nargs="?", default="list",
+                        help="list (default); build: redraw every suite from its seed and rewrite the files; "
+                             "check: exit 1 if a committed file differs from its rebuild")
+    suites.add_argument("--out", default=None, help="folder for `build` (default: the package's suites/)")
+    suites.set_defaults(func=_suites)
     return parser
 
 
