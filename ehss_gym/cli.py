@@ -47,6 +47,42 @@ def _suites(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import evaluate, format_summary
+
+    try:
+        result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
+                          chunk=args.chunk, resample=args.resample, reference=args.reference,
+                          progress=not args.quiet)
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(format_summary(result))
+    return 0
+
+
+def _leaderboard(args: argparse.Namespace) -> int:
+    from .leaderboard import leaderboard
+    from .suite import list_suites
+
+    suites = list_suites() if args.suite == "all" else [args.suite]
+    try:
+        boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
+                             backend=args.backend, progress=not args.quiet)
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    for board in boards:
+        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
+    return 0
+
+
+def boards_line(board: dict) -> list[str]:
+    return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {row['score']['value']:.0f}"
+            for name, row in board["policies"].items()]
+
+
 def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -59,6 +95,14 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
+
+
+def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+    parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
+    parser.add_argument("--backend", choices=["local", "ray"], default="local",
+                        help="local processes, or Ray (extra 'ray'; RAY_ADDRESS selects a cluster)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,6 +129,23 @@ def build_parser() -> argparse.ArgumentParser:
                              "check: exit 1 if a committed file differs from its rebuild")
     suites.add_argument("--out", default=None, help="folder for `build` (default: the package's suites/)")
     suites.set_defaults(func=_suites)
+    ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
+    ev.add_argument("--policy", required=True,
+                    help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")
+    ev.add_argument("--suite", required=True, help="a suite name (ehss-gym suites) or a suite file")
+    _add_run_options(ev, default_out="results/eval")
+    ev.add_argument("--chunk", type=_positive_int, default=None,
+                    help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
+    ev.add_argument("--resample", type=int, default=None, metavar="SEED",
+                    help="a fresh draw of the same size from the suite's distribution, with this seed")
+    ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
+    ev.set_defaults(func=_evaluate)
+    lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
+    lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
+    _add_run_options(lb, default_out="results/leaderboard")
+    lb.add_argument("--submissions", default=None,
+                    help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
+    lb.set_defaults(func=_leaderboard)
     return parser
 
 

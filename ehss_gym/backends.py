@@ -1,0 +1,78 @@
+"""Where the episodes run: in this process, in local worker processes, or on Ray.
+
+All three call `ehss_gym.benchmark.run_episodes` on chunks of scenario indices, and since that function is
+per-env exact (see its module), every split gives per-episode results identical to one batch. Chunks are
+contiguous slices; with `chunk=None` there is one chunk per worker (one batch when `workers=1`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+import numpy as np
+
+from .benchmark import run_episodes
+from .extras import require
+from .suite import Suite
+
+BACKENDS = ("local", "ray")
+
+
+def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[int]]:
+    """Contiguous chunks of `indices`: `workers` of them, or of at most `chunk` indices each."""
+    if not indices:
+        return []
+    n_chunks = workers if chunk is None else -(-len(indices) // chunk)
+    return [part.tolist() for part in np.array_split(np.asarray(indices, dtype=int), min(n_chunks, len(indices)))]
+
+
+def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int = 1, backend: str = "local",
+               address: str | None = None, on_steps: Callable[[int], None] | None = None
+               ) -> Iterator[list[dict[str, Any]]]:
+    """Yield the episodes of each chunk as it finishes (in any order when run in parallel).
+
+    Args:
+        workers: processes (local) or Ray tasks run at once; 1 runs in this process.
+        backend: "local" or "ray" (`ray.init(address=address)`; `address` None: the RAY_ADDRESS environment
+            variable if set, else a local instance with `workers` CPUs).
+        on_steps: called with a step count as the in-process run advances (progress bars).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if backend == "ray":
+        yield from _run_ray(suite, policy, chunks, workers, address)
+    elif workers == 1:
+        for part in chunks:
+            yield run_episodes(suite, policy, part, progress=on_steps)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_episodes, suite, policy, part) for part in chunks]
+            for future in as_completed(futures):
+                yield future.result()
+
+
+def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, address: str | None
+             ) -> Iterator[list[dict[str, Any]]]:
+    ray = require("ray", "ray", "--backend ray")
+    started = not ray.is_initialized()
+    if started:
+        address = address or os.environ.get("RAY_ADDRESS")
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(run_episodes)
+        suite_ref = ray.put(suite)
+        pending = [task.remote(suite_ref, policy, part) for part in chunks]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,178 @@
+"""The evaluator: a policy on scenarios of a suite, in one native vector env batch, with per-episode metrics.
+
+`run_episodes(suite, policy, indices)` is the pure core: it builds one `EHSSVectorEnv` over the scenarios at
+`indices`, drives it with the policy's SB3-style `predict` (deterministic) and returns one metrics dict per
+episode. Every env of the batch is independent (the kernel is bit-identical per column and the policies are
+elementwise over the batch), so any split of the indices gives the same per-episode results as one batch;
+`ehss_gym.backends` splits over processes or Ray on that basis.
+
+Per-episode metrics, all over the scenario's window t0 <= t <= t1 (the article's last two reference periods
+for its cases, after a 1 s transient otherwise) unless said, e the true position error, a the policy's valve
+command clipped to [-1, 1]:
+
+==================  ==========================================================================================
+Me_mm, mu_mm,       max |e|, mean |e|, std |e| (population) [mm], as the article's Tables 2-4
+sigma_mm
+rmse_mm             sqrt(mean e^2) [mm]
+itae_mm_s2          integral of t |e| dt over the whole episode 0 <= t <= t1 [mm s^2] (weights late errors)
+u_rms               sqrt(mean a^2) [-] (1 = the full valve voltage u_max)
+u_tv_per_s          sum |a_k - a_(k-1)| / (t1 - t0) [1/s]: how far the command travels per second
+u_hf_rms            RMS of a's content above LIMIT_CYCLE_HZ (4th-order Butterworth high-pass, zero phase)
+saturation          share of steps with |action| >= 1 (the policy asks for at least the full command)
+failure             "" or the env's failure: "stroke_end" (|x| reached the stroke end), "non_finite"
+limit_cycle         not failed and u_hf_rms > LIMIT_CYCLE_RMS: see below
+t_fail              time of the failure [s] (None if none)
+predict_us          wall time of `predict` per env and step [us] (the batch's time / its size; not
+                    deterministic, so never compared between runs)
+==================  ==========================================================================================
+
+Limit cycle: every reference and force of the suites has its content below 5 Hz, and a tracking command
+follows them; a loop that oscillates by itself does so near the hydraulic mode (35-80 Hz) or, as chattering,
+up to the sampling limit. So the flag is a sustained command oscillation above LIMIT_CYCLE_HZ = 10 Hz with an
+RMS over LIMIT_CYCLE_RMS = 0.02 (0.2 V of the 10 V valve input) over the window. Sensor noise fed through a
+well-behaved controller stays far below that (measured values in docs/benchmark.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .metrics import tracking_indices
+from .suite import Suite
+from .vector_env import EHSSVectorEnv
+
+LIMIT_CYCLE_HZ = 10.0
+LIMIT_CYCLE_RMS = 0.02
+
+#: the deterministic per-episode metrics (everything but the timing), in the order of the tables
+METRIC_KEYS = ("Me_mm", "mu_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "u_hf_rms",
+               "saturation", "failure", "limit_cycle", "t_fail")
+
+
+def make_policy(spec: str, env: Any) -> Any:
+    """The policy named by `spec` for `env`: a registered baseline name (`baselines.list_policies()`) or a
+    "module:factory" entry point, called with the env (it runs the user's code by design)."""
+    import baselines
+
+    if spec in baselines.list_policies():
+        return baselines.make_policy(spec, env)
+    if spec.count(":") == 1 and not spec.endswith(".zip"):
+        module, factory = spec.split(":")
+        try:
+            fn = getattr(importlib.import_module(module), factory)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"policy entry point {spec!r} not found: {exc}") from exc
+        policy = fn(env)
+        if not callable(getattr(policy, "predict", None)):
+            raise ValueError(f"policy entry point {spec!r} returned {type(policy).__name__}, which has no predict")
+        return policy
+    raise ValueError(f"unknown policy {spec!r}: expected a baseline name {baselines.list_policies()} or "
+                     f"'module:factory'")
+
+
+def _high_pass(sig: np.ndarray, dt: float) -> np.ndarray:
+    from scipy.signal import butter, sosfiltfilt
+
+    sos = butter(4, LIMIT_CYCLE_HZ, btype="highpass", fs=1.0 / dt, output="sos")
+    # filtfilt needs a record longer than its padding; shorter windows have no content above the cut to measure
+    if sig.size <= 3 * (2 * len(sos) + 1):
+        return np.zeros_like(sig)
+    return sosfiltfilt(sos, sig)
+
+
+def episode_metrics(t: np.ndarray, error: np.ndarray, action: np.ndarray, failure: str,
+                    window: Sequence[float], dt: float) -> dict[str, Any]:
+    """The metrics of one episode (see the module docstring).
+
+    Args:
+        t: sample times [s] from the reset (t = 0) to the episode's last sample.
+        error: true position error at those samples [m].
+        action: the policy's action that led to each sample (sample 0's entry is unused) [-].
+        failure: "" or the env's failure string at the last sample.
+        window: (t0, t1) [s].
+        dt: control period [s].
+    """
+    t0, t1 = window
+    in_window = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    if not in_window.any():
+        # an episode that failed before its window is scored on what it has
+        in_window = t > 0
+    e_mm = error[in_window] * 1e3
+    a_raw = action[in_window]
+    a = np.clip(a_raw, -1.0, 1.0)
+    ind = tracking_indices(e_mm)
+    span = max(float(t[in_window][-1] - t[in_window][0]), dt)
+    abs_all = np.abs(error[1:]) * 1e3
+    limit_rms = float(np.sqrt(np.mean(_high_pass(a, dt) ** 2)))
+    return {
+        "Me_mm": ind["Me"], "mu_mm": ind["mu"], "sigma_mm": ind["sigma"],
+        "rmse_mm": float(np.sqrt(np.mean(e_mm**2))),
+        "itae_mm_s2": float(np.sum(t[1:] * abs_all) * dt),
+        "u_rms": float(np.sqrt(np.mean(a**2))),
+        "u_tv_per_s": float(np.sum(np.abs(np.diff(a))) / span),
+        "u_hf_rms": limit_rms,
+        "saturation": float(np.mean(np.abs(a_raw) >= 1.0)),
+        "failure": failure,
+        "limit_cycle": bool(not failure and limit_rms > LIMIT_CYCLE_RMS),
+        "t_fail": float(t[-1]) if failure else None,
+    }
+
+
+def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: Any = None) -> list[dict[str, Any]]:
+    """Run `policy` (a spec for `make_policy`) on the scenarios `indices` of `suite` in one vector env batch.
+
+    Returns one dict per index, in the order given: "index", "label" and the metrics of `episode_metrics`,
+    plus "predict_us". `progress`, if given, is called with the number of steps done after every step.
+    """
+    indices = [int(i) for i in indices]
+    if not indices:
+        return []
+    bad = [i for i in indices if not 0 <= i < len(suite)]
+    if bad:
+        raise ValueError(f"scenario indices {bad} out of range for suite {suite.name!r} of {len(suite)}")
+    entries = [suite.entries[i] for i in indices]
+    n = len(entries)
+    env = EHSSVectorEnv(num_envs=n, **suite.env_kwargs)
+    pol = make_policy(policy, env)
+    dt = env.config.dt
+    t_end = np.array([entry["window"][1] for entry in entries])
+    steps = int(round(t_end.max() / dt))
+    obs, info = env.reset(options={"scenario": [entry["scenario"] for entry in entries]})
+    err = np.full((steps + 1, n), np.nan)
+    act = np.full((steps + 1, n), np.nan)
+    err[0] = info["error"]
+    length = np.full(n, steps)  # last sample of each episode
+    failure = np.full(n, "", dtype=object)
+    live = np.ones(n, dtype=bool)
+    start = np.ones(n, dtype=bool)
+    predict_s = 0.0
+    for k in range(1, steps + 1):
+        tic = time.perf_counter()
+        action, _ = pol.predict(obs, episode_start=start, deterministic=True)
+        predict_s += time.perf_counter() - tic
+        start[:] = False
+        obs, _, terminated, _, info = env.step(action)
+        err[k, live] = info["error"][live]
+        act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
+        failed = live & terminated
+        failure[failed] = info["failure"][failed]
+        ended = failed | (live & (k * dt >= t_end - 1e-9))
+        length[ended] = k
+        live &= ~ended
+        if progress is not None:
+            progress(1)
+        if not live.any():
+            break
+    env.close()
+    t = np.arange(steps + 1) * dt
+    out = []
+    for j, (i, entry) in enumerate(zip(indices, entries, strict=True)):
+        m = length[j] + 1
+        metrics = episode_metrics(t[:m], err[:m, j], act[:m, j], str(failure[j]), entry["window"], dt)
+        out.append({"index": i, "label": entry["label"], **metrics, "predict_us": predict_s / k / n * 1e6})
+    return out

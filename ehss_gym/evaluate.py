@@ -1,0 +1,174 @@
+"""`ehss-gym evaluate`: one policy on one suite, written to DIR/<suite>/<policy>.json, resumable.
+
+The result file holds the per-episode metrics (`ehss_gym.benchmark`), the aggregates (`ehss_gym.scoring`,
+against the references PI and ESO-ARISE run on the same scenarios into the same folder) and the provenance
+(suite hash, git commit, package versions, seeds, wall time). It is rewritten atomically after every finished
+chunk of scenarios, so an interrupted run resumes from the episodes already done; episodes are only reused
+when the file's suite hash and policy key match.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+import re
+import subprocess
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .backends import run_chunks, split
+from .extras import require
+from .io import write_json
+from .suite import Suite, build_suite, content_hash, load_suite, suite_from_dict
+
+#: the two policies that anchor the normalised score (`ehss_gym.scoring`)
+SCORE_REFERENCES = ("pi", "eso-arise")
+
+
+def policy_key(policy: str) -> str:
+    """A file-name-safe key of a policy spec; a .zip's key carries the start of its sha256, so that a changed
+    file is never mistaken for results already computed."""
+    if policy.endswith(".zip") and Path(policy).is_file():
+        digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
+        key = f"{Path(policy).stem}-{digest}"
+    else:
+        key = policy.replace(":", ".")
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", key)
+
+
+def resolve_suite(spec: str | Path | Suite, resample: int | None = None) -> Suite:
+    """A suite by name or file, or (with `resample`) a fresh draw of the same size from a built-in suite's
+    distribution with that seed."""
+    if isinstance(spec, Suite):
+        suite = spec
+    else:
+        suite = load_suite(spec)
+    if resample is None:
+        return suite
+    content = build_suite(suite.name, resample=resample)
+    content["name"] = f"{suite.name}-resample{resample}"
+    content["sha256"] = content_hash(content)
+    return suite_from_dict(content)
+
+
+def provenance() -> dict[str, Any]:
+    """Git commit (and whether the tree had changes), package and Python versions."""
+
+    def git(*args: str) -> str | None:
+        try:
+            return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                                  cwd=Path(__file__).parent).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return None
+
+    versions = {"ehss-gym": __version__, "python": platform.python_version()}
+    for package in ("numpy", "gymnasium", "numba", "scipy"):
+        versions[package] = metadata.version(package)
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(status) if status is not None else None,
+            "versions": versions}
+
+
+def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, Any]], float]:
+    """Episodes already in `path` for this suite hash and policy key, and their wall time."""
+    import json
+
+    if not path.is_file():
+        return {}, 0.0
+    old = json.loads(path.read_text())
+    if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
+        return {}, 0.0
+    return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
+
+
+def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",
+               chunk: int | None = None, progress: bool = True) -> tuple[list[dict[str, Any]], float]:
+    """All episodes of `policy` on `suite`, resumed from `path` and checkpointed there after every chunk.
+    Returns the episodes in index order and the total wall time spent on them [s]."""
+    key = policy_key(policy)
+    done, wall = _read_done(path, suite, key)
+    todo = [i for i in range(len(suite)) if i not in done]
+    if todo:
+        chunks = split(todo, workers, chunk)
+        bar = None
+        if progress:
+            tqdm = require("tqdm", "tools", "progress bars").tqdm
+            in_process = workers == 1 and backend == "local"
+            steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
+            bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=False,
+                       unit="step" if in_process else "episode", desc=f"{suite.name}: {policy}")
+        base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key}
+        tic = time.perf_counter()
+        on_steps = bar.update if bar is not None and workers == 1 and backend == "local" else None
+        for episodes in run_chunks(suite, policy, chunks, workers, backend, on_steps=on_steps):
+            done.update({ep["index"]: ep for ep in episodes})
+            if bar is not None and on_steps is None:
+                bar.update(len(episodes))
+            elapsed = wall + time.perf_counter() - tic
+            write_json(path, {**base, "complete": len(done) == len(suite),
+                              "episodes": [done[i] for i in sorted(done)], "provenance": {"wall_s": elapsed}})
+        wall += time.perf_counter() - tic
+        if bar is not None:
+            bar.close()
+    return [done[i] for i in range(len(suite))], wall
+
+
+def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/eval", workers: int = 1,
+             backend: str = "local", chunk: int | None = None, resample: int | None = None,
+             reference: str = "eso-arise", progress: bool = True) -> dict[str, Any]:
+    """Evaluate `policy` on `suite`; write and return the result (see the module docstring).
+
+    Args:
+        suite: a built-in suite name, a suite file, or a `Suite`.
+        policy: a baseline name, "module:factory", or a path to an SB3 .zip.
+        out: results folder; the file is out/<suite>/<policy key>.json, next to the references' files.
+        workers, backend, chunk: how the episodes run (`ehss_gym.backends`).
+        resample: draw a fresh set of scenarios of the suite's distribution with this seed.
+        reference: the policy of the paired comparison (`vs_reference` in the summary).
+    """
+    from .scoring import BOOTSTRAP_SEED, summarize
+
+    suite = resolve_suite(suite, resample)
+    folder = Path(out) / suite.name
+    runs: dict[str, list[dict[str, Any]]] = {}
+    walls: dict[str, float] = {}
+    for name in dict.fromkeys([policy, *SCORE_REFERENCES, reference]):
+        runs[name], walls[name] = run_policy(suite, name, folder / f"{policy_key(name)}.json", workers, backend,
+                                             chunk, progress)
+    summary = summarize(runs[policy], {name: runs[name] for name in {*SCORE_REFERENCES, reference}}, reference)
+    result = {
+        "suite": {"name": suite.name, "sha256": suite.sha256, "version": suite.version, "seed": suite.seed,
+                  "n_scenarios": len(suite), "training_env": suite.training_env},
+        "policy": policy,
+        "policy_key": policy_key(policy),
+        "complete": True,
+        "summary": summary,
+        "episodes": runs[policy],
+        "provenance": {**provenance(), "wall_s": walls[policy], "workers": workers, "backend": backend,
+                       "resample": resample, "bootstrap_seed": BOOTSTRAP_SEED},
+    }
+    write_json(folder / f"{policy_key(policy)}.json", result)
+    return result
+
+
+def format_summary(result: dict[str, Any]) -> str:
+    """A few lines for the terminal."""
+    s = result["summary"]
+    mu, fr, lc, sc = s["mu_mm"], s["failure_rate"], s["limit_cycle_rate"], s["score"]
+    vs = s["vs_reference"]
+
+    def ci(d: dict[str, Any], fmt: str = ".4g") -> str:
+        return f"{d['value']:{fmt}} [{d['ci95'][0]:{fmt}}, {d['ci95'][1]:{fmt}}]"
+
+    return "\n".join([
+        f"{result['policy']} on {result['suite']['name']} ({result['suite']['n_scenarios']} scenarios, "
+        f"suite {result['suite']['sha256'][:12]}, {result['provenance']['wall_s']:.1f} s)",
+        f"  mean |e| [mm]: IQM {ci(mu['iqm'])}, median {ci(mu['median'])}, mean {ci(mu['mean'])}",
+        f"  failures {ci(fr, '.3f')}, limit cycles {ci(lc, '.3f')}",
+        f"  score {ci(sc, '.1f')} (PI = 0, ESO-ARISE = 100)",
+        f"  error ratio vs {vs['reference']}: {vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}], "
+        f"better on {vs['wins']:.0%} of scenarios",
+    ])

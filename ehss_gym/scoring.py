@@ -1,0 +1,122 @@
+"""Aggregates of a policy's episodes on a suite: error statistics with bootstrap CIs, failure and limit-cycle
+rates with Wilson intervals, the performance profile, the normalised score and paired comparisons.
+
+The scored error of an episode is its mean |e| over the window [mm], with a failed episode (stroke end or
+non-finite state) counted as FAIL_MM = the half stroke (50 mm, the largest error the stroke allows), and every
+value clipped to [FLOOR_MM, FAIL_MM] so that logarithms stay finite (FLOOR_MM = 1 nm is the integrator's
+accuracy, a thousand times below the best controllers' errors).
+
+Normalised score, on a log-error scale: with L(P) = mean over scenarios of log10(scored error of P),
+score(P) = 100 (L(PI) - L(P)) / max(|L(PI) - L(ESO-ARISE)|, MIN_SPAN). PI scores 0; ESO-ARISE scores 100 where
+it beats PI and -100 where PI beats it (then the scale still grows with quality, it never flips); a policy
+ten times better than ESO-ARISE on every scenario gains 100 / span-in-decades more. It is finite whatever
+fails: failures are capped at FAIL_MM, and MIN_SPAN = 0.1 decade keeps the denominator away from zero when
+the two references tie.
+
+Confidence intervals: 95 %, percentile bootstrap over scenarios (scipy.stats.bootstrap, 2000 resamples, a
+fixed generator so that the same episodes give the same intervals); paired statistics resample scenarios
+jointly. Rates: Wilson score intervals (scipy.stats.binomtest).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+FAIL_MM = 50.0
+FLOOR_MM = 1e-6
+MIN_SPAN = 0.1
+N_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+#: thresholds of the performance profile [mm]: 10 per decade from 0.1 um to 100 mm
+PROFILE_TAU_MM = np.logspace(-4, 2, 61)
+
+
+def scored_error(episodes: Sequence[dict[str, Any]]) -> np.ndarray:
+    """Mean |e| [mm] per episode, failures counted as FAIL_MM, clipped to [FLOOR_MM, FAIL_MM]."""
+    mu = np.array([FAIL_MM if ep["failure"] else ep["mu_mm"] for ep in episodes], dtype=np.float64)
+    return np.clip(mu, FLOOR_MM, FAIL_MM)
+
+
+def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Interquartile mean: the mean of the middle 50 % (scipy.stats.trim_mean with 25 % cut at each end)."""
+    from scipy.stats import trim_mean
+
+    return trim_mean(x, 0.25, axis=axis)
+
+
+def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray]) -> list[float]:
+    """95 % percentile-bootstrap interval of `statistic(*samples, axis=-1)`, the samples paired by scenario."""
+    from scipy.stats import bootstrap
+
+    if len(samples[0]) < 2:
+        value = float(statistic(*samples, axis=-1))
+        return [value, value]
+    res = bootstrap(tuple(samples), statistic, paired=True, vectorized=True, n_resamples=N_RESAMPLES,
+                    confidence_level=0.95, method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED))
+    return [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+
+
+def wilson(k: int, n: int) -> dict[str, Any]:
+    """Rate k/n with its 95 % Wilson score interval."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return {"value": k / n, "ci95": [float(ci.low), float(ci.high)], "k": int(k), "n": int(n)}
+
+
+def _log_mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(np.log10(x), axis=axis)
+
+
+def score(errors: np.ndarray, pi: np.ndarray, eso: np.ndarray) -> dict[str, Any]:
+    """The normalised score (module docstring) of the scored errors `errors` against the references' on the
+    same scenarios, with its paired-bootstrap 95 % interval."""
+
+    def stat(p: np.ndarray, r0: np.ndarray, r100: np.ndarray, axis: int = -1) -> np.ndarray:
+        l_pi = _log_mean(r0, axis)
+        span = np.maximum(np.abs(l_pi - _log_mean(r100, axis)), MIN_SPAN)
+        return 100.0 * (l_pi - _log_mean(p, axis)) / span
+
+    return {"value": float(stat(errors, pi, eso)), "ci95": bootstrap_ci([errors, pi, eso], stat)}
+
+
+def paired_ratio(errors: np.ndarray, reference: np.ndarray) -> dict[str, Any]:
+    """Geometric mean over scenarios of errors / reference (< 1: better than the reference), its paired
+    bootstrap 95 % interval, and the share of scenarios where the policy's error is the smaller."""
+
+    def stat(p: np.ndarray, r: np.ndarray, axis: int = -1) -> np.ndarray:
+        return 10.0 ** np.mean(np.log10(p) - np.log10(r), axis=axis)
+
+    return {"ratio": float(stat(errors, reference)), "ci95": bootstrap_ci([errors, reference], stat),
+            "wins": float(np.mean(errors < reference))}
+
+
+def summarize(episodes: Sequence[dict[str, Any]], references: dict[str, Sequence[dict[str, Any]]],
+              reference: str = "eso-arise") -> dict[str, Any]:
+    """Every aggregate of one policy's episodes on a suite. `references` maps "pi" and "eso-arise" (and
+    `reference`, if another) to their episodes on the same scenarios, in the same order."""
+    for name, eps in references.items():
+        if [ep["index"] for ep in eps] != [ep["index"] for ep in episodes]:
+            raise ValueError(f"reference {name!r} was not run on the same scenarios")
+    e = scored_error(episodes)
+    n = len(e)
+    stats = {"mean": np.mean, "median": np.median, "iqm": iqm}
+    mu = {key: {"value": float(fn(e)), "ci95": bootstrap_ci([e], fn)} for key, fn in stats.items()}
+    failures = sum(1 for ep in episodes if ep["failure"])
+    cycles = sum(1 for ep in episodes if ep["limit_cycle"])
+    means = {key: float(np.mean([ep[key] for ep in episodes]))
+             for key in ("Me_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "saturation")}
+    return {
+        "n": n,
+        "mu_mm": mu,
+        "failure_rate": wilson(failures, n),
+        "limit_cycle_rate": wilson(cycles, n),
+        "score": score(e, scored_error(references["pi"]), scored_error(references["eso-arise"])),
+        "vs_reference": {"reference": reference, **paired_ratio(e, scored_error(references[reference]))},
+        "profile": {"tau_mm": PROFILE_TAU_MM.tolist(), "share": [float(np.mean(e < tau)) for tau in PROFILE_TAU_MM]},
+        "metric_means": means,
+        "predict_us": float(np.median([ep["predict_us"] for ep in episodes])),
+    }
