@@ -49,6 +49,9 @@ def _suites(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from .evaluate import evaluate, format_summary
+    from .extras import require
+
+    require("scipy", "tools", "ehss-gym evaluate")
 
     try:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
@@ -62,8 +65,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
+    from .extras import require
     from .leaderboard import leaderboard
     from .suite import list_suites
+
+    for module in ("scipy", "matplotlib"):
+        require(module, "tools", "ehss-gym leaderboard")
 
     suites = list_suites() if args.suite == "all" else [args.suite]
     try:

@@ -50,11 +50,11 @@ def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
     return policies
 
 
-def suite_board(suite_name: str, policies: dict[str, str], out: Path, workers: int = 1, backend: str = "local",
+def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: int = 1, backend: str = "local",
                 progress: bool = True) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     """Evaluate every policy on one suite; returns the leaderboard record (the .json's content) and the
     episodes of each policy."""
-    suite = load_suite(suite_name)
+    suite = load_suite(suite_spec)
     rows, episodes = {}, {}
     tic = time.perf_counter()
     for name, spec in policies.items():
@@ -213,13 +213,15 @@ def index_markdown(boards: list[dict[str, Any]]) -> str:
 
 def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, submissions: str | Path | None = None,
                 workers: int = 1, backend: str = "local", progress: bool = True) -> list[dict[str, Any]]:
-    """Evaluate the baselines and submissions on `suites` (default: all) and write the leaderboard files."""
+    """Evaluate the baselines and submissions on `suites` (names or suite files; default: all built-in) and
+    write the leaderboard files."""
     out = Path(out)
     suites = list_suites() if suites is None else suites
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
     boards = []
-    for name in suites:
-        board, episodes = suite_board(name, policies, out, workers, backend, progress)
+    for spec in suites:
+        board, episodes = suite_board(spec, policies, out, workers, backend, progress)
+        name = board["suite"]
         figures(board, episodes, out / "figures")
         write_json(out / f"{name}.json", board)
         write_atomic(out / f"{name}.csv", to_csv(board))

@@ -1,0 +1,154 @@
+"""The evaluator: per-episode metrics on known signals, identical results over any split of the batch (local
+processes, Ray), resume from a checkpoint, failures, the CLI and the leaderboard files."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ehss_gym.backends as backends
+from ehss_gym.benchmark import LIMIT_CYCLE_RMS, METRIC_KEYS, episode_metrics, run_episodes
+from ehss_gym.cli import main
+from ehss_gym.evaluate import evaluate
+from ehss_gym.leaderboard import leaderboard
+from ehss_gym.scoring import FAIL_MM
+from ehss_gym.suite import content_hash, load_suite, suite_from_dict, suite_text
+
+DT = 1e-3
+
+
+def tiny_suite(n: int = 5, t1: float = 0.6, name: str = "tiny"):
+    """The first n scenarios of `wide`, scored over [0.1, t1] s: the same physics in a fraction of the time."""
+    content = load_suite("wide").to_dict()
+    content["name"] = name
+    content["scenarios"] = [dict(e, window=[0.1, t1]) for e in content["scenarios"][:n]]
+    content["env_kwargs"] = dict(content["env_kwargs"], duration=t1)
+    content["sha256"] = content_hash(content)
+    return suite_from_dict(content)
+
+
+def _deterministic(episodes):
+    return [{k: ep[k] for k in ("index", *METRIC_KEYS)} for ep in episodes]
+
+
+def full_open(env):
+    """An entry point whose policy opens the valve fully: the load runs into the stroke end."""
+
+    class FullOpen:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.ones((len(obs), 1), dtype=np.float32), state
+
+    return FullOpen()
+
+
+def test_metrics_of_known_signals():
+    t = np.arange(0, 2001) * DT
+    error = np.full(t.size, 1e-3)
+    error[t > 1.0] = -2e-3
+    slow = 0.9 * np.sin(2 * np.pi * 1.0 * t)
+    m = episode_metrics(t, error, slow, "", (1.0, 2.0), DT)
+    assert m["mu_mm"] == pytest.approx(2.0 - 1.0 / 1001, rel=1e-9)  # t = 1.0 itself holds +1 mm
+    assert m["Me_mm"] == pytest.approx(2.0)
+    assert m["rmse_mm"] == pytest.approx(np.sqrt((4.0 * 1000 + 1.0) / 1001))
+    assert m["itae_mm_s2"] == pytest.approx(0.5 * 1.0 + 2.0 * 1.5, rel=2e-3)  # int t|e| dt: 1 mm on [0,1], 2 on [1,2]
+    assert m["u_tv_per_s"] == pytest.approx(4 * 0.9, rel=1e-3)  # one period of a sine travels 4 amplitudes
+    assert m["u_rms"] == pytest.approx(0.9 / np.sqrt(2), rel=1e-3)
+    assert m["u_hf_rms"] < 0.1 * LIMIT_CYCLE_RMS and not m["limit_cycle"]  # measured 1.4e-3 (window edges)
+    cycle = slow + 0.05 * np.sin(2 * np.pi * 40.0 * t)  # 40 Hz at 0.05: RMS 0.035 above the 0.02 threshold
+    m = episode_metrics(t, error, cycle, "", (1.0, 2.0), DT)
+    assert m["u_hf_rms"] == pytest.approx(0.05 / np.sqrt(2), rel=0.05) and m["limit_cycle"]
+    small = slow + 0.01 * np.sin(2 * np.pi * 40.0 * t)
+    assert episode_metrics(t, error, small, "", (1.0, 2.0), DT)["u_hf_rms"] < LIMIT_CYCLE_RMS
+    sat = np.where(t > 1.5, 1.2, 0.0)
+    assert episode_metrics(t, error, sat, "", (1.0, 2.0), DT)["saturation"] == pytest.approx(500 / 1001)
+
+
+def test_any_split_gives_the_per_episode_results_of_one_batch():
+    suite = tiny_suite()
+    one = _deterministic(run_episodes(suite, "eso-arise", range(len(suite))))
+    chunks = backends.split(list(range(len(suite))), 1, chunk=2)
+    assert chunks == [[0, 1], [2, 3], [4]]
+    in_process = [ep for part in backends.run_chunks(suite, "eso-arise", chunks) for ep in part]
+    processes = [ep for part in backends.run_chunks(suite, "eso-arise", backends.split([4, 0, 2, 1, 3], 2, None),
+                                                     workers=2) for ep in part]
+    assert _deterministic(sorted(in_process, key=lambda ep: ep["index"])) == one
+    assert _deterministic(sorted(processes, key=lambda ep: ep["index"])) == one
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_local_results():
+    pytest.importorskip("ray")
+    suite = tiny_suite(n=3, t1=0.3)
+    local = _deterministic(run_episodes(suite, "pi", range(3)))
+    ray_eps = [ep for part in backends.run_chunks(suite, "pi", backends.split([0, 1, 2], 2, None), workers=2,
+                                                  backend="ray") for ep in part]
+    assert _deterministic(sorted(ray_eps, key=lambda ep: ep["index"])) == local
+
+
+def test_an_interrupted_run_resumes_from_the_episodes_done(tmp_path, monkeypatch):
+    suite = tiny_suite()
+    full = evaluate(suite, "pi", out=tmp_path / "a", chunk=2, progress=False)
+    # an interruption after the first chunk leaves a checkpoint holding episodes 0 and 1
+    path = tmp_path / "b" / suite.name / "pi.json"
+    path.parent.mkdir(parents=True)
+    partial = {k: full[k] for k in ("suite", "policy", "policy_key")}
+    path.write_text(json.dumps({**partial, "complete": False, "episodes": full["episodes"][:2],
+                                "provenance": {"wall_s": 1.0}}))
+    ran = []
+
+    def counting(suite_, policy, indices, progress=None):
+        ran.append((policy, list(indices)))
+        return run_episodes(suite_, policy, indices, progress)
+
+    monkeypatch.setattr(backends, "run_episodes", counting)
+    resumed = evaluate(suite, "pi", out=tmp_path / "b", chunk=2, progress=False)
+    assert ("pi", [0, 1]) not in ran and [i for p, idx in ran if p == "pi" for i in idx] == [2, 3, 4]
+    assert _deterministic(resumed["episodes"]) == _deterministic(full["episodes"])
+    # the same files with another suite hash are not reused
+    ran.clear()
+    evaluate(tiny_suite(t1=0.5), "pi", out=tmp_path / "b", chunk=5, progress=False)
+    assert [i for p, idx in ran if p == "pi" for i in idx] == [0, 1, 2, 3, 4]
+
+
+def test_a_failing_policy_is_scored_as_failures(tmp_path):
+    suite = tiny_suite(n=2, t1=1.0)
+    result = evaluate(suite, f"{__name__}:full_open", out=tmp_path, progress=False)
+    assert all(ep["failure"] == "stroke_end" and 0 < ep["t_fail"] < 1.0 for ep in result["episodes"])
+    assert result["summary"]["failure_rate"]["value"] == 1.0
+    assert result["summary"]["mu_mm"]["median"]["value"] == FAIL_MM
+    assert np.isfinite(result["summary"]["score"]["value"]) and result["summary"]["score"]["value"] < 0
+
+
+def test_cli_evaluate_writes_the_result_and_refuses_bad_input(tmp_path, capsys):
+    suite_file = tmp_path / "tiny.json"
+    suite_file.write_text(suite_text(tiny_suite(n=2, t1=0.3).to_dict()))
+    assert main(["evaluate", "--policy", "pi", "--suite", str(suite_file), "--out", str(tmp_path), "--quiet"]) == 0
+    result = json.loads((tmp_path / "tiny" / "pi.json").read_text())
+    assert result["suite"]["sha256"] == tiny_suite(n=2, t1=0.3).sha256 and len(result["episodes"]) == 2
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", "no-such-policy", "--suite", str(suite_file), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "no-such-policy" in err and len(err.splitlines()) == 1
+    assert main(["evaluate", "--policy", "pi", "--suite", "no-such-suite", "--out", str(tmp_path)]) == 1
+
+
+def test_leaderboard_writes_tables_json_and_figures(tmp_path):
+    suite_file = tmp_path / "tiny.json"
+    suite_file.write_text(suite_text(tiny_suite(n=3, t1=0.3).to_dict()))
+    subs = tmp_path / "subs.json"
+    subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open"}]}))
+    leaderboard([str(suite_file)], out=tmp_path / "lb", submissions=subs, progress=False)
+    board = json.loads((tmp_path / "lb" / "tiny.json").read_text())
+    assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener"}
+    for row in board["policies"].values():
+        for stat in ("mean", "median", "iqm"):
+            assert len(row["mu_mm"][stat]["ci95"]) == 2
+        assert {"failure_rate", "limit_cycle_rate", "score"} <= set(row) and len(row["score"]["ci95"]) == 2
+    assert board["suite_hash"] == tiny_suite(n=3, t1=0.3).sha256
+    assert {"git_commit", "versions", "seeds", "wall_s"} <= set(board)
+    assert board["policies"]["opener"]["failure_rate"]["value"] == 1.0
+    csv_lines = (tmp_path / "lb" / "tiny.csv").read_text().splitlines()
+    assert len(csv_lines) == 6 and csv_lines[0].startswith("policy,iqm_mm")
+    assert "| opener |" in (tmp_path / "lb" / "tiny.md").read_text()
+    for kind in ("bars", "errors", "profile"):
+        assert (tmp_path / "lb" / "figures" / f"tiny-{kind}.png").stat().st_size > 1000

@@ -1,0 +1,67 @@
+"""Aggregates: IQM, Wilson intervals, the normalised score's anchors and finiteness, paired ratios."""
+
+import numpy as np
+import pytest
+
+from ehss_gym.scoring import FAIL_MM, FLOOR_MM, bootstrap_ci, iqm, paired_ratio, score, scored_error, wilson
+
+
+def _episodes(mu, failure=None):
+    failure = failure or [""] * len(mu)
+    return [{"index": i, "mu_mm": m, "failure": f, "limit_cycle": False, "predict_us": 1.0}
+            for i, (m, f) in enumerate(zip(mu, failure, strict=True))]
+
+
+def test_scored_error_counts_failures_at_the_stroke_and_clips():
+    e = scored_error(_episodes([0.5, 1e-9, 3.0], ["", "", "stroke_end"]))
+    assert e.tolist() == [0.5, FLOOR_MM, FAIL_MM]
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert iqm(np.arange(1.0, 9.0)) == pytest.approx(4.5)
+    assert iqm(np.array([1.0, 2.0, 3.0, 1e6])) == pytest.approx(2.5)
+
+
+def test_wilson_interval_matches_the_closed_form():
+    r = wilson(0, 10)
+    # Wilson upper bound for 0/10 at 95 %: z^2 / (n + z^2) with z = 1.959964
+    z2 = 1.959964**2
+    assert r["value"] == 0 and r["ci95"][0] == pytest.approx(0.0, abs=1e-12)
+    assert r["ci95"][1] == pytest.approx(z2 / (10 + z2), rel=1e-6)
+
+
+def test_score_anchors_pi_at_0_and_eso_arise_at_100():
+    rng = np.random.default_rng(1)
+    pi = 10 ** rng.uniform(-1, 1, 40)
+    eso = pi / 100.0
+    assert score(pi, pi, eso)["value"] == pytest.approx(0.0, abs=1e-9)
+    assert score(eso, pi, eso)["value"] == pytest.approx(100.0)
+    mid = score(pi / 10.0, pi, eso)
+    assert mid["value"] == pytest.approx(50.0)
+    assert mid["ci95"][0] <= 50.0 + 1e-9 and mid["ci95"][1] >= 50.0 - 1e-9
+
+
+def test_score_stays_finite_and_ordered_when_references_fail_or_tie_or_swap():
+    good = np.full(20, 0.01)
+    failed = np.full(20, FAIL_MM)
+    assert np.isfinite(score(good, failed, good)["value"])
+    tie = score(good / 10, good, good)
+    assert np.isfinite(tie["value"]) and tie["value"] > 0
+    swapped = 0.1 * np.ones(20), 1.0 * np.ones(20)  # PI better than ESO-ARISE
+    assert score(swapped[1], *swapped)["value"] == pytest.approx(-100.0)
+    assert score(swapped[0] / 10, *swapped)["value"] == pytest.approx(100.0)
+
+
+def test_paired_ratio_of_a_uniformly_twice_worse_policy():
+    ref = 10 ** np.random.default_rng(2).uniform(-3, 0, 30)
+    r = paired_ratio(2 * ref, ref)
+    assert r["ratio"] == pytest.approx(2.0)
+    assert r["ci95"] == pytest.approx([2.0, 2.0])
+    assert r["wins"] == 0.0
+
+
+def test_bootstrap_ci_is_deterministic_and_covers_the_statistic():
+    x = np.random.default_rng(3).lognormal(size=50)
+    a, b = bootstrap_ci([x], np.median), bootstrap_ci([x], np.median)
+    assert a == b
+    assert a[0] < np.median(x) < a[1]
