@@ -1,8 +1,10 @@
 """`ehss-gym leaderboard`: the four baselines and the listed submissions on every suite, as tables and figures.
 
-For each suite, every policy is evaluated (`ehss_gym.evaluate`, per-episode files in out/runs/<suite>/, so an
-interrupted run resumes) and out/<suite>.json, .csv and .md are written with the figures out/figures/<suite>-
-{bars,errors,profile}.png; out/README.md gathers one line per policy and suite.
+For each suite, every policy is evaluated (`ehss_gym.evaluate`) and out/<suite>.json, .csv and .md are written
+with the figures out/figures/<suite>-{bars,errors,profile}.png; out/README.md gathers one line per policy and
+suite. The per-episode results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes
+from (keyed by suite hash and policy); they are not committed, so that the command run on a fresh checkout
+recomputes every number. Delete them to recompute after changing the code.
 
 Submissions are listed in a committed JSON file (default results/leaderboard/submissions.json):
 {"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}.
