@@ -1,0 +1,1 @@
+"""Stable-Baselines3 agents for ehss-gym (needs the `rl` extra)."""
