@@ -32,15 +32,18 @@ def split_info(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     for key, value in info.items():
         if key.startswith("_"):
             continue
-        mask = info.get(f"_{key}")
         if isinstance(value, dict):
             rows: Sequence[Any] = split_info(value, num_envs)
         elif isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype != object:
             rows = value.tolist()
         else:
             rows = list(value)
-        for i in range(num_envs):
-            if mask is None or mask[i]:
+        mask = info.get(f"_{key}")
+        if mask is None:  # the common case, run for every key of every step: the cheapest loop measured
+            for row, item in zip(out, rows, strict=True):
+                row[key] = item
+        else:
+            for i in np.flatnonzero(mask):
                 out[i][key] = rows[i]
     return out
 
