@@ -84,9 +84,9 @@ WRAPPERS = {"residual": "agents.residual:policy_from_submission"}
 
 #: policy_kwargs accepted from `data`: passed to the policy class (plain JSON scalars only) ...
 _POLICY_KWARGS = {"use_sde", "log_std_init", "use_expln", "clip_mean", "squash_output", "full_std",
-                  "share_features_extractor", "ortho_init", "normalize_images", "n_quantiles"}
+                  "share_features_extractor", "ortho_init", "normalize_images"}
 #: ... or read elsewhere (activation, architecture from the weights) or training-only (optimizer)
-_IGNORED_KWARGS = {"net_arch", "n_critics", "activation_fn", "optimizer_class", "optimizer_kwargs",
+_IGNORED_KWARGS = {"net_arch", "n_critics", "n_quantiles", "activation_fn", "optimizer_class", "optimizer_kwargs",
                    "features_extractor_class", "features_extractor_kwargs"}
 _FLATTEN = "<class 'stable_baselines3.common.torch_layers.FlattenExtractor'>"
 _ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Softplus", "Mish")
@@ -404,19 +404,20 @@ def _count(state: dict[str, Any], prefix: str) -> int:
 
 
 def _architecture(algo: str, state: dict[str, Any]) -> dict[str, Any]:
-    """net_arch (and critic counts) implied by the weight shapes; a misfit surfaces in the strict load."""
+    """net_arch (and critic counts) implied by the weight shapes; a misfit surfaces in the strict load.
+    SAC and TQC share the actor `actor.latent_pi.*` and critics `critic.qf<i>.*`."""
     if algo == "PPO":
         return {"net_arch": {"pi": _widths(state, "mlp_extractor.policy_net"),
                              "vf": _widths(state, "mlp_extractor.value_net")}}
     if algo == "TD3":
         return {"net_arch": {"pi": _widths(state, "actor.mu")[:-1], "qf": _widths(state, "critic.qf0")[:-1]},
                 "n_critics": _count(state, "critic.qf")}
-    if algo == "SAC":
-        return {"net_arch": {"pi": _widths(state, "actor.latent_pi"), "qf": _widths(state, "critic.qf0")[:-1]},
-                "n_critics": _count(state, "critic.qf")}
-    quantiles = _widths(state, "critic.quantile_critics.0")
-    return {"net_arch": {"pi": _widths(state, "actor.latent_pi"), "qf": quantiles[:-1]},
-            "n_critics": _count(state, "critic.quantile_critics."), "n_quantiles": quantiles[-1] if quantiles else 0}
+    critic = _widths(state, "critic.qf0")
+    arch = {"net_arch": {"pi": _widths(state, "actor.latent_pi"), "qf": critic[:-1]},
+            "n_critics": _count(state, "critic.qf")}
+    if algo == "TQC" and critic:
+        arch["n_quantiles"] = critic[-1]  # TQC's critics output one value per quantile
+    return arch
 
 
 def _policy_kwargs(algo: str, data: dict[str, Any], where: str) -> dict[str, Any]:

@@ -24,16 +24,18 @@ from ehss_gym import submissions
 from ehss_gym.submissions import SubmissionError, export_sb3_model, load_policy, normalization_metadata
 
 ENV_ID = "ehss_gym/EHSS-Paper-Normal-v0"
-SETTINGS = {
-    SAC: {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000},
-    TD3: {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000},
-    PPO: {"n_steps": 32, "batch_size": 16, "n_epochs": 1},
-}
+OFF_POLICY = {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000}
+SETTINGS = {"SAC": OFF_POLICY, "TD3": OFF_POLICY, "PPO": {"n_steps": 32, "batch_size": 16, "n_epochs": 1},
+            "TQC": {**OFF_POLICY, "policy_kwargs": {"net_arch": [16, 8], "n_quantiles": 5, "n_critics": 3}}}
 
 
-def _train(cls: type, env: gym.Env | DummyVecEnv) -> object:
-    model = cls("MlpPolicy", env, policy_kwargs={"net_arch": [16, 8]}, seed=0, device="cpu", **SETTINGS[cls])
-    return model.learn(64)
+def _train(algo: str, env: gym.Env | DummyVecEnv) -> object:
+    if algo == "TQC":
+        cls = pytest.importorskip("sb3_contrib").TQC
+    else:
+        cls = {"SAC": SAC, "TD3": TD3, "PPO": PPO}[algo]
+    settings = {"policy_kwargs": {"net_arch": [16, 8]}, **SETTINGS[algo]}
+    return cls("MlpPolicy", env, seed=0, device="cpu", **settings).learn(64)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,7 @@ def env() -> gym.Env:
 
 @pytest.fixture(scope="module")
 def models(env: gym.Env) -> dict[str, object]:
-    return {cls.__name__: _train(cls, env) for cls in SETTINGS}
+    return {algo: _train(algo, env) for algo in ("SAC", "TD3", "PPO")}
 
 
 @pytest.fixture(scope="module")
@@ -88,9 +90,9 @@ class _WritesMarker:
         return os.system, (f"touch {shlex.quote(str(self.marker))}",)
 
 
-@pytest.mark.parametrize("algo", ["SAC", "TD3", "PPO"])
+@pytest.mark.parametrize("algo", ["SAC", "TD3", "PPO", "TQC"])
 def test_exported_model_predicts_as_sb3(algo: str, env: gym.Env, models: dict, tmp_path: Path) -> None:
-    model = models[algo]
+    model = models[algo] if algo in models else _train(algo, env)  # TQC only with sb3-contrib
     path = export_sb3_model(model, tmp_path / f"{algo}.zip", {"env_id": ENV_ID})
     policy = load_policy(str(path), env)
     obs = _observations(env)
@@ -110,7 +112,7 @@ def test_exported_model_predicts_as_sb3(algo: str, env: gym.Env, models: dict, t
 
 def test_normalization_statistics_applied_as_vecnormalize(tmp_path: Path) -> None:
     venv = VecNormalize(DummyVecEnv([lambda: gym.make(ENV_ID)]), clip_obs=5.0)
-    model = _train(SAC, venv)
+    model = _train("SAC", venv)
     path = export_sb3_model(model, tmp_path / "norm.zip", {"obs_normalization": normalization_metadata(venv)})
     policy = load_policy(str(path), gym.make(ENV_ID))
     raw = np.stack([venv.get_original_obs()[0] * s for s in (0.5, 1.0, 2.0, 50.0)]).astype(np.float32)
