@@ -110,6 +110,21 @@ def test_exported_model_predicts_as_sb3(algo: str, env: gym.Env, models: dict, t
     assert np.array_equal(load_policy(str(tmp_path / "plain.zip"), venv).predict(obs[:4])[0], expected[:4])
 
 
+def test_declared_activation_and_gsde_rebuilt(env: gym.Env, tmp_path: Path) -> None:
+    # a class in policy_kwargs makes SB3 pickle the whole dict; its plain JSON copy beside the pickle is read
+    model = SAC("MlpPolicy", env, use_sde=True, seed=0, device="cpu", **OFF_POLICY,
+                policy_kwargs={"net_arch": [16], "activation_fn": torch.nn.Tanh, "log_std_init": -2.0}).learn(64)
+    path = export_sb3_model(model, tmp_path / "gsde.zip")
+    assert ":serialized:" in _data(path)["policy_kwargs"]
+    obs = _observations(env)
+    assert np.array_equal(load_policy(str(path), env).predict(obs)[0], model.predict(obs, deterministic=True)[0])
+    data = _data(path)
+    data["policy_kwargs"]["activation_fn"] = "<class 'evil.Activation'>"
+    bad = _rewrite(path, tmp_path / "bad.zip", {"data": json.dumps(data).encode()})
+    with pytest.raises(SubmissionError, match="activation_fn .* is not one of"):
+        load_policy(str(bad), env)
+
+
 def test_normalization_statistics_applied_as_vecnormalize(tmp_path: Path) -> None:
     venv = VecNormalize(DummyVecEnv([lambda: gym.make(ENV_ID)]), clip_obs=5.0)
     model = _train("SAC", venv)
