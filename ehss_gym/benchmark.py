@@ -35,7 +35,6 @@ well-behaved controller stays far below that (measured values in docs/benchmark.
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -43,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import tracking_indices
+from .submissions import load_policy
 from .suite import Suite
 from .vector_env import EHSSVectorEnv
 
@@ -52,27 +52,6 @@ LIMIT_CYCLE_RMS = 0.02
 #: the deterministic per-episode metrics (everything but the timing), in the order of the tables
 METRIC_KEYS = ("Me_mm", "mu_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "u_hf_rms",
                "saturation", "failure", "limit_cycle", "t_fail")
-
-
-def make_policy(spec: str, env: Any) -> Any:
-    """The policy named by `spec` for `env`: a registered baseline name (`baselines.list_policies()`) or a
-    "module:factory" entry point, called with the env (it runs the user's code by design)."""
-    import baselines
-
-    if spec in baselines.list_policies():
-        return baselines.make_policy(spec, env)
-    if spec.count(":") == 1 and not spec.endswith(".zip"):
-        module, factory = spec.split(":")
-        try:
-            fn = getattr(importlib.import_module(module), factory)
-        except (ImportError, AttributeError) as exc:
-            raise ValueError(f"policy entry point {spec!r} not found: {exc}") from exc
-        policy = fn(env)
-        if not callable(getattr(policy, "predict", None)):
-            raise ValueError(f"policy entry point {spec!r} returned {type(policy).__name__}, which has no predict")
-        return policy
-    raise ValueError(f"unknown policy {spec!r}: expected a baseline name {baselines.list_policies()} or "
-                     f"'module:factory'")
 
 
 def _high_pass(sig: np.ndarray, dt: float) -> np.ndarray:
@@ -124,7 +103,8 @@ def episode_metrics(t: np.ndarray, error: np.ndarray, action: np.ndarray, failur
 
 
 def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: Any = None) -> list[dict[str, Any]]:
-    """Run `policy` (a spec for `make_policy`) on the scenarios `indices` of `suite` in one vector env batch.
+    """Run `policy` (a spec for `ehss_gym.submissions.load_policy`: a baseline name, "module:factory" or an SB3
+    .zip, loaded without unpickling) on the scenarios `indices` of `suite` in one vector env batch.
 
     Returns one dict per index, in the order given: "index", "label" and the metrics of `episode_metrics`,
     plus "predict_us". `progress`, if given, is called with the number of steps done after every step.
@@ -138,7 +118,7 @@ def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: An
     entries = [suite.entries[i] for i in indices]
     n = len(entries)
     env = EHSSVectorEnv(num_envs=n, **suite.env_kwargs)
-    pol = make_policy(policy, env)
+    pol = load_policy(policy, env)
     dt = env.config.dt
     t_end = np.array([entry["window"][1] for entry in entries])
     steps = int(round(t_end.max() / dt))

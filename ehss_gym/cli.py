@@ -57,8 +57,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
                           progress=not args.quiet)
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError, OSError, RuntimeError) as exc:
+        # refused or broken submissions included (SubmissionError is a ValueError)
+        print(f"error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     print(format_summary(result))
     return 0

@@ -152,3 +152,27 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
     assert "| opener |" in (tmp_path / "lb" / "tiny.md").read_text()
     for kind in ("bars", "errors", "profile"):
         assert (tmp_path / "lb" / "figures" / f"tiny-{kind}.png").stat().st_size > 1000
+
+
+def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_path):
+    """The zip's policy acts on the whole batch; env i gets what SB3's own model predicts for its observations."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from ehss_gym.submissions import export_sb3_model
+
+    suite = tiny_suite(n=3, t1=0.2)
+    model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
+    path = export_sb3_model(model, tmp_path / "ppo.zip")
+    result = evaluate(suite, str(path), out=tmp_path / "out", progress=False)
+    assert result["policy_key"].startswith("ppo-") and len(result["episodes"]) == 3
+    env = gym.make("ehss_gym/EHSS-v0", sensors=suite.env_kwargs["sensors"], duration=0.2)
+    obs, _ = env.reset(options={"scenario": suite.entries[1]["scenario"]})
+    actions = []
+    for _ in range(200):
+        action, _ = model.predict(obs, deterministic=True)
+        actions.append(float(np.clip(action[0], -1, 1)))
+        obs, *_ = env.step(action)
+    # the same episode through the single env under SB3's own predict gives the same command statistics
+    assert result["episodes"][1]["u_rms"] == pytest.approx(float(np.sqrt(np.mean(np.square(actions[99:])))),
+                                                            rel=1e-5)
