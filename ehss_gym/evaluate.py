@@ -103,16 +103,18 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
         base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key}
         tic = time.perf_counter()
         on_steps = bar.update if bar is not None and workers == 1 and backend == "local" else None
-        for episodes in run_chunks(suite, policy, chunks, workers, backend, on_steps=on_steps):
-            done.update({ep["index"]: ep for ep in episodes})
-            if bar is not None and on_steps is None:
-                bar.update(len(episodes))
-            elapsed = wall + time.perf_counter() - tic
-            write_json(path, {**base, "complete": len(done) == len(suite),
-                              "episodes": [done[i] for i in sorted(done)], "provenance": {"wall_s": elapsed}})
+        try:
+            for episodes in run_chunks(suite, policy, chunks, workers, backend, on_steps=on_steps):
+                done.update({ep["index"]: ep for ep in episodes})
+                if bar is not None and on_steps is None:
+                    bar.update(len(episodes))
+                elapsed = wall + time.perf_counter() - tic
+                write_json(path, {**base, "complete": len(done) == len(suite),
+                                  "episodes": [done[i] for i in sorted(done)], "provenance": {"wall_s": elapsed}})
+        finally:
+            if bar is not None:
+                bar.close()
         wall += time.perf_counter() - tic
-        if bar is not None:
-            bar.close()
     return [done[i] for i in range(len(suite))], wall
 
 
