@@ -55,7 +55,7 @@ def resolve_suite(spec: str | Path | Suite, resample: int | None = None) -> Suit
 
 
 def provenance() -> dict[str, Any]:
-    """Git commit (and whether the tree had changes), package and Python versions."""
+    """Git commit (and whether the tree had changes outside results/), package and Python versions."""
 
     def git(*args: str) -> str | None:
         try:
@@ -67,7 +67,8 @@ def provenance() -> dict[str, Any]:
     versions = {"ehss-gym": __version__, "python": platform.python_version()}
     for package in ("numpy", "gymnasium", "numba", "scipy"):
         versions[package] = metadata.version(package)
-    status = git("status", "--porcelain", "--untracked-files=no")
+    # changes under results/ are outputs (a leaderboard run rewrites them as it goes), not code
+    status = git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", ":(top,exclude)results")
     return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(status) if status is not None else None,
             "versions": versions}
 

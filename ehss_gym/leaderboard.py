@@ -102,14 +102,14 @@ def to_csv(board: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def _num(value: float, fmt: str) -> str:
+def format_number(value: float, fmt: str) -> str:
     text = f"{value:{fmt}}"
     # a tiny negative value rounds to "-0", which reads as a sign where there is none
     return text.lstrip("-") if float(text) == 0 else text
 
 
 def _ci(d: dict[str, Any], fmt: str) -> str:
-    return f"{_num(d['value'], fmt)} [{_num(d['ci95'][0], fmt)}, {_num(d['ci95'][1], fmt)}]"
+    return f"{format_number(d['value'], fmt)} [{format_number(d['ci95'][0], fmt)}, {format_number(d['ci95'][1], fmt)}]"
 
 
 def _pct(d: dict[str, Any]) -> str:
