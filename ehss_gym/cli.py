@@ -56,7 +56,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     try:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
-                          progress=not args.quiet)
+                          progress=not args.quiet, address=args.ray_address)
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         # refused or broken submissions included (SubmissionError is a ValueError)
         print(f"error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
@@ -76,7 +76,7 @@ def _leaderboard(args: argparse.Namespace) -> int:
     suites = list_suites() if args.suite == "all" else [args.suite]
     try:
         boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
-                             backend=args.backend, progress=not args.quiet)
+                             backend=args.backend, progress=not args.quiet, address=args.ray_address)
     except (ValueError, TypeError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -111,7 +111,9 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
     parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
-                        help="local processes, or Ray (extra 'ray'; RAY_ADDRESS selects a cluster)")
+                        help="local processes, or Ray (extra 'ray')")
+    parser.add_argument("--ray-address", default=None,
+                        help="Ray cluster to use with --backend ray (default: RAY_ADDRESS, else a local instance)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -86,7 +86,8 @@ def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, 
 
 
 def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",
-               chunk: int | None = None, progress: bool = True) -> tuple[list[dict[str, Any]], float]:
+               chunk: int | None = None, progress: bool = True, address: str | None = None
+               ) -> tuple[list[dict[str, Any]], float]:
     """All episodes of `policy` on `suite`, resumed from `path` and checkpointed there after every chunk.
     Returns the episodes in index order and the total wall time spent on them [s]."""
     key = policy_key(policy)
@@ -105,7 +106,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
         tic = time.perf_counter()
         on_steps = bar.update if bar is not None and workers == 1 and backend == "local" else None
         try:
-            for episodes in run_chunks(suite, policy, chunks, workers, backend, on_steps=on_steps):
+            for episodes in run_chunks(suite, policy, chunks, workers, backend, address, on_steps):
                 done.update({ep["index"]: ep for ep in episodes})
                 if bar is not None and on_steps is None:
                     bar.update(len(episodes))
@@ -121,14 +122,14 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
 
 def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/eval", workers: int = 1,
              backend: str = "local", chunk: int | None = None, resample: int | None = None,
-             reference: str = "eso-arise", progress: bool = True) -> dict[str, Any]:
+             reference: str = "eso-arise", progress: bool = True, address: str | None = None) -> dict[str, Any]:
     """Evaluate `policy` on `suite`; write and return the result (see the module docstring).
 
     Args:
         suite: a built-in suite name, a suite file, or a `Suite`.
         policy: a baseline name, "module:factory", or a path to an SB3 .zip.
         out: results folder; the file is out/<suite>/<policy key>.json, next to the references' files.
-        workers, backend, chunk: how the episodes run (`ehss_gym.backends`).
+        workers, backend, chunk, address: how the episodes run (`ehss_gym.backends.run_chunks`).
         resample: draw a fresh set of scenarios of the suite's distribution with this seed.
         reference: the policy of the paired comparison (`vs_reference` in the summary).
     """
@@ -140,7 +141,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/
     walls: dict[str, float] = {}
     for name in dict.fromkeys([policy, *SCORE_REFERENCES, reference]):
         runs[name], walls[name] = run_policy(suite, name, folder / f"{policy_key(name)}.json", workers, backend,
-                                             chunk, progress)
+                                             chunk, progress, address)
     summary = summarize(runs[policy], {name: runs[name] for name in {*SCORE_REFERENCES, reference}}, reference)
     result = {
         "suite": {"name": suite.name, "sha256": suite.sha256, "version": suite.version, "seed": suite.seed,

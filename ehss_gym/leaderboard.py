@@ -53,14 +53,16 @@ def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
 
 
 def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: int = 1, backend: str = "local",
-                progress: bool = True) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
+                progress: bool = True, address: str | None = None
+                ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     """Evaluate every policy on one suite; returns the leaderboard record (the .json's content) and the
     episodes of each policy."""
     suite = load_suite(suite_spec)
     rows, episodes = {}, {}
     tic = time.perf_counter()
     for name, spec in policies.items():
-        result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=progress)
+        result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=progress,
+                          address=address)
         s = result["summary"]
         rows[name] = {"policy": spec, "policy_key": policy_key(spec), "mu_mm": s["mu_mm"],
                       "failure_rate": s["failure_rate"], "limit_cycle_rate": s["limit_cycle_rate"],
@@ -187,8 +189,10 @@ def figures(board: dict[str, Any], episodes: dict[str, list[dict[str, Any]]], fo
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for p in labels:
-        prof = rows[p]["profile"]
-        ax.step(prof["tau_mm"], prof["share"], where="post", label=p)
+        # the exact empirical profile of the scenarios (the JSON holds it on a fixed grid of tau)
+        e = np.sort(scored_error(episodes[p]))
+        ax.step(np.concatenate(([FLOOR_MM], e, [FAIL_MM * 2])), np.concatenate(([0.0], np.arange(1, e.size + 1)
+                / e.size, [1.0])), where="post", label=p)
     ax.set_xscale("log")
     ax.set_xlabel("tau [mm]")
     ax.set_ylabel("share of scenarios with mean |e| < tau")
@@ -220,7 +224,8 @@ def index_markdown(boards: list[dict[str, Any]]) -> str:
 
 
 def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, submissions: str | Path | None = None,
-                workers: int = 1, backend: str = "local", progress: bool = True) -> list[dict[str, Any]]:
+                workers: int = 1, backend: str = "local", progress: bool = True, address: str | None = None
+                ) -> list[dict[str, Any]]:
     """Evaluate the baselines and submissions on `suites` (names or suite files; default: all built-in) and
     write the leaderboard files."""
     out = Path(out)
@@ -228,7 +233,7 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
     boards = []
     for spec in suites:
-        board, episodes = suite_board(spec, policies, out, workers, backend, progress)
+        board, episodes = suite_board(spec, policies, out, workers, backend, progress, address)
         name = board["suite"]
         figures(board, episodes, out / "figures")
         write_json(out / f"{name}.json", board)

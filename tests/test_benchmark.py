@@ -126,7 +126,8 @@ def test_cli_evaluate_writes_the_result_and_refuses_bad_input(tmp_path, capsys):
     result = json.loads((tmp_path / "tiny" / "pi.json").read_text())
     assert result["suite"]["sha256"] == tiny_suite(n=2, t1=0.3).sha256 and len(result["episodes"]) == 2
     capsys.readouterr()
-    assert main(["evaluate", "--policy", "no-such-policy", "--suite", str(suite_file), "--out", str(tmp_path)]) == 1
+    assert main(["evaluate", "--policy", "no-such-policy", "--suite", str(suite_file), "--out", str(tmp_path),
+                 "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
     assert "no-such-policy" in err and len(err.splitlines()) == 1
     assert main(["evaluate", "--policy", "pi", "--suite", "no-such-suite", "--out", str(tmp_path)]) == 1

@@ -97,3 +97,11 @@ def test_suite_seeds_are_not_reached_by_training_seeds():
 def test_training_envs_are_registered():
     for env_id in TRAINING_ENVS:
         assert env_id in ehss_gym.ENV_IDS and env_id in gym.registry
+
+
+def test_cli_suites_check_passes_on_the_committed_files(capsys):
+    from ehss_gym.cli import main
+
+    assert main(["suites", "check"]) == 0
+    assert main(["suites"]) == 0
+    assert "robust" in capsys.readouterr().out
