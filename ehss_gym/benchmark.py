@@ -2,9 +2,11 @@
 
 `run_episodes(suite, policy, indices)` is the pure core: it builds one `EHSSVectorEnv` over the scenarios at
 `indices`, drives it with the policy's SB3-style `predict` (deterministic) and returns one metrics dict per
-episode. Every env of the batch is independent (the kernel is bit-identical per column and the policies are
-elementwise over the batch), so any split of the indices gives the same per-episode results as one batch;
-`ehss_gym.backends` splits over processes or Ray on that basis.
+episode. Every env of the batch is independent (the kernel is bit-identical per column), so for a policy
+that is elementwise over the batch (the baselines) any split of the indices gives per-episode results
+identical to one batch; `ehss_gym.backends` splits over processes or Ray on that basis. A network's matrix
+products depend on the batch size in their last float32 bits, so an SB3 policy split differently agrees to
+rounding only (measured relative differences of mean |e| up to 2e-6; tests/test_benchmark.py).
 
 Per-episode metrics, all over the scenario's window t0 <= t <= t1 (the article's last two reference periods
 for its cases, after a 1 s transient otherwise) unless said, e the true position error, a the policy's valve

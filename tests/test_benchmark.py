@@ -177,3 +177,23 @@ def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_
     # the same episode through the single env under SB3's own predict gives the same command statistics
     assert result["episodes"][1]["u_rms"] == pytest.approx(float(np.sqrt(np.mean(np.square(actions[99:])))),
                                                             rel=1e-5)
+
+
+def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
+    """Matrix products of a network depend on the batch size in their last bits, so a split batch is not
+    bit-identical for an SB3 policy; measured relative differences of mean |e|: 2e-8 here, 2e-6 over 32
+    scenarios of `wide` (5 s; SAC [64, 64]). Asserted: below 1e-4."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    from ehss_gym.submissions import export_sb3_model
+
+    suite = tiny_suite(n=6, t1=0.5)
+    model = SAC("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [64, 64]}, seed=0,
+                device="cpu")
+    path = str(export_sb3_model(model, tmp_path / "sac.zip"))
+    one = run_episodes(suite, path, range(6))
+    split = [ep for part in backends.run_chunks(suite, path, backends.split(list(range(6)), 1, 4)) for ep in part]
+    for a, b in zip(one, sorted(split, key=lambda ep: ep["index"]), strict=True):
+        assert b["mu_mm"] == pytest.approx(a["mu_mm"], rel=1e-4)
+        assert b["failure"] == a["failure"]
