@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -15,31 +16,30 @@ import ehss_gym
 from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
-PARAM_KEYS = ("m_p", "A_p", "k", "f_v", "V_01", "V_02", "beta_e", "C_t", "k_t", "P_s", "P_r", "q_1", "q_2")
 
 
-@pytest.mark.parametrize("env_id", ehss_gym.ENV_IDS)
-def test_both_checkers_pass_without_warnings(env_id):
+CHECKED = [(env_id, {}) for env_id in ehss_gym.ENV_IDS] + [("ehss_gym/EHSS-v0", {"sensors": s})
+                                                           for s in ("position", "full")]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CHECKED)
+def test_both_checkers_pass_without_warnings(env_id, kwargs):
+    """Every registered id, and every sensor set (EHSS-v0's default is "pressure"): Gymnasium's and SB3's checkers
+    with warnings as errors, and a vector reset and step inside the batched spaces."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id)
+        env = gym.make(env_id, **kwargs)
         check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
-        vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
-        vec.reset(seed=0)
-        vec.step(vec.action_space.sample())
+        vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
+        obs, info = vec.reset(seed=0)
+        assert vec.observation_space.contains(obs) and info["x"].shape == (3,)
+        obs, reward, terminated, truncated, info = vec.step(vec.action_space.sample())
+    assert env.observation_space.shape == (len(env.unwrapped.obs_index),)
+    assert vec.observation_space.contains(obs)
+    assert reward.shape == terminated.shape == truncated.shape == (3,) and list(info["failure"]) == [""] * 3
     assert isinstance(vec.unwrapped, EHSSVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-
-
-@pytest.mark.parametrize("sensors", ["position", "pressure", "full"])
-def test_checkers_pass_for_every_sensor_set(sensors):
-    env = gym.make("ehss_gym/EHSS-v0", sensors=sensors, duration=0.2).unwrapped
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env)
-        sb3_check_env(env)
-    assert env.observation_space.shape == (len(env.obs_index),)
 
 
 def _episode(env, seed, actions, options=None):
@@ -83,16 +83,45 @@ def test_scenario_from_info_replays_the_episode_whatever_the_seed():
     assert other[-1][0].tobytes() != first[-1][0].tobytes()
 
 
+#: Table 1 of the article, with P_s = 7.43 MPa and P_r = 0 (docs/model.md), in the order of info["params"]
+TABLE_1 = {"m_p": 0.76167, "A_p": 2.5e-4, "k": 10900.0, "f_v": 100.0, "V_01": 1e-3, "V_02": 1e-3, "beta_e": 2e8,
+           "C_t": 1e-13, "k_t": 5.656e-8, "P_s": 7.43e6, "P_r": 0.0, "q_1": 1e-12, "q_2": 1e-12}
+
+
 def test_reset_info_carries_true_parameters_and_scenario():
+    _, info = gym.make("ehss_gym/EHSS-Paper-Normal-v0").reset(seed=0)
+    assert info["params"] == TABLE_1 and tuple(info["params"]) == tuple(TABLE_1)
     env = gym.make("ehss_gym/EHSS-v0")
     _, info = env.reset(seed=0)
-    assert tuple(info["params"]) == PARAM_KEYS
-    assert info["params"] == env.unwrapped.scenario.params.physical()
     assert set(info["scenario"]) == {"params", "trajectory", "force", "noise_seed"}
+    assert info["params"] == {k: info["scenario"]["params"][k] for k in TABLE_1}
+    for name, (low, high, _) in ehss_gym.DEFAULT_RANGES.items():
+        assert low <= info["params"][name] <= high
+    _, other = env.reset(seed=1)
+    assert all(other["params"][name] != info["params"][name] for name in ehss_gym.DEFAULT_RANGES)
     for key in INFO_KEYS:
         assert isinstance(info[key], float)
     _, _, _, _, step_info = env.step(np.zeros(1, dtype=np.float32))
     assert step_info["failure"] == "" and step_info["clipped"] is False
+
+
+def test_episodes_start_at_rest_at_mid_pressure():
+    """x = 0, v = 0, P1 = P2 = (P_s + P_r)/2 whatever the (randomised) supply and return pressures."""
+    env = EHSSEnv(params={"P_r": 2e5, "P_min": 0.0}, sensors="full")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        p = env.scenario.params
+        assert (info["x"], info["v"], info["t"]) == (0.0, 0.0, 0.0)
+        assert info["P1"] == info["P2"] == 0.5 * (p.P_s + p.P_r)
+        assert obs[env.obs_index["P1"]] == np.float32(0.5 * (p.P_s + p.P_r) * 1e-6)
+
+
+def test_params_kwarg_replaces_the_registered_default():
+    """EHSS-v0 registers the sensor noise as its default `params`; a `params` kwarg replaces it whole."""
+    noisy = gym.make("ehss_gym/EHSS-v0").unwrapped.config.params
+    assert (noisy.noise_x, noisy.quant_x, noisy.noise_P, noisy.quant_P) == (2e-7, 1e-7, 1e4, 1e3)
+    replaced = gym.make("ehss_gym/EHSS-v0", params={"beta_e": 1e9}).unwrapped.config.params
+    assert replaced == PlantParams(beta_e=1e9)
 
 
 @pytest.mark.parametrize("mode", ["next_step", "same_step"])
@@ -117,6 +146,9 @@ def test_vector_env_matches_single_envs_bit_for_bit(mode):
                 o, r, te, tr, inf = env.step(actions[k, i])
             if mode == "same_step" and (te or tr):
                 assert info["final_obs"][i].tobytes() == o.tobytes()
+                final = info["final_info"]
+                assert info["_final_obs"][i] and info["_final_info"][i]
+                assert all(final[key][i] == inf[key] for key in INFO_KEYS + ("failure", "clipped", "n_clipped"))
                 o, inf = env.reset()
             assert o.tobytes() == obs[i].tobytes(), (k, i)
             assert r == reward[i] and te == term[i] and tr == trunc[i]
@@ -130,7 +162,7 @@ def test_vector_seed_list_and_reset_mask():
     single = EHSSEnv(duration=0.1)
     assert obs[0].tobytes() == single.reset(seed=5)[0].tobytes()
     assert obs[2].tobytes() == single.reset(seed=7)[0].tobytes()
-    assert set(info["params"]) == set(PARAM_KEYS) and info["params"]["m_p"].shape == (3,)
+    assert set(info["params"]) == set(TABLE_1) and info["params"]["m_p"].shape == (3,)
     vec.step(np.full((3, 1), 0.2))
     x_before = vec._batch.buf[ehss_gym.kernel.S_X].copy()
     vec.reset(options={"reset_mask": np.array([False, True, False])})
@@ -145,14 +177,35 @@ def test_action_clipping_is_counted_and_nan_raises():
     assert info["clipped"] and info["n_clipped"] == 1.0 and info["u"] == pytest.approx(10.0)
     _, _, _, _, info = env.step(np.array([-0.5], dtype=np.float32))
     assert not info["clipped"] and info["n_clipped"] == 1.0 and info["u"] == pytest.approx(-5.0)
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match=re.escape("action must be finite, got array([nan], dtype=float32)")):
         env.step(np.array([np.nan], dtype=np.float32))
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=re.escape("action must have shape (1,), got shape (2,)")):
         env.step(np.zeros(2, dtype=np.float32))
     vec = EHSSVectorEnv(num_envs=2)
     vec.reset(seed=0)
-    with pytest.raises(ValueError, match=r"env\(s\) \[1\]"):
+    with pytest.raises(ValueError, match=re.escape("actions must be finite; env(s) [1] got [inf]")):
         vec.step(np.array([[0.0], [np.inf]]))
+    with pytest.raises(ValueError, match=re.escape("actions must have shape (2, 1), got (3, 1)")):
+        vec.step(np.zeros((3, 1)))
+
+
+def test_actions_in_every_accepted_form_act_alike():
+    """(1,) float32 (the fast path), (1, 1) and 0-d arrays, a one-entry list and a Python float give the same
+    step; a list of two entries is refused. The vector env accepts (N, 1) and (N,)."""
+    def first_step(action):
+        env = EHSSEnv(trajectory="normal", force="paper", randomize=False)
+        env.reset(seed=0)
+        return env.step(action)[0].tobytes()
+
+    reference = first_step(np.array([0.25], dtype=np.float32))
+    for action in (np.array([[0.25]]), np.array(0.25), [0.25], (0.25,), 0.25):
+        assert first_step(action) == reference, action
+    with pytest.raises(ValueError, match=re.escape("action must have one entry, got [0.25, 0.5]")):
+        first_step([0.25, 0.5])
+    vectors = [EHSSVectorEnv(num_envs=2, trajectory="normal", force="paper", randomize=False) for _ in range(2)]
+    for vec in vectors:
+        vec.reset(seed=0)
+    assert vectors[0].step(np.full((2, 1), 0.25))[0].tobytes() == vectors[1].step(np.full(2, 0.25))[0].tobytes()
 
 
 def test_stroke_end_terminates_with_failure():
@@ -174,13 +227,18 @@ def test_truncation_after_duration():
     assert flags == [False] * 9 + [True]
 
 
-def test_reward_scale():
-    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full")
+@pytest.mark.parametrize(("kwargs", "action"), [({}, 0.0), ({}, 0.5), ({"reward_effort": 0.1}, -0.5),
+                                                ({"reward_effort": 0.1}, 3.0),
+                                                ({"reward_e0": 1e-5, "reward_emax": 1e-3}, 0.25)])
+def test_reward_is_log_tracking_minus_effort(kwargs, action):
+    """r = 1 - min(1, ln(1 + |e|/e0) / ln(1 + e_max/e0)) - c_u a^2, a the action after clipping to [-1, 1]."""
+    env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full", **kwargs)
     env.reset(seed=0)
-    _, reward, _, _, info = env.step(np.zeros(1, dtype=np.float32))
-    e = abs(info["error"])
-    expected = 1 - np.log1p(e / 1e-6) / np.log1p(1e-2 / 1e-6)
-    assert reward == pytest.approx(expected, rel=1e-12)
+    e0, emax, cu = kwargs.get("reward_e0", 1e-6), kwargs.get("reward_emax", 1e-2), kwargs.get("reward_effort", 0.01)
+    for _ in range(3):
+        _, reward, _, _, info = env.step(np.array([action], dtype=np.float32))
+        track = min(1.0, np.log1p(abs(info["error"]) / e0) / np.log1p(emax / e0))
+        assert reward == pytest.approx(1 - track - cu * min(abs(action), 1.0) ** 2, rel=1e-12, abs=1e-15)
 
 
 def test_render_rgb_array():
@@ -193,38 +251,72 @@ def test_render_rgb_array():
     assert frame.std() > 0
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"trajectory": "zigzag"}, "zigzag"),
-    ({"force": "earthquake"}, "earthquake"),
-    ({"sensors": "sonar"}, "sonar"),
-    ({"params": {"m_p": -1.0}}, "m_p"),
-    ({"params": {"mass": 1.0}}, "mass"),
-    ({"control_rate": 0.0}, "control_rate"),
-    ({"duration": 0.0105}, "duration"),
-    ({"ranges": {"m_p": (2.0, 1.0)}}, "m_p"),
-    ({"ranges": {"valve_sign": (0, 1)}}, "valve_sign"),
-    ({"render_mode": "human"}, "human"),
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"trajectory": "zigzag"}, ValueError, "unknown trajectory class 'zigzag'; valid names: ['chirp',"),
+    ({"force": "earthquake"}, ValueError, "unknown force class 'earthquake'; valid names: ['constant',"),
+    ({"sensors": "sonar"}, ValueError, "sensors must be one of ('position', 'pressure', 'full'), got 'sonar'"),
+    ({"params": {"m_p": -1.0}}, ValueError, "PlantParams.m_p must be > 0, got -1.0"),
+    ({"params": {"mass": 1.0}}, ValueError, "unknown plant parameter(s) ['mass']; valid: ['m_p',"),
+    ({"params": 3}, TypeError, "params must be a PlantParams, a dict of its fields or None, got int"),
+    ({"control_rate": 0.0}, ValueError, "control_rate must be a finite number > 0, got 0.0"),
+    ({"duration": 0.0105}, ValueError, "duration * control_rate must be a whole number of steps >= 1, got 0.0105 s"),
+    ({"u_max": 0.0}, ValueError, "u_max must be a finite number > 0, got 0.0"),
+    ({"u_max": float("inf")}, ValueError, "u_max must be a finite number > 0, got inf"),
+    ({"reward_e0": -1.0}, ValueError, "reward_e0 must be a finite number > 0, got -1.0"),
+    ({"reward_emax": 0.0}, ValueError, "reward_emax must be a finite number > 0, got 0.0"),
+    ({"reward_effort": -0.1}, ValueError, "reward_effort must be a finite number >= 0, got -0.1"),
+    ({"randomize": 1}, TypeError, "randomize must be True or False, got 1"),
+    ({"ranges": {"m_p": (2.0, 1.0)}}, ValueError, "range of 'm_p' must have finite low <= high, got (2.0, 1.0)"),
+    ({"ranges": {"beta_e": (0.0, 1e9, "log")}}, ValueError,
+     "range of 'beta_e': a log-uniform range needs low > 0, got 0.0"),
+    ({"ranges": {"beta_e": (1e8, 1e9, "normal")}}, ValueError,
+     "range of 'beta_e': distribution must be 'uniform' or 'log', got 'normal'"),
+    ({"ranges": {"valve_sign": (0, 1)}}, ValueError, "cannot randomise 'valve_sign': not a real-valued PlantParams"),
+    ({"render_mode": "human"}, ValueError, "render_mode must be None or one of ['rgb_array'], got 'human'"),
 ])
-def test_bad_arguments_name_the_bad_value(kwargs, match):
-    with pytest.raises((ValueError, TypeError), match=match):
+def test_bad_arguments_name_the_bad_value(kwargs, error, message):
+    with pytest.raises(error, match=re.escape(message)):
         EHSSEnv(**kwargs)
 
 
-@pytest.mark.parametrize(("scenario", "match"), [
-    ({"params": {}, "trajectory": {"kind": "atan_sine"}}, "force"),
-    ({"params": {"k": "stiff"}, "trajectory": {}, "force": {}}, "k"),
-    ("normal", "scenario"),
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"num_envs": 0}, "num_envs must be an integer >= 1, got 0"),
+    ({"num_envs": 2.5}, "num_envs must be an integer >= 1, got 2.5"),
+    ({"autoreset_mode": "later"}, "autoreset_mode must be one of ['next_step', 'same_step'], got 'later'"),
+    ({"autoreset_mode": 3}, "autoreset_mode must be one of ['next_step', 'same_step'], got 3"),
 ])
-def test_malformed_scenario_raises(scenario, match):
+def test_bad_vector_arguments_name_the_bad_value(kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        EHSSVectorEnv(**kwargs)
+
+
+def test_vector_reset_rejects_lists_of_the_wrong_length():
+    vec = EHSSVectorEnv(num_envs=3)
+    with pytest.raises(ValueError, match=re.escape("seed must be None, an int or a list of 3 ints/None, got [1, 2]")):
+        vec.reset(seed=[1, 2])
+    scenario = EHSSEnv().reset(seed=0)[1]["scenario"]
+    with pytest.raises(ValueError, match=re.escape("options['scenario'] must be one scenario or a list of 3, got 2")):
+        vec.reset(seed=0, options={"scenario": [scenario, scenario]})
+
+
+@pytest.mark.parametrize(("scenario", "error", "message"), [
+    ({"params": {}, "trajectory": {"kind": "atan_sine"}}, ValueError,
+     "a scenario dict needs the keys ['force', 'params', 'trajectory'] (and optionally 'noise_seed'); "
+     "missing ['force']"),
+    ({"params": {"k": "stiff"}, "trajectory": {}, "force": {}}, TypeError, "PlantParams.k must be a real number, "
+                                                                          "got 'stiff'"),
+    ("normal", TypeError, "a scenario must be a Scenario or a dict with keys params, trajectory, force; got str"),
+])
+def test_malformed_scenario_raises(scenario, error, message):
     env = EHSSEnv()
-    with pytest.raises((ValueError, TypeError), match=match):
+    with pytest.raises(error, match=re.escape(message)):
         env.reset(seed=0, options={"scenario": scenario})
 
 
 def test_unknown_reset_option_raises():
-    with pytest.raises(ValueError, match="colour"):
+    with pytest.raises(ValueError, match=re.escape("unknown reset option(s) ['colour']; valid: ['scenario']")):
         EHSSEnv().reset(options={"colour": "red"})
-    with pytest.raises(ValueError, match="reset_mask"):
+    with pytest.raises(ValueError, match=re.escape("reset_mask must be a bool array of shape (2,), got [True]")):
         EHSSVectorEnv(num_envs=2).reset(options={"reset_mask": [True]})
 
 

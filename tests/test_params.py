@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
+from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym import PlantParams, alpha, theta
 from ehss_gym.params import P_S_NOMINAL
 from ehss_gym.scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
 
-# the article's adaptation bounds (section 6); the true alpha of the nominal plant must lie inside them
-ALPHA_MIN = (5e-5, 0.03, 2.5, 8e-3)
-ALPHA_MAX = (7e-5, 0.07, 3.5, 20.2e-3)
 
-
-def test_theta_at_the_operating_point_matches_notes():
+def test_theta_at_the_operating_point_matches_the_derivation():
+    """The values of docs/model.md ("Modelling choices") at x = 0, P1 = P2 = (P_s + P_r)/2."""
     p = PlantParams()
     th = theta(p)
     assert th[0] == pytest.approx(7.4258 * math.sqrt((p.P_s - p.P_r) / 2), rel=1e-4)
@@ -45,30 +44,31 @@ def test_substeps_follow_the_fastest_mode():
     assert PlantParams(valve_order=1, valve_tau=1e-3 / 150).substeps(1e-3) == 1000
 
 
-@pytest.mark.parametrize(("changes", "match"), [
-    ({"m_p": -1.0}, "m_p"),
-    ({"beta_e": float("nan")}, "beta_e"),
-    ({"C_t": -1e-13}, "C_t"),
-    ({"P_s": 0.0}, "P_s"),
-    ({"x_stroke": 5.0}, "x_stroke"),
-    ({"valve_order": 3}, "valve_order"),
-    ({"valve_sign": "tanh"}, "valve_sign"),
-    ({"delay_steps": 9}, "delay_steps"),
-    ({"n_substeps": 0}, "n_substeps"),
-    ({"F_c": 10.0, "F_s": 5.0}, "F_s"),
-    ({"k": "stiff"}, "k"),
+@pytest.mark.parametrize(("changes", "error", "message"), [
+    ({"m_p": -1.0}, ValueError, "PlantParams.m_p must be > 0, got -1.0"),
+    ({"beta_e": float("nan")}, ValueError, "PlantParams.beta_e must be finite, got nan"),
+    ({"C_t": -1e-13}, ValueError, "PlantParams.C_t must be >= 0, got -1e-13"),
+    ({"P_s": 0.0}, ValueError, "PlantParams.P_s must exceed P_r, got P_s=0.0, P_r=0.0"),
+    ({"P_min": 1.0}, ValueError, "PlantParams.P_min must be <= P_r, got P_min=1.0, P_r=0.0"),
+    ({"x_stroke": 5.0}, ValueError, "PlantParams.x_stroke=5.0 m would empty a chamber"),
+    ({"valve_order": 3}, ValueError, "PlantParams.valve_order must be 0, 1 or 2, got 3"),
+    ({"valve_sign": "tanh"}, ValueError, "PlantParams.valve_sign must be one of ('sign', 'atan'), got 'tanh'"),
+    ({"delay_steps": 9}, ValueError, "PlantParams.delay_steps must be an integer in [0, 8], got 9"),
+    ({"n_substeps": 0}, ValueError, "PlantParams.n_substeps must be None or an integer in [1, 1000], got 0"),
+    ({"F_c": 10.0, "F_s": 5.0}, ValueError, "PlantParams.F_s=5.0 must be >= F_c=10.0 (static >= Coulomb)"),
+    ({"k": "stiff"}, TypeError, "PlantParams.k must be a real number, got 'stiff'"),
 ])
-def test_bad_parameters_name_themselves(changes, match):
-    with pytest.raises((ValueError, TypeError), match=match):
+def test_bad_parameters_name_themselves(changes, error, message):
+    with pytest.raises(error, match=re.escape(message)):
         PlantParams(**changes)
 
 
 def test_dict_round_trip_and_unknown_keys():
     p = PlantParams(beta_e=1e9, valve_order=1, delay_steps=2)
     assert PlantParams.from_dict(p.to_dict()) == p
-    with pytest.raises(ValueError, match="Beta"):
+    with pytest.raises(ValueError, match=re.escape("unknown plant parameter(s) ['Beta']; valid: ['m_p',")):
         PlantParams.from_dict({"Beta": 1.0})
-    with pytest.raises(TypeError, match="colour"):
+    with pytest.raises(TypeError, match=re.escape("PlantParams has no field(s) ['colour']")):
         p.replace(colour="red")
 
 
@@ -84,3 +84,24 @@ def test_sampler_draws_inside_ranges_and_is_reproducible():
         for name, (low, high, _) in DEFAULT_RANGES.items():
             assert low <= getattr(sc.params, name) <= high
         assert Scenario.from_dict(sc.to_dict()) == sc
+
+
+@pytest.mark.parametrize("u_sign", [1.0, -1.0])
+def test_theta_away_from_the_operating_point(u_sign):
+    """theta of docs/model.md ("Design model") written out at x = 10 mm, P1 = 5 MPa, P2 = 2 MPa with unequal
+    chamber volumes: for u > 0 chamber 1 is fed from supply (g1 = sqrt(P_s - P1)) and chamber 2 drains
+    (g2 = sqrt(P2 - P_r)); for u < 0 the other way round."""
+    p = PlantParams(V_02=1.2e-3, P_r=1e5)
+    x, P1, P2 = 0.01, 5e6, 2e6
+    V1, V2 = p.V_01 + p.A_p * x, p.V_02 - p.A_p * x
+    g1, g2 = (math.sqrt(p.P_s - P1), math.sqrt(P2 - p.P_r)) if u_sign > 0 else (math.sqrt(P1 - p.P_r),
+                                                                                   math.sqrt(p.P_s - P2))
+    inv = 1 / V1 + 1 / V2
+    expected = [p.A_p * p.beta_e * p.k_t * (g1 / V1 + g2 / V2) / p.m_p,
+                p.beta_e * p.C_t * inv * p.k / p.m_p,
+                (p.A_p**2 * p.beta_e * inv + p.f_v * p.beta_e * p.C_t * inv + p.k) / p.m_p,
+                (p.m_p * p.beta_e * p.C_t * inv + p.f_v) / p.m_p]
+    assert theta(p, x=x, P1=P1, P2=P2, u_sign=u_sign) == pytest.approx(expected, rel=1e-12)
+    th = expected
+    assert alpha(p, x=x, P1=P1, P2=P2, u_sign=u_sign) == pytest.approx(
+        [1 / th[0], th[1] / th[0], th[2] / th[0], th[3] / th[0]], rel=1e-12)
