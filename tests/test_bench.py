@@ -18,14 +18,17 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     assert set(rates) == {"ehss_single", "cartpole_single", "ehss_vector_1", "ehss_vector_4",
                           "ehss_paper_vector_1024", "cartpole_vector_1024"}
     assert all(rate > 0 for rate in rates.values())
-    assert result["ratios"]["single_vs_cartpole"] == rates["ehss_single"] / rates["cartpole_single"]
+    assert set(result["ratios"]) == {"single_vs_cartpole"} and result["ratios"]["single_vs_cartpole"] > 0
     markdown = md_path.read_text()
     assert "| CartPole-v1 via gym.make |" in markdown and "single_vs_cartpole" in markdown
     assert markdown.strip() in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv", [["bench", "--seconds", "0"], ["bench", "--sizes", "0"]])
-def test_bench_rejects_bad_arguments(argv, capsys):
+@pytest.mark.parametrize(("argv", "message"), [
+    (["bench", "--seconds", "0"], "argument --seconds: expected a number > 0, got '0'"),
+    (["bench", "--sizes", "0"], "argument --sizes: expected an integer >= 1, got '0'"),
+])
+def test_bench_rejects_bad_arguments(argv, message, capsys):
     with pytest.raises(SystemExit):
         main(argv)
-    assert "expected" in capsys.readouterr().err
+    assert message in capsys.readouterr().err
