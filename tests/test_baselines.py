@@ -423,3 +423,31 @@ def test_observation_columns_reach_the_controllers_in_si_units(sensors):
         assert (s.v[0], s.a[0]) == pytest.approx((value["v"] * 1e-3, value["a"] * 1e-3))
     else:
         assert s.v is None and s.a is None
+
+
+@pytest.mark.parametrize(("build", "message"), [
+    (lambda idx: baselines.PI(idx, "pressure", 0.0, 10.0), "dt must be a finite number > 0, got 0.0"),
+    (lambda idx: baselines.PI(idx, "pressure", 1e-3, 0.0), "u_max must be a finite number > 0, got 0.0"),
+    (lambda idx: baselines.PI(idx, "pressure", 1e-3, 10.0, kP=True), "kP must be a real number, got True"),
+    (lambda idx: baselines.BPPID(idx, "pressure", 1e-3, 10.0, momentum=1.0), "momentum must be < 1, got 1.0"),
+    (lambda idx: baselines.BPPID(idx, "pressure", 1e-3, 10.0, error_scale=0.0),
+     "error_scale must be a finite number > 0, got 0.0"),
+    (lambda idx: ExtendedStateObserver(dt=0.0), "dt must be a finite number > 0, got 0.0"),
+    (lambda idx: ExtendedStateObserver(refresh_rtol=-1.0), "refresh_rtol must be a finite number >= 0, got -1.0"),
+    (lambda idx: ExtendedStateObserver(measured_rates=True).update(np.zeros(1), np.zeros(1), np.ones((4, 1))),
+     "this ESO uses measured rates: update() needs v and a"),
+])
+def test_boundary_arguments_are_refused_by_name(build, message):
+    index = gym.make("ehss_gym/EHSS-Paper-Normal-v0").unwrapped.obs_index
+    with pytest.raises(ValueError, match=re.escape(message)):
+        build(index)
+
+
+def test_bp_pid_without_learning_keeps_its_initial_network():
+    """lr = 0 with momentum: nothing to carry, so the weights never leave their initial values (a start clears
+    the momentum terms to zero)."""
+    env = gym.make("ehss_gym/EHSS-Paper-Fast-v0", duration=0.3)
+    policy = baselines.make_policy("bp-pid", env, lr=0.0, momentum=0.3)
+    w_hidden, w_out = policy.w_hidden.copy(), policy.w_out.copy()
+    rollout(env, policy, seed=0)
+    assert np.array_equal(policy.w_hidden, w_hidden) and np.array_equal(policy.w_out, w_out)

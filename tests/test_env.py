@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ehss_gym
-from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams
+from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
 
@@ -142,6 +142,7 @@ def test_vector_env_matches_single_envs_bit_for_bit(mode):
         for i, env in enumerate(singles):
             if needs_reset[i]:  # next-step autoreset: this step is the reset
                 (o, inf), r, te, tr = env.reset(), 0.0, False, False
+                assert info["_scenario"][i] and info["scenario"][i] == inf["scenario"]
             else:
                 o, r, te, tr, inf = env.step(actions[k, i])
             if mode == "same_step" and (te or tr):
@@ -229,7 +230,8 @@ def test_truncation_after_duration():
 
 @pytest.mark.parametrize(("kwargs", "action"), [({}, 0.0), ({}, 0.5), ({"reward_effort": 0.1}, -0.5),
                                                 ({"reward_effort": 0.1}, 3.0),
-                                                ({"reward_e0": 1e-5, "reward_emax": 1e-3}, 0.25)])
+                                                ({"reward_e0": 1e-5, "reward_emax": 1e-3}, 0.25),
+                                                ({"reward_effort": 0.0}, 0.5)])
 def test_reward_is_log_tracking_minus_effort(kwargs, action):
     """r = 1 - min(1, ln(1 + |e|/e0) / ln(1 + e_max/e0)) - c_u a^2, a the action after clipping to [-1, 1]."""
     env = EHSSEnv(trajectory="normal", force="paper", randomize=False, sensors="full", **kwargs)
@@ -262,6 +264,9 @@ def test_render_rgb_array():
     ({"duration": 0.0105}, ValueError, "duration * control_rate must be a whole number of steps >= 1, got 0.0105 s"),
     ({"u_max": 0.0}, ValueError, "u_max must be a finite number > 0, got 0.0"),
     ({"u_max": float("inf")}, ValueError, "u_max must be a finite number > 0, got inf"),
+    ({"u_max": True}, ValueError, "u_max must be a finite number > 0, got True"),
+    ({"ranges": [("m_p", 1.0, 2.0)]}, TypeError,
+     "ranges must be a dict name -> (low, high, 'uniform'|'log'), got list"),
     ({"reward_e0": -1.0}, ValueError, "reward_e0 must be a finite number > 0, got -1.0"),
     ({"reward_emax": 0.0}, ValueError, "reward_emax must be a finite number > 0, got 0.0"),
     ({"reward_effort": -0.1}, ValueError, "reward_effort must be a finite number >= 0, got -0.1"),
@@ -318,6 +323,23 @@ def test_unknown_reset_option_raises():
         EHSSEnv().reset(options={"colour": "red"})
     with pytest.raises(ValueError, match=re.escape("reset_mask must be a bool array of shape (2,), got [True]")):
         EHSSVectorEnv(num_envs=2).reset(options={"reset_mask": [True]})
+    with pytest.raises(ValueError, match=re.escape("unknown reset option(s) ['colour']; valid: ['reset_mask', "
+                                                   "'scenario']")):
+        EHSSVectorEnv(num_envs=2).reset(options={"colour": "red"})
+
+
+def test_ranges_as_pairs_and_scenarios_holding_objects():
+    """A range given as (low, high) is uniform; a scenario dict may hold the PlantParams and Signal objects
+    themselves; a Scenario of the wrong parts names the part."""
+    env = EHSSEnv(ranges={"m_p": (0.7, 0.8)})
+    _, info = env.reset(seed=0)
+    assert 0.7 <= info["params"]["m_p"] <= 0.8 and env.config.ranges == {"m_p": (0.7, 0.8, "uniform")}
+    sc = env.scenario
+    again = EHSSEnv().reset(seed=1, options={"scenario": {"params": sc.params, "trajectory": sc.trajectory,
+                                                          "force": sc.force, "noise_seed": sc.noise_seed}})
+    assert again[1]["scenario"] == info["scenario"]
+    with pytest.raises(TypeError, match=re.escape("Scenario.params must be a PlantParams, got int")):
+        Scenario(params=1, trajectory=sc.trajectory, force=sc.force)
 
 
 def test_native_vector_env_equals_gymnasium_sync_vector_env():
