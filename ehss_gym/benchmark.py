@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import tracking_indices
-from .submissions import load_policy
+from .submissions import SubmissionError, load_policy
 from .suite import Suite
 from .vector_env import EHSSVectorEnv
 
@@ -135,7 +135,10 @@ def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: An
     predict_s = 0.0
     for k in range(1, steps + 1):
         tic = time.perf_counter()
-        action, _ = pol.predict(obs, episode_start=start, deterministic=True)
+        try:
+            action, _ = pol.predict(obs, episode_start=start, deterministic=True)
+        except Exception as exc:  # a submitter's predict: any failure is a broken submission, on one line
+            raise SubmissionError(f"policy {policy!r}: predict raised {type(exc).__name__}: {exc}") from exc
         predict_s += time.perf_counter() - tic
         start[:] = False
         obs, _, terminated, _, info = env.step(action)

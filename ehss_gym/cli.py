@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from collections.abc import Callable
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -77,8 +79,8 @@ def _leaderboard(args: argparse.Namespace) -> int:
     try:
         boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
                              backend=args.backend, progress=not args.quiet, address=args.ray_address)
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError, OSError, RuntimeError) as exc:
+        print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     for board in boards:
         print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
@@ -93,18 +95,28 @@ def boards_line(board: dict) -> list[str]:
             for name, row in board["policies"].items()]
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+def _parsed(text: str, kind: type, ok: Callable[[float], bool], expected: str) -> float:
+    """`text` as `kind` (int or float) if `ok` accepts it, else an argparse error naming the value and what was
+    expected."""
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    return _parsed(text, float, lambda v: 0 < v < math.inf, "a finite number > 0")
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+    return _parsed(text, int, lambda v: v >= 1, "an integer >= 1")
+
+
+def _seed(text: str) -> int:
+    return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
 def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
@@ -148,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(ev, default_out="results/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,
                     help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
-    ev.add_argument("--resample", type=int, default=None, metavar="SEED",
+    ev.add_argument("--resample", type=_seed, default=None, metavar="SEED",
                     help="a fresh draw of the same size from the suite's distribution, with this seed")
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
@@ -170,6 +182,11 @@ def main(argv: list[str] | None = None) -> int:
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        resume = " (rerun the same command to resume from the episodes saved)" if args.command in (
+            "evaluate", "leaderboard") else ""
+        print(f"interrupted{resume}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

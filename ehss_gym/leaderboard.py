@@ -34,7 +34,10 @@ def read_submissions(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     if not path.is_file():
         return []
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
     subs = data.get("submissions") if isinstance(data, dict) else None
     if not isinstance(subs, list) or not all(isinstance(s, dict) and {"name", "policy"} <= set(s) for s in subs):
         raise ValueError(f"{path}: expected {{\"submissions\": [{{\"name\": ..., \"policy\": ...}}, ...]}}")
@@ -230,6 +233,8 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
     write the leaderboard files."""
     out = Path(out)
     suites = list_suites() if suites is None else suites
+    if submissions is not None and not Path(submissions).is_file():
+        raise ValueError(f"submissions file {str(submissions)!r} does not exist")
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
     boards = []
     for spec in suites:

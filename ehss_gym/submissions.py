@@ -61,12 +61,14 @@ import json
 import math
 import os
 import re
+import sys
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .extras import require
 from .io import write_atomic
 
 #: policy_class.__module__ written by SB3 -> algorithm name (A2C and PPO share ActorCriticPolicy)
@@ -167,7 +169,15 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
 
 
 def _load_entry_point(spec: str, env: Any) -> Any:
-    policy = _import_callable(spec, f"entry point {spec!r}")(env)
+    # `ehss-gym` as a console script has its own folder, not the working directory, on sys.path; a submitter's
+    # module usually sits in the working directory (appended: it never shadows an installed package)
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
+    factory = _import_callable(spec, f"entry point {spec!r}")
+    try:
+        policy = factory(env)
+    except Exception as exc:  # the submitter's code: any failure is a broken submission, reported on one line
+        raise SubmissionError(f"entry point {spec!r} raised {type(exc).__name__}: {exc}") from exc
     if not callable(getattr(policy, "predict", None)):
         raise SubmissionError(f"entry point {spec!r} returned {type(policy).__name__}, which has no predict()")
     return policy
@@ -188,10 +198,7 @@ def _import_callable(target: str, label: str) -> Any:
 
 def load_sb3_zip(path: str | os.PathLike, env: Any, algo: str | None = None) -> Any:
     """The policy saved by SB3 (or `export_sb3_model`) at `path`, rebuilt without unpickling; see `load_policy`."""
-    try:
-        importlib.import_module("stable_baselines3")
-    except ImportError as exc:
-        raise SubmissionError("loading an SB3 zip needs the 'rl' extra: pip install 'ehss-gym[rl]'") from exc
+    require("stable_baselines3", "rl", "loading an SB3 zip")
     path = Path(path)
     members = _read_members(path)
     where = f"{path}:"

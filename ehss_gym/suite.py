@@ -223,6 +223,8 @@ def build_suite(name: str, resample: int | None = None) -> dict[str, Any]:
     as "paper" has nothing to resample and refuses)."""
     if name not in SUITES:
         raise ValueError(f"unknown suite {name!r}; valid: {list_suites()}")
+    if resample is not None and (isinstance(resample, bool) or not isinstance(resample, int) or resample < 0):
+        raise ValueError(f"resample must be an integer seed >= 0, got {resample!r}")
     seed, n, env_id, train_kwargs, sensors = SUITES[name]
     if seed is None:
         if resample is not None:
@@ -230,7 +232,7 @@ def build_suite(name: str, resample: int | None = None) -> dict[str, Any]:
         entries = _paper_entries()
     else:
         if resample is not None:
-            seed = int(resample)
+            seed = resample
         entries = _draw(name, seed, n)
     duration = max(entry["window"][1] for entry in entries)
     content = {"name": name, "version": SUITE_VERSION, "description": _DESCRIPTIONS[name], "seed": seed,
@@ -286,4 +288,8 @@ def load_suite(spec: str | Path) -> Suite:
         path = SUITE_DIR / f"{spec}.json"
     elif not path.is_file():
         raise ValueError(f"unknown suite {str(spec)!r}: neither a built-in name {list_suites()} nor a file")
-    return suite_from_dict(json.loads(path.read_text()))
+    try:
+        content = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"suite file {str(spec)!r} is not valid JSON ({exc})") from exc
+    return suite_from_dict(content)
