@@ -385,14 +385,30 @@ def _check_space(declared: Any, actual: Any, label: str, where: str) -> None:
                               f"{declared.high.tolist()} differ from the env's {low.tolist()}, {high.tolist()}")
 
 
+def _check_unpacked_size(raw: bytes, where: str) -> None:
+    """torch's format is itself a zip whose records may be deflated (a 40 MB tensor packs into 40 kB): bound what
+    torch.load would unpack, as the outer members are bounded."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as inner:
+            total = sum(info.file_size for info in inner.infolist())
+    except zipfile.BadZipFile:
+        return  # not a zip (torch's legacy format, or garbage): torch.load reads it as it is or refuses it
+    if total > _MAX_BYTES["policy.pth"]:
+        raise SubmissionError(f"{where} policy.pth unpacks to {total} bytes, more than the "
+                              f"{_MAX_BYTES['policy.pth']} accepted")
+
+
 def _load_state_dict(raw: bytes, where: str) -> dict[str, Any]:
     import torch
 
+    _check_unpacked_size(raw, where)
     try:
         state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # weights_only refusals come as UnpicklingError, corrupt files as RuntimeError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise SubmissionError(f"{where} policy.pth refused by torch.load(weights_only=True): {first}") from exc
+        lines = [line for line in str(exc).splitlines() if line.strip()] or [type(exc).__name__]
+        # torch's refusal opens with advice to retry unsafely; the line naming the refused global says why
+        reason = next((line for line in lines if "unsupported" in line.lower()), lines[0])
+        raise SubmissionError(f"{where} policy.pth refused by torch.load(weights_only=True): {reason}") from exc
     if not (isinstance(state, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor)
                                             for k, v in state.items())):
         raise SubmissionError(f"{where} policy.pth must hold a state dict of named tensors")

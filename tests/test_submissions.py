@@ -160,7 +160,9 @@ def test_pickle_in_policy_pth_refused(sac_zip: Path, env: gym.Env, tmp_path: Pat
     buf = io.BytesIO()
     torch.save({"actor.mu.weight": _WritesMarker(marker)}, buf)
     bad = _rewrite(sac_zip, tmp_path / "bad.zip", {"policy.pth": buf.getvalue()})
-    with pytest.raises(SubmissionError, match=r"policy\.pth refused by torch\.load\(weights_only=True\)"):
+    # the message names the refused global (torch's first line only advises retrying without weights_only)
+    with pytest.raises(SubmissionError, match=r"policy\.pth refused by torch\.load\(weights_only=True\): Trying to "
+                                              r"load unsupported GLOBAL posix\.system whose module posix is blocked"):
         load_policy(str(bad), env)
     assert not marker.exists()
     torch.load(io.BytesIO(buf.getvalue()), weights_only=False)
@@ -175,6 +177,27 @@ def test_training_state_members_never_opened(sac_zip: Path, env: gym.Env, tmp_pa
                                                           "actor.optimizer.pth": buf.getvalue()})
     load_policy(str(poisoned), env)
     assert not marker.exists()
+
+
+def test_a_deflated_policy_pth_bomb_refused(sac_zip: Path, env: gym.Env, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """torch's file is a zip that torch.load unpacks whatever its records' compression: 4 MB of zeros deflate to
+    4 kB, under the outer member limit, so the unpacked size is bounded too (the limit lowered to 1 MB here)."""
+    with zipfile.ZipFile(sac_zip) as z:
+        pth = z.read("policy.pth")
+    packed = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(pth)) as zin, zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, zin.read(info))
+        zout.writestr(f"{zin.namelist()[0].split('/')[0]}/data/padding", bytes(4 << 20))
+    assert len(packed.getvalue()) < len(pth) + (64 << 10)
+    bomb = _rewrite(sac_zip, tmp_path / "bomb.zip", {"policy.pth": packed.getvalue()})
+    monkeypatch.setitem(submissions._MAX_BYTES, "policy.pth", 1 << 20)
+    unpacked = sum(i.file_size for i in zipfile.ZipFile(io.BytesIO(packed.getvalue())).infolist())
+    with pytest.raises(SubmissionError, match=rf"policy\.pth unpacks to {unpacked} bytes, more than the 1048576"):
+        load_policy(str(bomb), env)
+    monkeypatch.setitem(submissions._MAX_BYTES, "policy.pth", 256 << 20)
+    load_policy(str(bomb), env)  # torch.load itself unpacks the padding without complaint
 
 
 @pytest.mark.parametrize("change, message", [
