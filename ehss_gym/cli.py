@@ -39,12 +39,24 @@ def _suites(args: argparse.Namespace) -> int:
             print(f"{name:13s} {digest}")
         return 0
     if args.action == "check":
-        stale = [name for name in list_suites() if load_suite(name).sha256 != build_suite(name)["sha256"]]
-        for name in stale:
-            print(f"{name}: the committed file differs from its rebuild (run `ehss-gym suites build`)")
+        stale = 0
+        for name in list_suites():
+            try:
+                same = load_suite(name).sha256 == build_suite(name)["sha256"]
+            except ValueError as exc:  # a file edited by hand fails its own hash before any comparison
+                print(f"{name}: {exc}")
+                stale += 1
+                continue
+            if not same:
+                print(f"{name}: the committed file differs from its rebuild (run `ehss-gym suites build`)")
+                stale += 1
         return 1 if stale else 0
     for name in list_suites():
-        suite = load_suite(name)
+        try:
+            suite = load_suite(name)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
         print(f"{name:13s} {len(suite):4d} scenarios  train: {suite.training_env['id']:28s} {suite.sha256[:12]}")
     return 0
 

@@ -131,3 +131,22 @@ def test_results_are_readable_as_any_file_the_user_writes(workdir, capsys):
     assert code == 0
     assert (workdir / "out" / "tiny" / "pi.json").stat().st_mode & 0o777 == 0o666 & ~umask
     assert json.loads((workdir / "out" / "tiny" / "pi.json").read_text())["complete"] is True
+
+
+def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    import ehss_gym.suite
+
+    folder = tmp_path / "suites"
+    shutil.copytree(ehss_gym.suite.SUITE_DIR, folder)
+    content = json.loads((folder / "paper.json").read_text())
+    content["scenarios"][0]["window"][0] = 1.0
+    (folder / "paper.json").write_text(suite_text(content))
+    monkeypatch.setattr(ehss_gym.suite, "SUITE_DIR", folder)
+    capsys.readouterr()
+    assert main(["suites", "check"]) == 1
+    out = capsys.readouterr().out.strip()
+    assert len(out.splitlines()) == 1 and out.startswith("paper: suite 'paper': content hash ")
+    assert main(["suites"]) == 1
+    assert capsys.readouterr().err.strip().startswith("error: suite 'paper': content hash ")
