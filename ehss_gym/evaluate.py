@@ -29,9 +29,12 @@ SCORE_REFERENCES = ("pi", "eso-arise")
 
 
 def policy_key(policy: str) -> str:
-    """A file-name-safe key of a policy spec; a .zip's key carries the start of its sha256, so that a changed
-    file is never mistaken for results already computed."""
-    if policy.endswith(".zip") and Path(policy).is_file():
+    """A file-name-safe key of a policy spec; a model file's key (a .zip, or any file `load_policy` reads as
+    one) carries the start of its sha256, so that a changed file is never mistaken for results already
+    computed."""
+    from baselines import list_policies
+
+    if policy not in list_policies() and Path(policy).is_file():
         digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
         key = f"{Path(policy).stem}-{digest}"
     else:

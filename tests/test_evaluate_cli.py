@@ -150,3 +150,15 @@ def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsy
     assert len(out.splitlines()) == 1 and out.startswith("paper: suite 'paper': content hash ")
     assert main(["suites"]) == 1
     assert capsys.readouterr().err.strip().startswith("error: suite 'paper': content hash ")
+
+
+def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
+    """`load_policy` reads any existing file as a zip, so its results must be keyed by content like a .zip's."""
+    from ehss_gym.evaluate import policy_key
+
+    (workdir / "model").write_bytes(b"first")
+    first = policy_key("model")
+    (workdir / "model").write_bytes(b"second")
+    assert first.startswith("model-") and policy_key("model").startswith("model-") and policy_key("model") != first
+    (workdir / "pi").write_bytes(b"a file named like a baseline")
+    assert policy_key("pi") == "pi"  # the name still means the baseline, as in load_policy
