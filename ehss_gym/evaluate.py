@@ -70,6 +70,12 @@ def provenance() -> dict[str, Any]:
     versions = {"ehss-gym": __version__, "python": platform.python_version()}
     for package in ("numpy", "gymnasium", "numba", "scipy"):
         versions[package] = metadata.version(package)
+    # a network submission's float32 arithmetic depends on these too; they are optional (extra 'rl')
+    for package in ("torch", "stable-baselines3", "sb3-contrib"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            pass
     # changes under results/ are outputs (a leaderboard run rewrites them as it goes), not code
     status = git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", ":(top,exclude)results")
     return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(status) if status is not None else None,

@@ -162,3 +162,13 @@ def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
     assert first.startswith("model-") and policy_key("model").startswith("model-") and policy_key("model") != first
     (workdir / "pi").write_bytes(b"a file named like a baseline")
     assert policy_key("pi") == "pi"  # the name still means the baseline, as in load_policy
+
+
+def test_provenance_names_the_network_packages_when_installed():
+    from importlib import metadata
+
+    from ehss_gym.evaluate import provenance
+
+    versions = provenance()["versions"]
+    assert versions["torch"] == metadata.version("torch")
+    assert versions["stable-baselines3"] == metadata.version("stable-baselines3")
