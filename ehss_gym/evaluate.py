@@ -22,7 +22,7 @@ from . import __version__
 from .backends import run_chunks, split
 from .extras import require
 from .io import write_json
-from .suite import Suite, build_suite, content_hash, load_suite, suite_from_dict
+from .suite import Suite, build_suite, content_hash, list_suites, load_suite, suite_from_dict
 
 #: the two policies that anchor the normalised score (`ehss_gym.scoring`)
 SCORE_REFERENCES = ("pi", "eso-arise")
@@ -51,6 +51,9 @@ def resolve_suite(spec: str | Path | Suite, resample: int | None = None) -> Suit
         suite = load_suite(spec)
     if resample is None:
         return suite
+    if suite.name not in list_suites():
+        raise ValueError(f"--resample draws from a built-in suite's distribution; suite {suite.name!r} is not one "
+                         f"of {list_suites()}")
     content = build_suite(suite.name, resample=resample)
     content["name"] = f"{suite.name}-resample{resample}"
     content["sha256"] = content_hash(content)
@@ -88,10 +91,15 @@ def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, 
 
     if not path.is_file():
         return {}, 0.0
-    old = json.loads(path.read_text())
-    if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
-        return {}, 0.0
-    return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
+    try:
+        old = json.loads(path.read_text())
+        if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
+            return {}, 0.0
+        return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
+    except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, KeyError, TypeError) as exc:
+        # written atomically, a result file is never half-written: this one was changed by something else
+        raise ValueError(f"{path}: not a result file of ehss-gym evaluate ({type(exc).__name__}: {exc}); "
+                         "delete it to recompute") from exc
 
 
 def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",

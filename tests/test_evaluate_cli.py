@@ -172,3 +172,20 @@ def test_provenance_names_the_network_packages_when_installed():
     versions = provenance()["versions"]
     assert versions["torch"] == metadata.version("torch")
     assert versions["stable-baselines3"] == metadata.version("stable-baselines3")
+
+
+@pytest.mark.parametrize("text", ['{"suite": ', "[1, 2]", '{"suite": {"sha256": "%s"}, "policy_key": "pi"}'])
+def test_a_result_file_changed_by_hand_is_named(text, workdir, capsys):
+    (workdir / "out" / "tiny").mkdir(parents=True)
+    (workdir / "out" / "tiny" / "pi.json").write_text(text.replace("%s", tiny_suite(n=2, t1=0.3).sha256))
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json")
+    path = os.path.join("out", "tiny", "pi.json")
+    assert code == 1 and err.startswith(f"error: ValueError: {path}: not a result file of ehss-gym evaluate (")
+    assert err.endswith("); delete it to recompute") and len(err.splitlines()) == 1
+
+
+def test_resample_of_a_suite_file_that_is_not_built_in_says_so(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json", "--resample", "3")
+    assert (code, err) == (1, "error: ValueError: --resample draws from a built-in suite's distribution; suite "
+                              "'tiny' is not one of ['paper', 'paper-oracle', 'nominal', 'robust', 'wide', "
+                              "'realistic', 'held-out']")
