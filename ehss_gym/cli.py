@@ -101,7 +101,7 @@ def _leaderboard(args: argparse.Namespace) -> int:
 
 
 def boards_line(board: dict) -> list[str]:
-    from .leaderboard import format_number
+    from .evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]

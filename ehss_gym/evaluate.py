@@ -175,21 +175,30 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/
     return result
 
 
+def format_number(value: float, fmt: str) -> str:
+    text = f"{value:{fmt}}"
+    # a tiny negative value rounds to "-0", which reads as a sign where there is none
+    return text.lstrip("-") if float(text) == 0 else text
+
+
+def format_ci(d: dict[str, Any], fmt: str) -> str:
+    """A value with its interval, "v [lo, hi]", from a {"value", "ci95"} dict."""
+    low, high = d["ci95"]
+    return f"{format_number(d['value'], fmt)} [{format_number(low, fmt)}, {format_number(high, fmt)}]"
+
+
 def format_summary(result: dict[str, Any]) -> str:
     """A few lines for the terminal."""
     s = result["summary"]
     mu, fr, lc, sc = s["mu_mm"], s["failure_rate"], s["limit_cycle_rate"], s["score"]
     vs = s["vs_reference"]
-
-    def ci(d: dict[str, Any], fmt: str = ".4g") -> str:
-        return f"{d['value']:{fmt}} [{d['ci95'][0]:{fmt}}, {d['ci95'][1]:{fmt}}]"
-
     return "\n".join([
         f"{result['policy']} on {result['suite']['name']} ({result['suite']['n_scenarios']} scenarios, "
         f"suite {result['suite']['sha256'][:12]}, {result['provenance']['wall_s']:.1f} s)",
-        f"  mean |e| [mm]: IQM {ci(mu['iqm'])}, median {ci(mu['median'])}, mean {ci(mu['mean'])}",
-        f"  failures {ci(fr, '.3f')}, limit cycles {ci(lc, '.3f')}",
-        f"  score {ci(sc, '.1f')} (PI = 0, ESO-ARISE = 100)",
+        f"  mean |e| [mm]: IQM {format_ci(mu['iqm'], '.4g')}, median {format_ci(mu['median'], '.4g')}, "
+        f"mean {format_ci(mu['mean'], '.4g')}",
+        f"  failures {format_ci(fr, '.3f')}, limit cycles {format_ci(lc, '.3f')}",
+        f"  score {format_ci(sc, '.1f')} (PI = 0, ESO-ARISE = 100)",
         f"  error ratio vs {vs['reference']}: {vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}], "
         f"better on {vs['wins']:.0%} of scenarios",
     ])

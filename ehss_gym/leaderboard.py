@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .evaluate import evaluate, policy_key, provenance
+from .evaluate import format_ci as _ci
 from .extras import require
 from .io import write_atomic, write_json
 from .scoring import FAIL_MM, FLOOR_MM, scored_error
@@ -105,16 +106,6 @@ def to_csv(board: dict[str, Any]) -> str:
     for name, row in board["policies"].items():
         writer.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in _csv_row(name, row)])
     return buf.getvalue()
-
-
-def format_number(value: float, fmt: str) -> str:
-    text = f"{value:{fmt}}"
-    # a tiny negative value rounds to "-0", which reads as a sign where there is none
-    return text.lstrip("-") if float(text) == 0 else text
-
-
-def _ci(d: dict[str, Any], fmt: str) -> str:
-    return f"{format_number(d['value'], fmt)} [{format_number(d['ci95'][0], fmt)}, {format_number(d['ci95'][1], fmt)}]"
 
 
 def _pct(d: dict[str, Any]) -> str:

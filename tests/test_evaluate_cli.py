@@ -189,3 +189,13 @@ def test_resample_of_a_suite_file_that_is_not_built_in_says_so(workdir, capsys):
     assert (code, err) == (1, "error: ValueError: --resample draws from a built-in suite's distribution; suite "
                               "'tiny' is not one of ['paper', 'paper-oracle', 'nominal', 'robust', 'wide', "
                               "'realistic', 'held-out']")
+
+
+def test_the_summary_never_prints_minus_zero(workdir, capsys):
+    """BP-PID's score interval on nominal starts just below 0: the summary shows 0.0 there, not -0.0."""
+    from ehss_gym.evaluate import format_summary
+
+    result = ehss_gym.evaluate.evaluate(tiny_suite(n=2, t1=0.3), "pi", out="out", progress=False)
+    result["summary"]["score"] = {"value": -0.04, "ci95": [-0.04, 0.1]}
+    line = format_summary(result).splitlines()[3]
+    assert line == "  score 0.0 [0.0, 0.1] (PI = 0, ESO-ARISE = 100)"
