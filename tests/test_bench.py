@@ -25,7 +25,7 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["bench", "--seconds", "0"], "argument --seconds: expected a number > 0, got '0'"),
+    (["bench", "--seconds", "0"], "argument --seconds: expected a finite number > 0, got '0'"),
     (["bench", "--sizes", "0"], "argument --sizes: expected an integer >= 1, got '0'"),
 ])
 def test_bench_rejects_bad_arguments(argv, message, capsys):

@@ -47,8 +47,8 @@ def test_cli_reproduce(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--duration-scale", "0"], "argument --duration-scale: expected a number > 0, got '0'"),
-    (["--duration-scale", "x"], "argument --duration-scale: invalid"),
+    (["--duration-scale", "0"], "argument --duration-scale: expected a finite number > 0, got '0'"),
+    (["--duration-scale", "x"], "argument --duration-scale: expected a finite number > 0, got 'x'"),
     (["--jobs", "0"], "argument --jobs: expected an integer >= 1, got '0'"),
 ])
 def test_cli_rejects_bad_arguments(tmp_path, capsys, argv, message):
