@@ -124,13 +124,14 @@ def _eso_on_its_own_model(measured_rates: bool, steps: int, delta: float = 50.0
 @pytest.mark.parametrize("measured_rates", [False, True])
 def test_eso_converges_on_a_known_plant(measured_rates):
     """The estimates converge to the true states and Delta. Position-only, the error dynamics have a slow pole
-    near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+    near -3.3 rad/s (see `baselines.eso`), hence the longer run. Relative errors at the end measured at
+    3e-5 to 7e-5 (the ESO's RK4 step over the 1 ms period), allowed 2e-4."""
     delta = 50.0
     eso, state, _ = _eso_on_its_own_model(measured_rates, 1000 if measured_rates else 3000, delta)
     est = eso.xhat[0]
-    assert abs(est[3] - delta) < 1e-3 * delta
-    assert abs(est[1] - state[1]) < 1e-3 * max(abs(state[1]), 1e-3)
-    assert abs(est[2] - state[2]) < 1e-3 * max(abs(state[2]), 1e-1)
+    assert abs(est[3] - delta) < 2e-4 * delta
+    assert abs(est[1] - state[1]) < 2e-4 * max(abs(state[1]), 1e-3)
+    assert abs(est[2] - state[2]) < 2e-4 * max(abs(state[2]), 1e-1)
 
 
 def test_position_only_eso_disturbance_time_constant():
@@ -358,3 +359,95 @@ def test_bp_pid_stays_close_to_pi(case, measured):
     assert max(differences) < 1.5 * measured
     moved = np.abs(bp["gains"] - bp["gains"][0]).max(axis=0)
     assert np.all(moved < 1.5 * np.array([4.1, 2.5, 0.016]))
+
+
+def test_defaults_are_the_articles_gains():
+    """Section 6 of the article (and the documented BP-PID box around its PI gains)."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    for name in ("eso-arise", "arise"):
+        p = baselines.make_policy(name, env)
+        assert (p.k1, p.k2, p.k3, p.k3r, p.kr, p.beta, p.eso.omega0) == (200.0, 180.0, 0.08, 0.08, 0.012, 0.05, 100.0)
+        assert p.alpha_min.tolist() == [5e-5, 0.03, 2.5, 8e-3] and p.alpha_max.tolist() == [7e-5, 0.07, 3.5, 20.2e-3]
+        assert p.alpha0.tolist() == [6.5e-5, 0.04, 3.0, 8.2e-3] and p.gamma.tolist() == [1e-15, 2e-2, 1e-3, 5e-10]
+        assert p.regressor == "phi2" and p.alpha_hat.tolist() == [p.alpha0.tolist()]
+    pi = baselines.make_policy("pi", env)
+    assert (pi.kP, pi.kI) == (410.0, 10.0)
+    bp = baselines.make_policy("bp-pid", env)
+    assert (bp.lr, bp.momentum, bp.x_scale, bp.error_scale, bp.init_scale) == (0.28, 0.3, 0.01, 1e-3, 0.5)
+    assert bp.center.tolist() == [410.0, 10.0, 0.05] and bp.span.tolist() == [10.0, 10.0, 0.05]
+    assert np.abs(bp.w_hidden).max() <= 0.5 and np.abs(bp.w_hidden).max() > 0.4
+    # constructed directly, a policy is for one env
+    assert baselines.PI(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+    assert baselines.BPPID(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+    assert baselines.EsoArise(pi.obs_index, "pressure", 1e-3, 10.0).num_envs == 1
+
+
+GAINS = {"eso-arise": ("k1", "k2", "k3", "k3r", "kr", "beta", "omega0"), "pi": ("kP", "kI"),
+         "bp-pid": ("lr", "momentum", "x_scale", "error_scale", "init_scale")}
+
+
+@pytest.mark.parametrize(("name", "gain"), [(name, gain) for name, gains in GAINS.items() for gain in gains])
+def test_every_gain_is_checked_by_name(name, gain):
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    with pytest.raises(ValueError, match=re.escape(f"{gain} must be a finite number ")):
+        baselines.make_policy(name, env, **{gain: -1.0})
+
+
+@pytest.mark.parametrize(("name", "vector"), [("eso-arise", "alpha_min"), ("eso-arise", "alpha_max"),
+                                              ("eso-arise", "alpha0"), ("eso-arise", "gamma"),
+                                              ("bp-pid", "center"), ("bp-pid", "span")])
+def test_every_vector_gain_is_checked_by_name(name, vector):
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    n = 4 if name == "eso-arise" else 3
+    with pytest.raises(ValueError, match=re.escape(f"{vector} must be {n} finite number(s), got [1.0, 2.0]")):
+        baselines.make_policy(name, env, **{vector: [1.0, 2.0]})
+
+
+@pytest.mark.parametrize("sensors", ["position", "pressure", "full"])
+def test_observation_columns_reach_the_controllers_in_si_units(sensors):
+    """Every entry a controller reads, from its own column and scaled to SI: error um -> m, x and the reference
+    jet mm -> m (per s^k), u_prev a fraction of u_max -> V, v and a (full only) mm -> m."""
+    env = gym.make("ehss_gym/EHSS-v0", sensors=sensors)
+    index = env.unwrapped.obs_index
+    policy = baselines.make_policy("pi", env)
+    obs = np.zeros(len(index))
+    for j, name in enumerate(index):
+        obs[index[name]] = j + 1.0
+    s = policy._signals(obs[None, :])
+    value = {name: index[name] + 1.0 for name in index}
+    assert s.e[0] == pytest.approx(value["error"] * 1e-6) and s.x[0] == pytest.approx(value["x"] * 1e-3)
+    refs = ("x_ref", "dx_ref", "d2x_ref", "d3x_ref", "d4x_ref")
+    assert s.xd[:, 0] == pytest.approx([value[k] * 1e-3 for k in refs])
+    assert s.u_prev[0] == pytest.approx(value["u_prev"] * 10.0)
+    if sensors == "full":
+        assert (s.v[0], s.a[0]) == pytest.approx((value["v"] * 1e-3, value["a"] * 1e-3))
+    else:
+        assert s.v is None and s.a is None
+
+
+@pytest.mark.parametrize(("build", "message"), [
+    (lambda idx: baselines.PI(idx, "pressure", 0.0, 10.0), "dt must be a finite number > 0, got 0.0"),
+    (lambda idx: baselines.PI(idx, "pressure", 1e-3, 0.0), "u_max must be a finite number > 0, got 0.0"),
+    (lambda idx: baselines.PI(idx, "pressure", 1e-3, 10.0, kP=True), "kP must be a real number, got True"),
+    (lambda idx: baselines.BPPID(idx, "pressure", 1e-3, 10.0, momentum=1.0), "momentum must be < 1, got 1.0"),
+    (lambda idx: baselines.BPPID(idx, "pressure", 1e-3, 10.0, error_scale=0.0),
+     "error_scale must be a finite number > 0, got 0.0"),
+    (lambda idx: ExtendedStateObserver(dt=0.0), "dt must be a finite number > 0, got 0.0"),
+    (lambda idx: ExtendedStateObserver(refresh_rtol=-1.0), "refresh_rtol must be a finite number >= 0, got -1.0"),
+    (lambda idx: ExtendedStateObserver(measured_rates=True).update(np.zeros(1), np.zeros(1), np.ones((4, 1))),
+     "this ESO uses measured rates: update() needs v and a"),
+])
+def test_boundary_arguments_are_refused_by_name(build, message):
+    index = gym.make("ehss_gym/EHSS-Paper-Normal-v0").unwrapped.obs_index
+    with pytest.raises(ValueError, match=re.escape(message)):
+        build(index)
+
+
+def test_bp_pid_without_learning_keeps_its_initial_network():
+    """lr = 0 with momentum: nothing to carry, so the weights never leave their initial values (a start clears
+    the momentum terms to zero)."""
+    env = gym.make("ehss_gym/EHSS-Paper-Fast-v0", duration=0.3)
+    policy = baselines.make_policy("bp-pid", env, lr=0.0, momentum=0.3)
+    w_hidden, w_out = policy.w_hidden.copy(), policy.w_out.copy()
+    rollout(env, policy, seed=0)
+    assert np.array_equal(policy.w_hidden, w_hidden) and np.array_equal(policy.w_out, w_out)
