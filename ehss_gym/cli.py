@@ -43,7 +43,7 @@ def _suites(args: argparse.Namespace) -> int:
         for name in list_suites():
             try:
                 same = load_suite(name).sha256 == build_suite(name)["sha256"]
-            except ValueError as exc:  # a file edited by hand fails its own hash before any comparison
+            except (ValueError, OSError) as exc:  # a file edited by hand fails its own hash; a deleted one
                 print(f"{name}: {exc}")
                 stale += 1
                 continue
@@ -54,7 +54,7 @@ def _suites(args: argparse.Namespace) -> int:
     for name in list_suites():
         try:
             suite = load_suite(name)
-        except ValueError as exc:
+        except (ValueError, OSError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
         print(f"{name:13s} {len(suite):4d} scenarios  train: {suite.training_env['id']:28s} {suite.sha256[:12]}")

@@ -150,6 +150,9 @@ def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsy
     assert len(out.splitlines()) == 1 and out.startswith("paper: suite 'paper': content hash ")
     assert main(["suites"]) == 1
     assert capsys.readouterr().err.strip().startswith("error: suite 'paper': content hash ")
+    (folder / "paper.json").unlink()
+    assert main(["suites", "check"]) == 1
+    assert capsys.readouterr().out.strip() == f"paper: [Errno 2] No such file or directory: '{folder / 'paper.json'}'"
 
 
 def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
