@@ -123,6 +123,10 @@ def _positive_float(text: str) -> float:
     return _parsed(text, float, lambda v: 0 < v < math.inf, "a finite number > 0")
 
 
+def _fraction(text: str) -> float:
+    return _parsed(text, float, lambda v: 0 < v <= 1, "a number in (0, 1]")
+
+
 def _positive_int(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 1, "an integer >= 1")
 
@@ -154,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_bench)
     rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
     rep.add_argument("--out", default="results/paper", help="output folder")
-    rep.add_argument("--duration-scale", type=_positive_float, default=1.0,
+    rep.add_argument("--duration-scale", type=_fraction, default=1.0,
                      help="scale of the episode lengths, in (0, 1] (shortened horizons for tests)")
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")

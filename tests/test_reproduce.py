@@ -47,8 +47,10 @@ def test_cli_reproduce(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--duration-scale", "0"], "argument --duration-scale: expected a finite number > 0, got '0'"),
-    (["--duration-scale", "x"], "argument --duration-scale: expected a finite number > 0, got 'x'"),
+    (["--duration-scale", "0"], "argument --duration-scale: expected a number in (0, 1], got '0'"),
+    (["--duration-scale", "x"], "argument --duration-scale: expected a number in (0, 1], got 'x'"),
+    (["--duration-scale", "1.5"], "argument --duration-scale: expected a number in (0, 1], got '1.5'"),
+    (["--duration-scale", "nan"], "argument --duration-scale: expected a number in (0, 1], got 'nan'"),
     (["--jobs", "0"], "argument --jobs: expected an integer >= 1, got '0'"),
 ])
 def test_cli_rejects_bad_arguments(tmp_path, capsys, argv, message):
