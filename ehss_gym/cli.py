@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from collections.abc import Callable
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -37,12 +39,24 @@ def _suites(args: argparse.Namespace) -> int:
             print(f"{name:13s} {digest}")
         return 0
     if args.action == "check":
-        stale = [name for name in list_suites() if load_suite(name).sha256 != build_suite(name)["sha256"]]
-        for name in stale:
-            print(f"{name}: the committed file differs from its rebuild (run `ehss-gym suites build`)")
+        stale = 0
+        for name in list_suites():
+            try:
+                same = load_suite(name).sha256 == build_suite(name)["sha256"]
+            except (ValueError, OSError) as exc:  # a file edited by hand fails its own hash; a deleted one
+                print(f"{name}: {exc}")
+                stale += 1
+                continue
+            if not same:
+                print(f"{name}: the committed file differs from its rebuild (run `ehss-gym suites build`)")
+                stale += 1
         return 1 if stale else 0
     for name in list_suites():
-        suite = load_suite(name)
+        try:
+            suite = load_suite(name)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
         print(f"{name:13s} {len(suite):4d} scenarios  train: {suite.training_env['id']:28s} {suite.sha256[:12]}")
     return 0
 
@@ -77,8 +91,8 @@ def _leaderboard(args: argparse.Namespace) -> int:
     try:
         boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
                              backend=args.backend, progress=not args.quiet, address=args.ray_address)
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, TypeError, OSError, RuntimeError) as exc:
+        print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     for board in boards:
         print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
@@ -87,24 +101,38 @@ def _leaderboard(args: argparse.Namespace) -> int:
 
 
 def boards_line(board: dict) -> list[str]:
-    from .leaderboard import format_number
+    from .evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+def _parsed(text: str, kind: type, ok: Callable[[float], bool], expected: str) -> float:
+    """`text` as `kind` (int or float) if `ok` accepts it, else an argparse error naming the value and what was
+    expected."""
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    return _parsed(text, float, lambda v: 0 < v < math.inf, "a finite number > 0")
+
+
+def _fraction(text: str) -> float:
+    return _parsed(text, float, lambda v: 0 < v <= 1, "a number in (0, 1]")
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+    return _parsed(text, int, lambda v: v >= 1, "an integer >= 1")
+
+
+def _seed(text: str) -> int:
+    return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
 def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
@@ -130,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_bench)
     rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
     rep.add_argument("--out", default="results/paper", help="output folder")
-    rep.add_argument("--duration-scale", type=_positive_float, default=1.0,
+    rep.add_argument("--duration-scale", type=_fraction, default=1.0,
                      help="scale of the episode lengths, in (0, 1] (shortened horizons for tests)")
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -148,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(ev, default_out="results/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,
                     help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
-    ev.add_argument("--resample", type=int, default=None, metavar="SEED",
+    ev.add_argument("--resample", type=_seed, default=None, metavar="SEED",
                     help="a fresh draw of the same size from the suite's distribution, with this seed")
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
@@ -170,6 +198,11 @@ def main(argv: list[str] | None = None) -> int:
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        resume = " (rerun the same command to resume from the episodes saved)" if args.command in (
+            "evaluate", "leaderboard") else ""
+        print(f"interrupted{resume}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
