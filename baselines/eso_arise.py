@@ -73,6 +73,7 @@ class EsoArise(BatchPolicy):
 
     Attributes:
         alpha_hat: (N, 4) current parameter estimates.
+        z3: (N,) the error signal z3 of the last call.
         eso: the `ExtendedStateObserver` (its `z` holds the state and disturbance estimates).
     """
 
@@ -117,6 +118,11 @@ class EsoArise(BatchPolicy):
     def alpha_hat(self) -> np.ndarray:
         """(N, 4) current estimates of (alpha1, ..., alpha4) (a copy)."""
         return self._alpha.T.copy()
+
+    @property
+    def z3(self) -> np.ndarray:
+        """(N,) z3 of the last `predict` call [m/s^2] (a copy)."""
+        return self._z3_prev.copy()
 
     def _rates(self, s: Signals) -> tuple[np.ndarray, np.ndarray]:
         if self.measured_rates:

@@ -19,6 +19,10 @@ DEFAULT_SENSOR_NOISE = {"noise_x": 2e-7, "quant_x": 1e-7, "noise_P": 1e4, "quant
 
 ENV_IDS = ["ehss_gym/EHSS-v0"] + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PAPER_TASKS]
 
+#: The residual task (`agents.residual`): an agent's correction on top of a base controller, on any plant task
+#: above (kwarg `task`).
+RESIDUAL_ENV_ID = "ehss_gym/EHSS-Residual-v0"
+
 
 def _register() -> None:
     if ENV_IDS[0] in registry:
@@ -30,9 +34,11 @@ def _register() -> None:
         register(id=f"ehss_gym/EHSS-Paper-{case}-v0", entry_point="ehss_gym.env:EHSSEnv",
                  vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv",
                  kwargs={"trajectory": trajectory, "force": "paper", "randomize": False, "duration": duration})
+    register(id=RESIDUAL_ENV_ID, entry_point="agents.residual:ResidualEnv",
+             vector_entry_point="agents.residual:ResidualVectorEnv")
 
 
 _register()
 
-__all__ = ["DEFAULT_RANGES", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS", "PlantParams", "Scenario",
-           "__version__", "alpha", "theta"]
+__all__ = ["DEFAULT_RANGES", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS", "PlantParams", "RESIDUAL_ENV_ID",
+           "Scenario", "__version__", "alpha", "theta"]

@@ -1,0 +1,468 @@
+"""The residual task: an RL agent adds a bounded correction to a scripted base controller's valve command.
+
+The base controller (`baselines.make_policy(name, ...)`, default "eso-arise"; "none" for pure RL) runs inside
+the env at the plant rate, batched over all envs, and is fed every plant observation; since the plant reports
+the command that actually reached the valve (`u_prev`), its observer always sees base command plus residual.
+The agent decides every `hold` plant steps and its action is held in between:
+
+    u = clip(u_base + s a, -1, 1)   (action units, u / u_max),   a in [-1, 1],   s = `ResidualConfig.scale`
+
+## Action space
+`Box(-1, 1, (1,), float32)`: the residual a; the valve sees s a on top of the base command.
+
+## Observation space
+`Box` of float32, entries clipped to the bound, built from the plant's raw observation (measured signals
+only) and the base controller's internal signals, by `ResidualObservation`:
+
+| name      | scaling                                          | bound | when                       |
+|-----------|--------------------------------------------------|-------|----------------------------|
+| error     | sign(e) log10(1 + abs(e)/e0), measured e         | 10    | always                     |
+| x         | measured x / x_stroke                            | 2     | always                     |
+| P1, P2    | measured pressure / nominal P_s                  | 2     | sensors "pressure", "full" |
+| P_L       | (P1 - P2) / nominal P_s                          | 2     | sensors "pressure", "full" |
+| ref_0..3  | x_d^(k) / (A w^k), A = 10 mm, w = 4 pi rad/s     | 10    | always                     |
+| u_base    | the base's command for this step (action units)  | 1     | always                     |
+| a_prev    | the previous residual action                     | 1     | always                     |
+| z3        | symlog(z3 / (k1 k2 e0))                          | 10    | base eso-arise or arise    |
+| de_hat    | symlog((v_hat - x_d') / (e0 w0))                 | 10    | base eso-arise or arise    |
+| dde_hat   | symlog((a_hat - x_d'') / (e0 w0^2))              | 10    | base eso-arise or arise    |
+| dist      | alpha1_hat x4_hat / u_max (the ESO's disturbance | 10    | base eso-arise or arise    |
+|           | estimate in action units)                        |       |                            |
+| alpha_1..4| alpha_hat mapped from [alpha_min, alpha_max] to  | 1     | base eso-arise or arise    |
+|           | [-1, 1]                                          |       |                            |
+
+symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0`; v_hat, a_hat are the ESO's estimates (the
+measured rates with sensors "full"), w0 its bandwidth. A = 10 mm and w = 4 pi rad/s are the largest reference
+amplitude and the article's fast case, so the reference entries stay O(1). Other bases contribute no internal
+signals.
+
+## Rewards
+Per decision, the mean over its plant steps of the tracking term, minus penalties on the residual:
+
+    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_a a^2 - c_da (a - a_prev)^2
+
+with e the true tracking error: every decade of error between eps and e_max is worth 1 (5 at the floor
+eps = 0.1 um, 4 at e0 = 1 um, 1 at 1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that
+ending an episode early (a failure) never pays.
+
+## Episode end
+That of the plant task (`ehss_gym.EHSSEnv`); an episode's length must be a whole number of decisions.
+An episode that ends (by failure) inside a decision is reported by that decision, which is rewarded over its
+steps up to the end; the plant restarts that env at once and the base controller alone drives the new
+episode's first steps until the next decision. `final_obs` carries the last plant observation with the base
+controller's signals of the step before (the base never sees an episode's last observation: the plant has
+already restarted it).
+
+## Arguments
+`task` (a registered id of an `ehss_gym` plant task, default "ehss_gym/EHSS-v0"; its registered kwargs are
+used, overridden by any plant kwargs given here), `residual` (a `ResidualConfig` or a dict of its fields).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from baselines import EsoArise, make_policy
+
+DEFAULT_TASK = "ehss_gym/EHSS-v0"
+
+#: reference amplitude [m] and angular frequency [rad/s] that scale x_d and its derivatives
+_REF_AMPLITUDE, _REF_OMEGA = 0.01, 4.0 * np.pi
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    """Settings of the residual task (module docstring).
+
+    Args:
+        base: base controller name (`baselines.list_policies()`), or "none" for pure RL (u_base = 0).
+        base_kwargs: gains passed to `baselines.make_policy`.
+        scale: residual authority s in action units (u / u_max): a = 1 adds s u_max volts.
+        decision_rate: agent decisions per second [Hz]; must divide the plant's control rate.
+        e0: error scale of the observation [m].
+        eps: error floor of the reward [m].
+        e_max: error at which the tracking reward reaches 0 [m].
+        c_residual: weight c_a of a^2.
+        c_rate: weight c_da of (a - a_prev)^2.
+    """
+
+    base: str = "eso-arise"
+    base_kwargs: dict[str, Any] = field(default_factory=dict)
+    scale: float = 0.1
+    decision_rate: float = 250.0
+    e0: float = 1e-6
+    eps: float = 1e-7
+    e_max: float = 1e-2
+    c_residual: float = 0.01
+    c_rate: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.base, str):
+            raise TypeError(f"base must be a policy name (str), got {self.base!r}")
+        if not isinstance(self.base_kwargs, dict):
+            raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
+        for name in ("scale", "decision_rate", "e0", "eps", "e_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+                raise ValueError(f"ResidualConfig.{name} must be a finite number > 0, got {value!r}")
+        for name in ("c_residual", "c_rate"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+                raise ValueError(f"ResidualConfig.{name} must be a finite number >= 0, got {value!r}")
+        if self.e_max <= self.eps:
+            raise ValueError(f"ResidualConfig.e_max must exceed eps, got e_max={self.e_max!r}, eps={self.eps!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ResidualConfig:
+        if isinstance(d, ResidualConfig):
+            return d
+        if not isinstance(d, dict):
+            raise TypeError(f"a residual config must be a ResidualConfig or a dict, got {type(d).__name__}")
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown ResidualConfig field(s) {sorted(unknown)}")
+        return cls(**d)
+
+    def hold(self, control_rate: float) -> int:
+        """Plant steps per decision at the plant's `control_rate` [Hz]."""
+        ratio = control_rate / self.decision_rate
+        hold = int(round(ratio))
+        if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
+            raise ValueError(f"decision_rate {self.decision_rate!r} Hz must divide the control rate "
+                             f"{control_rate!r} Hz")
+        return hold
+
+
+class NoBase:
+    """The base of pure RL: u_base = 0, no internal state (an SB3-style `predict`, as the baselines)."""
+
+    name = "none"
+
+    def __init__(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return np.zeros((self.num_envs, 1), dtype=np.float32), state
+
+
+def make_base(config: ResidualConfig, env: Any) -> Any:
+    """The base controller of `config` for `env` (a plant env or vector env), or `NoBase` for "none"."""
+    if config.base == "none":
+        return NoBase(int(getattr(env, "num_envs", 1)))
+    return make_policy(config.base, env, **config.base_kwargs)
+
+
+def tracking_reward(error: np.ndarray, config: ResidualConfig) -> np.ndarray:
+    """max(0, log10(e_max / sqrt(e^2 + eps^2))) for the true tracking error `error` [m]: 1 per decade."""
+    e = np.asarray(error, dtype=np.float64)
+    return np.maximum(0.0, np.log10(config.e_max) - 0.5 * np.log10(e * e + config.eps * config.eps))
+
+
+def _symlog(y: np.ndarray) -> np.ndarray:
+    return np.sign(y) * np.log10(1.0 + np.abs(y))
+
+
+class ResidualObservation:
+    """Builds the residual agent's observation (module docstring's table) from the plant's raw observation,
+    the base controller's state, its command and the previous residual; shared by the env and by
+    `policy_from_submission`, so that both see bit for bit the same numbers."""
+
+    def __init__(self, plant: Any, base: Any, config: ResidualConfig) -> None:
+        unwrapped = plant.unwrapped
+        self.index = unwrapped.obs_index
+        self.sensors = unwrapped.config.sensors
+        p = unwrapped.config.params
+        self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
+        self.e0 = config.e0
+        self.base = base
+        names = ["error", "x"]
+        bounds = [10.0, 2.0]
+        if self.sensors != "position":
+            names += ["P1", "P2", "P_L"]
+            bounds += [2.0, 2.0, 2.0]
+        names += ["ref_0", "ref_1", "ref_2", "ref_3", "u_base", "a_prev"]
+        bounds += [10.0] * 4 + [1.0, 1.0]
+        self.internal = isinstance(base, EsoArise)
+        if self.internal:
+            names += ["z3", "de_hat", "dde_hat", "dist", "alpha_1", "alpha_2", "alpha_3", "alpha_4"]
+            bounds += [10.0] * 4 + [1.0] * 4
+        self.names = names
+        self.bound = np.array(bounds)
+        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
+        self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
+        # raw units mm, mm/s, ... -> SI, divided by A w^k
+        self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
+
+    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray) -> np.ndarray:
+        """(N, n) float32 observation from raw plant observations (N, n_raw), base commands and previous
+        residual actions (N,); the base's internal signals are read from its current state."""
+        raw = np.asarray(raw, dtype=np.float64)
+        ix = self.index
+        e = raw[:, ix["error"]] * 1e-6
+        cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
+        if self.sensors != "position":
+            p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
+            cols += [p1, p2, p1 - p2]
+        ref = raw[:, self._ref_cols] * self._ref_scale
+        cols += [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], u_base, a_prev]
+        if self.internal:
+            b = self.base
+            xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
+            z = b.eso.z
+            v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
+            w0 = b.eso.omega0
+            alpha = b.alpha_hat
+            span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
+            cols += [_symlog(b.z3 / (b.k1 * b.k2 * self.e0)), _symlog((v_hat - xd1) / (self.e0 * w0)),
+                     _symlog((a_hat - xd2) / (self.e0 * w0**2)), alpha[:, 0] * z[3] / self.u_max]
+            cols += list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
+        obs = np.stack(cols, axis=1)
+        return np.clip(obs, -self.bound, self.bound).astype(np.float32)
+
+
+def _plant_kwargs(task: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The registered kwargs of the plant task `task`, updated with `overrides`."""
+    import ehss_gym  # noqa: F401  (registers the plant tasks)
+
+    try:
+        spec = gym.spec(task)
+    except gym.error.Error as err:
+        raise ValueError(f"task must be a registered ehss_gym plant task id, got {task!r}") from err
+    if spec.vector_entry_point != "ehss_gym.vector_env:EHSSVectorEnv":
+        raise ValueError(f"task {task!r} is not an ehss_gym plant task (its vector entry point is "
+                         f"{spec.vector_entry_point!r})")
+    return {**spec.kwargs, **overrides}
+
+
+class ResidualVectorEnv(VectorEnv):
+    """The residual task (module docstring) on N envs: one `ehss_gym.EHSSVectorEnv` of the plant task, the
+    base controller batched over it, Gymnasium's SAME_STEP autoreset (the ending step returns the next
+    episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
+
+    Info: the plant's step info after the decision's last plant step (arrays over envs), plus "u_base" (the
+    base's command of that step) and "residual" (s a), both in action units.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
+                 **plant_kwargs: Any) -> None:
+        from ehss_gym import EHSSVectorEnv
+
+        self.residual = ResidualConfig() if residual is None else ResidualConfig.from_dict(residual)
+        self.task = task
+        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **_plant_kwargs(task, plant_kwargs))
+        self.num_envs = self.plant.num_envs
+        self.config = self.plant.config
+        self.hold = self.residual.hold(self.config.control_rate)
+        if self.config.max_steps % self.hold:
+            raise ValueError(f"the episode ({self.config.max_steps} plant steps) must be a whole number of "
+                             f"decisions of {self.hold} steps")
+        self.render_mode = None
+        self.base = make_base(self.residual, self.plant)
+        self.observer = ResidualObservation(self.plant, self.base, self.residual)
+        self.single_observation_space = self.observer.space
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        n = self.num_envs
+        self._raw = np.zeros((n, self.plant.single_observation_space.shape[0]), dtype=np.float32)
+        self._u_base = np.zeros(n)
+        self._a_prev = np.zeros(n)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        # a partial reset would advance the other envs' base controllers by one extra call
+        if options is not None and "reset_mask" in options:
+            raise ValueError("ResidualVectorEnv.reset does not take 'reset_mask'; valid options: ['scenario']")
+        raw, info = self.plant.reset(seed=seed, options=options)
+        start = np.ones(self.num_envs, dtype=bool)
+        self._raw = raw
+        self._u_base = self._base_command(raw, start)
+        self._a_prev[:] = 0.0
+        return self._observe(), info
+
+    def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
+        action, _ = self.base.predict(raw, episode_start=start)
+        return np.asarray(action, dtype=np.float64).reshape(self.num_envs)
+
+    def _observe(self) -> np.ndarray:
+        return self.observer.build(self._raw, self._u_base, self._a_prev)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n, c = self.num_envs, self.residual
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape not in ((n, 1), (n,)) or not np.isfinite(a).all():
+            raise ValueError(f"actions must be finite with shape ({n}, 1), got {a!r}")
+        a = np.clip(a.reshape(n), -1.0, 1.0)
+        res = c.scale * a
+        active = np.ones(n, dtype=bool)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        tracking = np.zeros(n)
+        steps = np.zeros(n)
+        final_obs = np.full(n, None, dtype=object)
+        final_info: dict[str, Any] = {}
+        for _ in range(self.hold):
+            # float32, as a policy's action reaching the plant env would be
+            u = np.clip(self._u_base + np.where(active, res, 0.0), -1.0, 1.0).astype(np.float32)
+            raw, _, term, trunc, info = self.plant.step(u.reshape(n, 1))
+            tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
+            steps += active
+            ended = (term | trunc) & active
+            if ended.any():
+                terminated |= term & active
+                truncated |= trunc & active
+                last_raw = raw.copy()
+                last_raw[ended] = np.stack(list(info["final_obs"][ended]))
+                final = self.observer.build(last_raw, self._u_base, a)
+                for i in np.flatnonzero(ended):
+                    final_obs[i] = final[i]
+                final_info = _merge_final_info(final_info, info["final_info"], ended, n)
+                active &= ~ended
+            self._u_base = self._base_command(raw, term | trunc)
+        self._raw = raw
+        reward = tracking / steps - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2
+        ended = terminated | truncated
+        self._a_prev = np.where(ended, 0.0, a)
+        info = dict(info)
+        for key in ("final_obs", "_final_obs", "final_info", "_final_info"):
+            info.pop(key, None)
+        info["u_base"] = self._u_base.copy()
+        info["residual"] = res
+        if ended.any():
+            info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
+            info["final_info"], info["_final_info"] = final_info, ended.copy()
+        return self._observe(), reward, terminated, truncated, info
+
+
+def _merge_final_info(acc: dict[str, Any], new: dict[str, Any], ended: np.ndarray, n: int) -> dict[str, Any]:
+    """`acc` with the plant's final info of the envs in `ended` (envs may end at different plant steps)."""
+    for key, value in new.items():
+        if key.startswith("_") or not isinstance(value, np.ndarray) or value.shape[:1] != (n,):
+            continue
+        if key not in acc:
+            acc[key] = value.copy()
+        else:
+            acc[key][ended] = value[ended]
+    return acc
+
+
+class ResidualEnv(gym.Env[np.ndarray, np.ndarray]):
+    """The residual task (module docstring) as a single Gymnasium env: `ResidualVectorEnv` with one env.
+
+    Info: as `ResidualVectorEnv`'s, with scalars instead of arrays of one.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
+                 **plant_kwargs: Any) -> None:
+        self.vector = ResidualVectorEnv(1, task, residual, **plant_kwargs)
+        self.residual, self.config, self.hold = self.vector.residual, self.vector.config, self.vector.hold
+        self.observation_space = self.vector.single_observation_space
+        self.action_space = self.vector.single_action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        obs, info = self.vector.reset(seed=seed, options=options)
+        return obs[0], _first(info)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
+        if terminated[0] or truncated[0]:
+            obs = info["final_obs"]
+            info = {**info["final_info"], "u_base": info["u_base"], "residual": info["residual"]}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+
+def _first(info: dict[str, Any]) -> dict[str, Any]:
+    """The entries of env 0 of a vector info (scalars), nested dicts included; masks dropped."""
+    out = {}
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        if isinstance(value, dict):
+            out[key] = _first(value)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1:
+            item = value[0]
+            out[key] = item.item() if isinstance(item, np.generic) else item
+        else:
+            out[key] = value
+    return out
+
+
+class ResidualPolicy:
+    """A trained residual agent on the raw plant task, with SB3's `predict`: the base controller, the hold,
+    the observation and the clipping of `ResidualVectorEnv`, so that the evaluator scores it with the code it
+    scores the baselines with.
+
+    Args:
+        actor: any object with SB3's `predict(observation, deterministic=...)` over the residual observation.
+        config: the residual task the actor was trained on.
+        env: the plant env or vector env (raw observations) the policy will act on.
+    """
+
+    def __init__(self, actor: Any, config: ResidualConfig, env: Any) -> None:
+        self.actor = actor
+        self.residual = config
+        unwrapped = env.unwrapped
+        self.num_envs = int(getattr(env, "num_envs", getattr(unwrapped, "num_envs", 1)))
+        self.hold = config.hold(unwrapped.config.control_rate)
+        self.base = make_base(config, env)
+        self.observer = ResidualObservation(env, self.base, config)
+        n = self.num_envs
+        self._phase = np.zeros(n, dtype=np.int64)
+        self._a = np.zeros(n)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Restart all envs (or those in `mask`) at their next `predict` call."""
+        if hasattr(self.base, "reset"):
+            self.base.reset(mask)
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self._phase[mask] = 0
+        self._a[mask] = 0.0
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions (N, 1) (or (1,) for one observation of shape (n_obs,)) for raw plant observations."""
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        raw = obs.reshape(1, -1) if single else obs
+        n = self.num_envs
+        start = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+        self._phase[start] = 0
+        self._a[start] = 0.0
+        action, _ = self.base.predict(raw, episode_start=start)
+        u_base = np.asarray(action, dtype=np.float64).reshape(n)
+        decide = self._phase == 0
+        if decide.any():
+            robs = self.observer.build(raw, u_base, self._a)
+            a, _ = self.actor.predict(robs, deterministic=deterministic)
+            a = np.clip(np.asarray(a, dtype=np.float64).reshape(n), -1.0, 1.0)
+            self._a = np.where(decide, a, self._a)
+        self._phase = (self._phase + 1) % self.hold
+        u = np.clip(u_base + self.residual.scale * self._a, -1.0, 1.0).astype(np.float32)
+        return (u.reshape(1) if single else u.reshape(n, 1)), state
+
+
+def policy_from_submission(sb3_policy: Any, metadata: dict[str, Any], env: Any) -> ResidualPolicy:
+    """The policy of a residual submission for the raw plant `env`: `sb3_policy` (the trained actor, with
+    SB3's `predict`) on top of the base controller named in `metadata["residual"]` (a `ResidualConfig` dict,
+    as `agents.train` writes it)."""
+    if not isinstance(metadata, dict) or "residual" not in metadata:
+        raise ValueError("a residual submission's metadata needs a 'residual' entry (the ResidualConfig dict)")
+    return ResidualPolicy(sb3_policy, ResidualConfig.from_dict(metadata["residual"]), env)

@@ -1,0 +1,121 @@
+"""The residual task: env checkers, zero residual = base alone, reward scale, autoreset, and the submission
+policy reproducing the env's commands."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import ehss_gym
+from agents.residual import ResidualConfig, ResidualEnv, ResidualVectorEnv, policy_from_submission, tracking_reward
+from baselines import make_policy
+
+TASK = "ehss_gym/EHSS-Paper-Normal-v0"
+RANDOM_TASK = "ehss_gym/EHSS-v0"
+
+
+def test_env_checkers_are_clean():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(ehss_gym.RESIDUAL_ENV_ID, task=TASK, residual={"decision_rate": 250}, duration=0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    assert isinstance(env.unwrapped, ResidualEnv)
+
+
+def test_zero_residual_applies_the_base_commands_bit_for_bit():
+    """With a = 0 the plant gets exactly what ESO-ARISE alone sends it: the base inside sees every step."""
+    n, steps = 2, 300
+    env = ResidualVectorEnv(n, task="ehss_gym/EHSS-v0", residual={"decision_rate": 1000})
+    env.reset(seed=5)
+    u_res = [env.step(np.zeros((n, 1)))[4]["u"] for _ in range(steps)]
+    plant = gym.make_vec("ehss_gym/EHSS-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    base = make_policy("eso-arise", plant)
+    obs, _ = plant.reset(seed=5)
+    u_base, start = [], np.ones(n, dtype=bool)
+    for _ in range(steps):
+        action, _ = base.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, _, _, info = plant.step(action)
+        u_base.append(info["u"])
+    assert np.abs(np.array(u_base)).max() > 0.05  # the comparison is of real commands, not of zeros
+    np.testing.assert_array_equal(np.array(u_res), np.array(u_base))
+
+
+def test_tracking_reward_counts_decades():
+    c = ResidualConfig()  # e_max 10 mm, eps 0.1 um
+    r = tracking_reward(np.array([1.0, 1e-2, -1e-3, 1e-5, 1e-6, 0.0]), c)
+    # eps moves the value at 10 um by 2.2e-5: checked to 1e-4
+    np.testing.assert_allclose(r, [0.0, 0.0, 1.0, 3.0, 4.0 - 0.5 * np.log10(1.01), 5.0], atol=1e-4)
+
+
+def test_residual_is_scaled_and_penalised():
+    c = ResidualConfig(decision_rate=1000, scale=0.05, c_residual=0.1, c_rate=0.2)
+    env = ResidualVectorEnv(1, task=TASK, residual=c)
+    env.reset(seed=0)
+    u_base = env.step(np.full((1, 1), 0.5))[4]["u_base"][0]  # the base's command for the next step
+    obs, reward, _, _, info = env.step(np.full((1, 1), -0.5))
+    assert info["residual"][0] == pytest.approx(-0.025)
+    assert info["u"][0] == pytest.approx(10.0 * (u_base - 0.025), rel=1e-6)  # float32 command
+    assert obs[0, env.observer.names.index("a_prev")] == pytest.approx(-0.5)
+    penalty = 0.1 * 0.25 + 0.2 * 1.0
+    assert reward[0] == pytest.approx(tracking_reward(info["error"], c)[0] - penalty, abs=1e-12)
+
+
+def test_episode_end_autoresets_with_final_obs():
+    env = ResidualVectorEnv(2, task=TASK, residual={"decision_rate": 250}, duration=0.02)
+    env.reset(seed=3)
+    for k in range(5):
+        obs, _, terminated, truncated, info = env.step(np.zeros((2, 1)))
+        assert not terminated.any()
+        assert truncated.all() == (k == 4)
+    assert info["_final_obs"].all() and info["final_info"]["t"] == pytest.approx([0.02, 0.02])
+    assert info["t"] == pytest.approx([0.0, 0.0])  # the next episodes have started
+    assert env.single_observation_space.contains(info["final_obs"][0])
+
+
+def test_bad_settings_are_rejected():
+    with pytest.raises(ValueError, match="decision_rate"):
+        ResidualVectorEnv(1, task=TASK, residual={"decision_rate": 300})
+    with pytest.raises(ValueError, match="scale"):
+        ResidualConfig(scale=-1.0)
+    with pytest.raises(ValueError, match="task"):
+        ResidualVectorEnv(1, task="CartPole-v1")
+    with pytest.raises(ValueError, match="unknown ResidualConfig"):
+        ResidualConfig.from_dict({"hold": 3})
+
+
+@pytest.mark.parametrize("base", ["eso-arise", "none"])
+def test_submission_policy_reproduces_the_env_commands(base):
+    """An untrained (non-zero) actor on the randomised task (noise, two different plants): the policy on the raw
+    plant sends the same commands as the residual env, bit for bit."""
+    from stable_baselines3 import SAC
+
+    n, decisions = 2, 60
+    config = ResidualConfig(base=base, decision_rate=250, scale=0.2)
+    env = ResidualVectorEnv(n, task=RANDOM_TASK, residual=config)
+    model = SAC("MlpPolicy", ResidualEnv(task=RANDOM_TASK, residual=config), seed=0, policy_kwargs={"net_arch": [16]})
+    sent = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (sent.append(np.array(u).reshape(n)), plant_step(u))[1]
+    obs, _ = env.reset(seed=11)
+    for _ in range(decisions):
+        obs = env.step(model.policy.predict(obs, deterministic=True)[0])[0]
+    plant = gym.make_vec(RANDOM_TASK, num_envs=n, vectorization_mode="vector_entry_point")
+    policy = policy_from_submission(model.policy, {"residual": config.to_dict()}, plant)
+    for _ in range(2):  # the second episode restarts the policy mid-hold: it must repeat the first
+        raw, _ = plant.reset(seed=11)
+        applied, start = [], np.ones(n, dtype=bool)
+        for _ in range(decisions * env.hold - 1):
+            u, _ = policy.predict(raw, episode_start=start)
+            start[:] = False
+            applied.append(u.reshape(n))
+            raw = plant.step(u)[0]
+    sent = sent[:-1]
+    assert np.array(sent).shape == (decisions * env.hold - 1, n)
+    assert np.ptp(np.array(sent)) > 1e-3 and np.abs(np.diff(np.array(sent)[:, 0])).max() > 0
+    np.testing.assert_array_equal(np.array(applied), np.array(sent))
