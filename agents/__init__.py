@@ -1,1 +1,2 @@
-"""Agents on top of ehss-gym: the residual task, its SB3 training entry point and hyperparameters."""
+"""Stable-Baselines3 agents for ehss-gym (needs the `rl` extra): the SB3 VecEnv over the batched env
+(`sb3_vecenv`), the residual task (`residual`), its training entry point (`train`) and hyperparameters."""
