@@ -74,6 +74,9 @@ from baselines import EsoArise, make_policy
 
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
 
+#: the residual a
+ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
 #: reference amplitude [m] and angular frequency [rad/s] that scale x_d and its derivatives
 _REF_AMPLITUDE, _REF_OMEGA = 0.01, 4.0 * np.pi
 
@@ -232,7 +235,7 @@ class ResidualObservation:
         return np.clip(obs, -self.bound, self.bound).astype(np.float32)
 
 
-def _plant_kwargs(task: str, overrides: dict[str, Any]) -> dict[str, Any]:
+def plant_kwargs(task: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The registered kwargs of the plant task `task`, updated with `overrides`."""
     import ehss_gym  # noqa: F401  (registers the plant tasks)
 
@@ -243,7 +246,7 @@ def _plant_kwargs(task: str, overrides: dict[str, Any]) -> dict[str, Any]:
     if spec.vector_entry_point != "ehss_gym.vector_env:EHSSVectorEnv":
         raise ValueError(f"task {task!r} is not an ehss_gym plant task (its vector entry point is "
                          f"{spec.vector_entry_point!r})")
-    return {**spec.kwargs, **overrides}
+    return {**spec.kwargs, **(overrides or {})}
 
 
 class ResidualVectorEnv(VectorEnv):
@@ -258,12 +261,15 @@ class ResidualVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
-                 **plant_kwargs: Any) -> None:
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
         from ehss_gym import EHSSVectorEnv
 
+        if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
+            raise ValueError(f"ResidualVectorEnv autoresets in the same step only, got autoreset_mode="
+                             f"{autoreset_mode!r}")
         self.residual = ResidualConfig() if residual is None else ResidualConfig.from_dict(residual)
         self.task = task
-        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **_plant_kwargs(task, plant_kwargs))
+        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
         self.num_envs = self.plant.num_envs
         self.config = self.plant.config
         self.hold = self.residual.hold(self.config.control_rate)
@@ -274,7 +280,7 @@ class ResidualVectorEnv(VectorEnv):
         self.base = make_base(self.residual, self.plant)
         self.observer = ResidualObservation(self.plant, self.base, self.residual)
         self.single_observation_space = self.observer.space
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         n = self.num_envs
@@ -369,8 +375,8 @@ class ResidualEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata = {"render_modes": []}
 
     def __init__(self, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
-                 **plant_kwargs: Any) -> None:
-        self.vector = ResidualVectorEnv(1, task, residual, **plant_kwargs)
+                 **plant_kw: Any) -> None:
+        self.vector = ResidualVectorEnv(1, task, residual, **plant_kw)
         self.residual, self.config, self.hold = self.vector.residual, self.vector.config, self.vector.hold
         self.observation_space = self.vector.single_observation_space
         self.action_space = self.vector.single_action_space
@@ -459,10 +465,18 @@ class ResidualPolicy:
         return (u.reshape(1) if single else u.reshape(n, 1)), state
 
 
-def policy_from_submission(sb3_policy: Any, metadata: dict[str, Any], env: Any) -> ResidualPolicy:
-    """The policy of a residual submission for the raw plant `env`: `sb3_policy` (the trained actor, with
-    SB3's `predict`) on top of the base controller named in `metadata["residual"]` (a `ResidualConfig` dict,
-    as `agents.train` writes it)."""
-    if not isinstance(metadata, dict) or "residual" not in metadata:
-        raise ValueError("a residual submission's metadata needs a 'residual' entry (the ResidualConfig dict)")
-    return ResidualPolicy(sb3_policy, ResidualConfig.from_dict(metadata["residual"]), env)
+def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) -> ResidualPolicy:
+    """The policy of a residual submission for the raw plant `env`, as `ehss_gym.submissions` calls its wrapper
+    "residual": `sb3_policy` (the trained actor, with SB3's `predict` and the network's `observation_space`,
+    `action_space`) on top of the base controller of `metadata["wrapper_kwargs"]` (a `ResidualConfig` dict, as
+    `agents.train` writes it)."""
+    if not isinstance(metadata, dict) or not isinstance(metadata.get("wrapper_kwargs"), dict):
+        raise ValueError("a residual submission's metadata needs 'wrapper_kwargs': the ResidualConfig dict")
+    policy = ResidualPolicy(sb3_policy, ResidualConfig.from_dict(metadata["wrapper_kwargs"]), env)
+    for label, ours in (("observation", policy.observer.space), ("action", ACTION_SPACE)):
+        theirs = getattr(sb3_policy, f"{label}_space", None)
+        if theirs is not None and (theirs.shape != ours.shape or not np.array_equal(theirs.low, ours.low)
+                                   or not np.array_equal(theirs.high, ours.high)):
+            raise ValueError(f"the network's {label} space {theirs} is not the residual task's {ours} "
+                             f"(entries: {policy.observer.names if label == 'observation' else ['a']})")
+    return policy

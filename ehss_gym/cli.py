@@ -47,6 +47,20 @@ def _suites(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    for module in ("stable_baselines3", "torch", "yaml", "tqdm", "tensorboard"):
+        require(module, "rl", "ehss-gym train")
+    from agents.train import train
+
+    path = train(args.algo, args.env, args.base, args.timesteps, args.seed, args.out, resume=args.resume,
+                 progress=not args.quiet, hyperparams=args.hyperparams)
+    if not args.quiet:
+        print(f"wrote {path} (learning curve: {args.out}/evaluations.json, TensorBoard: {args.out}/tb)")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -85,6 +99,20 @@ def build_parser() -> argparse.ArgumentParser:
                              "check: exit 1 if a committed file differs from its rebuild")
     suites.add_argument("--out", default=None, help="folder for `build` (default: the package's suites/)")
     suites.set_defaults(func=_suites)
+    train = sub.add_parser("train", help="train a residual (or, with --base none, pure) RL agent with SB3")
+    train.add_argument("--algo", choices=["sac", "td3", "ppo"], default="sac", help="algorithm (default sac)")
+    train.add_argument("--base", default="eso-arise",
+                       help="base controller under the residual (a baseline name), or 'none' for pure RL")
+    train.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="plant task (training distribution) id")
+    train.add_argument("--timesteps", type=_positive_int, default=None,
+                       help="agent decisions over all envs (default: the yaml's n_timesteps)")
+    train.add_argument("--seed", type=int, default=0, help="seed of the run (training envs get seed + i)")
+    train.add_argument("--out", required=True, help="run folder (config, checkpoints, TensorBoard, model.zip)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--hyperparams", metavar="FILE", default=None,
+                       help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(func=_train)
     return parser
 
 

@@ -106,7 +106,7 @@ def test_submission_policy_reproduces_the_env_commands(base):
     for _ in range(decisions):
         obs = env.step(model.policy.predict(obs, deterministic=True)[0])[0]
     plant = gym.make_vec(RANDOM_TASK, num_envs=n, vectorization_mode="vector_entry_point")
-    policy = policy_from_submission(model.policy, {"residual": config.to_dict()}, plant)
+    policy = policy_from_submission(model.policy, plant, {"wrapper_kwargs": config.to_dict()})
     for _ in range(2):  # the second episode restarts the policy mid-hold: it must repeat the first
         raw, _ = plant.reset(seed=11)
         applied, start = [], np.ones(n, dtype=bool)

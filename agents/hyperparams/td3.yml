@@ -1,0 +1,26 @@
+# Twin Delayed DDPG on the residual task, in rl-baselines3-zoo's format (see agents/train.py for the
+# ehss_gym keys).
+ehss_gym/EHSS-Residual-v0:
+  n_timesteps: 100000
+  n_envs: 4
+  policy: MlpPolicy
+  learning_rate: 1.0e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 0
+  gamma: 0.98
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  policy_delay: 2
+  target_policy_noise: 0.05
+  target_noise_clip: 0.1
+  policy_kwargs:
+    net_arch: [64, 64]
+  ehss_gym:
+    residual: {scale: 0.1, decision_rate: 250}
+    action_noise: 0.05
+    warm_start: 10000
+    critic_burn_in: 2000
+    eval_envs: 8
+    checkpoint_freq: 10000

@@ -1,0 +1,397 @@
+"""Train a residual (or pure) RL agent on the residual task with Stable-Baselines3, read top to bottom:
+
+1. hyperparameters from `agents/hyperparams/<algo>.yml` (the RL Zoo's format, below), or from the run
+   folder's `config.json` when resuming;
+2. the residual task (`agents.residual`) over the plant task `env_id`, batched (`agents.sb3_vecenv`);
+3. the model, with the residual starting at exactly zero (the actor's last layer zeroed) and small
+   exploration (`initial_log_std`, or TD3's action noise);
+4. off-policy algorithms: the replay buffer warm-started with base-only transitions (a = 0), then an
+   optional critic-only burn-in on them (the actor frozen), so that the first actor updates follow a critic
+   that already knows the base controller;
+5. `model.learn` with a progress bar, TensorBoard logs, and every `checkpoint_freq` steps an evaluation and
+   a checkpoint;
+6. the final model exported with `ehss_gym.submissions.export_sb3_model` (wrapper "residual"), which the
+   benchmark's safe loader accepts.
+
+## Hyperparameter files
+`<env id>: {...}` mappings as in rl-baselines3-zoo (`n_timesteps`, `n_envs`, `policy`, `policy_kwargs`,
+`env_kwargs` (plant kwargs over the task's, e.g. `duration`) and the algorithm's keyword arguments), looked up
+by the residual env id (`ehss_gym.RESIDUAL_ENV_ID`). `policy_kwargs` is a YAML mapping (never a string to
+evaluate). The keys of this package are under `ehss_gym`:
+
+| key             | meaning                                                                            |
+|-----------------|------------------------------------------------------------------------------------|
+| residual        | `ResidualConfig` fields (decision rate, scale, reward weights); `--base` sets base |
+| initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
+| action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
+| warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
+| critic_burn_in  | gradient steps on the critic alone after the warm start                            |
+| eval_envs       | scenarios of each periodic evaluation                                              |
+| checkpoint_freq | steps between evaluations and checkpoints                                          |
+
+## Run folder
+`config.json` (the resolved settings), `evaluations.json` (the learning curve: mean abs(e) per evaluation
+scenario), `tb/` (TensorBoard), `checkpoint/` (`params-<k>.pt`: the torch state dicts of the networks and
+optimizers, `replay-<k>.npz`: the replay buffer, `state.json`: counters; nothing pickled), `model.zip`.
+`--resume` rebuilds the model from `config.json` and the latest checkpoint (tensors only, `torch.load` with
+`weights_only=True`) and continues to the total number of steps: the weights, optimizer states, replay
+buffer, counters, learning curve and TensorBoard run continue; the envs start new episodes (reseeded from the
+seed and the step count), so the steps since the last checkpoint are redone.
+
+## Evaluation scenarios
+`EVAL_SEED` seeds the evaluation envs (env i gets `EVAL_SEED + i`); training envs get `seed + i`. The
+benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.suite`), which no `reset(seed=n)`
+reproduces, so evaluation scenarios are disjoint from every suite.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+import yaml
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from tqdm import tqdm
+
+import ehss_gym
+from ehss_gym.io import write_atomic, write_json
+from ehss_gym.submissions import export_sb3_model
+
+from .residual import ResidualConfig, ResidualPolicy, make_base, plant_kwargs
+from .sb3_vecenv import make_sb3_vec_env
+
+ALGOS = {"sac": SAC, "td3": TD3, "ppo": PPO}
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+EVAL_SEED = 1_000_003
+#: metrics leave out the first second (references ramp in), as the benchmark suites do
+EVAL_TRANSIENT = 1.0
+#: max abs(e) above which an evaluation episode counts as a limit cycle / loss of tracking [m]
+LIMIT_CYCLE_ERROR = 1e-3
+_OURS = "ehss_gym"
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The settings of `algo` for the residual env from the RL Zoo-style yaml (default
+    `agents/hyperparams/<algo>.yml`)."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    path = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+    table = yaml.safe_load(path.read_text())
+    if not isinstance(table, dict) or ehss_gym.RESIDUAL_ENV_ID not in table:
+        raise ValueError(f"{path} has no entry for {ehss_gym.RESIDUAL_ENV_ID!r}")
+    return dict(table[ehss_gym.RESIDUAL_ENV_ID])
+
+
+def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int | None,
+                   hyperparams: str | Path | None = None) -> dict[str, Any]:
+    """Everything a run is made of, as JSON-able data (what `config.json` holds)."""
+    hp = load_hyperparams(algo, hyperparams)
+    ours = dict(hp.pop(_OURS, {}))
+    residual = dict(ours.pop("residual", {}), base=base)
+    if base == "none":
+        residual["scale"] = 1.0  # pure RL: the agent's action is the whole command
+    ResidualConfig.from_dict(residual)
+    n_timesteps = int(hp.pop("n_timesteps")) if timesteps is None else int(timesteps)
+    hp.pop("n_timesteps", None)
+    return {"algo": algo, "env_id": env_id, "seed": int(seed), "n_timesteps": n_timesteps,
+            "n_envs": int(hp.pop("n_envs", 1)), "policy": hp.pop("policy", "MlpPolicy"),
+            "policy_kwargs": dict(hp.pop("policy_kwargs", {})), "env_kwargs": dict(hp.pop("env_kwargs", {})),
+            "algo_kwargs": hp, "residual": residual,
+            "initial_log_std": ours.pop("initial_log_std", None), "action_noise": ours.pop("action_noise", None),
+            "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
+            "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
+            **_no_leftovers(ours)}
+
+
+def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
+    if ours:
+        raise ValueError(f"unknown {_OURS} hyperparameter(s) {sorted(ours)}")
+    return {}
+
+
+def make_env(config: dict[str, Any], seed: int) -> VecEnv:
+    """The training env: the residual task over `config["env_id"]`, `n_envs` envs seeded seed, seed + 1, ..."""
+    venv = make_sb3_vec_env(ehss_gym.RESIDUAL_ENV_ID, config["n_envs"], seed=seed, task=config["env_id"],
+                            residual=config["residual"], **config["env_kwargs"])
+    return VecMonitor(venv)
+
+
+def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None) -> Any:
+    """The SB3 model of `config`, with the residual at exactly zero and small exploration."""
+    algo = config["algo"]
+    kwargs = dict(config["algo_kwargs"])
+    if config["action_noise"] is not None:
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(config["action_noise"])))
+    model = ALGOS[algo](config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
+                        tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
+    zero_residual(model, config["initial_log_std"])
+    return model
+
+
+def zero_residual(model: Any, initial_log_std: float | None = None) -> None:
+    """Zero the actor's output layer, so that the first deterministic action is exactly a = 0; for SAC also
+    the log-std layer's weights, with bias `initial_log_std` (the initial exploration)."""
+    with th.no_grad():
+        if isinstance(model, SAC):
+            actor = model.actor
+            layers = [actor.mu]
+            if initial_log_std is not None and not actor.use_sde:
+                actor.log_std.weight.zero_()
+                actor.log_std.bias.fill_(float(initial_log_std))
+        elif isinstance(model, TD3):
+            layers = [[m for m in model.actor.mu if isinstance(m, th.nn.Linear)][-1]]
+        else:
+            layers = [model.policy.action_net]
+        for layer in layers:
+            layer.weight.zero_()
+            layer.bias.zero_()
+        if isinstance(model, TD3):
+            model.actor_target.load_state_dict(model.actor.state_dict())
+
+
+def warm_start(model: OffPolicyAlgorithm, env: VecEnv, steps: int) -> int:
+    """Fill the replay buffer with `steps` (rounded up to whole vector steps) base-only transitions (a = 0);
+    returns the number of transitions added."""
+    obs = env.reset()
+    action = np.zeros((env.num_envs, 1), dtype=np.float32)
+    added = 0
+    while added < steps:
+        new_obs, reward, done, infos = env.step(action)
+        next_obs = new_obs.copy()
+        for i in np.flatnonzero(done):
+            next_obs[i] = infos[i]["terminal_observation"]
+        model.replay_buffer.add(obs, next_obs, action, reward, done, infos)
+        obs = new_obs
+        added += env.num_envs
+    return added
+
+
+def critic_burn_in(model: OffPolicyAlgorithm, steps: int) -> None:
+    """`steps` gradient steps with the actor frozen: the critic (and SAC's temperature) learn the value of the
+    warm-start data; the actor's weights stay as they are."""
+    actor = model.actor
+    actor.requires_grad_(False)
+    try:
+        model.train(gradient_steps=steps, batch_size=model.batch_size)
+    finally:
+        actor.requires_grad_(True)
+
+
+def evaluate(actor: Any, config: dict[str, Any], n: int, seed: int = EVAL_SEED) -> dict[str, Any]:
+    """Run `actor` (SB3 `predict` over the residual observation; None: the base controller alone) on `n`
+    scenarios of the plant task through `ResidualPolicy`, the code the benchmark scores submissions with.
+
+    Returns per-scenario mean abs(e) and max abs(e) after `EVAL_TRANSIENT` [m], their IQM and median, and the
+    fraction of scenarios with max abs(e) above `LIMIT_CYCLE_ERROR`.
+    """
+    plant = ehss_gym.EHSSVectorEnv(n, **plant_kwargs(config["env_id"], config["env_kwargs"]))
+    residual = ResidualConfig.from_dict(config["residual"])
+    policy = make_base(residual, plant) if actor is None else ResidualPolicy(actor, residual, plant)
+    obs, info = plant.reset(seed=seed)
+    start = np.ones(n, dtype=bool)
+    abs_sum, peak, count = np.zeros(n), np.zeros(n), 0
+    alive = np.ones(n, dtype=bool)
+    for _ in range(plant.config.max_steps):
+        action, _ = policy.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, terminated, _, info = plant.step(action)
+        err = np.where(alive, np.abs(info["error"]), LIMIT_CYCLE_ERROR * 10)
+        if info["t"][0] >= EVAL_TRANSIENT - 1e-9:
+            abs_sum += err
+            peak = np.maximum(peak, err)
+            count += 1
+        alive &= ~terminated
+    mean_abs = abs_sum / max(count, 1)
+    return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(), "iqm": iqm(mean_abs),
+            "median": float(np.median(mean_abs)), "limit_cycles": float(np.mean(peak > LIMIT_CYCLE_ERROR))}
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle half of the sorted values (25 % cut at each end)."""
+    x = np.sort(np.asarray(values, dtype=np.float64))
+    k = int(math.floor(0.25 * x.size))
+    return float(x[k:x.size - k].mean())
+
+
+class _Periodic(BaseCallback):
+    """Progress bar, and every `checkpoint_freq` steps an evaluation (logged) and a checkpoint."""
+
+    def __init__(self, run: Run, progress: bool) -> None:
+        super().__init__()
+        self.run, self.progress, self.bar = run, progress, None
+        self.next_at = run.next_checkpoint()
+
+    def _on_training_start(self) -> None:
+        if self.progress:
+            self.bar = tqdm(total=self.run.config["n_timesteps"], initial=self.model.num_timesteps, unit="step",
+                            desc=f"train {self.run.config['algo']}")
+
+    def _on_step(self) -> bool:
+        if self.bar is not None:
+            self.bar.update(self.model.num_timesteps - self.bar.n)
+        # the last checkpoint is written after `learn`, once the last gradient steps are done
+        if self.next_at <= self.model.num_timesteps < self.run.config["n_timesteps"]:
+            result = self.run.evaluate_and_checkpoint()
+            self.logger.record("eval/iqm_mean_abs_error_um", result["iqm"] * 1e6)
+            self.logger.record("eval/median_mean_abs_error_um", result["median"] * 1e6)
+            self.logger.record("eval/limit_cycles", result["limit_cycles"])
+            self.logger.dump(self.model.num_timesteps)
+            self.next_at = self.run.next_checkpoint()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _BurnIn(BaseCallback):
+    """The critic-only burn-in, once the model's logger exists (at the start of `learn`)."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = steps
+
+    def _on_training_start(self) -> None:
+        if self.steps > 0:
+            critic_burn_in(self.model, self.steps)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class Run:
+    """A training run in its folder (see the module docstring): model, evaluations and checkpoints."""
+
+    def __init__(self, out: str | Path, config: dict[str, Any], model: Any) -> None:
+        self.out, self.config, self.model = Path(out), config, model
+        self.checkpoints = self.out / "checkpoint"
+        self.evaluations: dict[str, Any] = {"base": None, "timesteps": [], "results": []}
+        self.state: dict[str, Any] = {"checkpoint": 0, "warm_start": 0}
+
+    def next_checkpoint(self) -> int:
+        freq = self.config["checkpoint_freq"]
+        return (self.model.num_timesteps // freq + 1) * freq
+
+    def evaluate_and_checkpoint(self) -> dict[str, Any]:
+        result = evaluate(self.model.policy, self.config, self.config["eval_envs"])
+        self.evaluations["timesteps"].append(int(self.model.num_timesteps))
+        self.evaluations["results"].append(result)
+        write_json(self.out / "evaluations.json", self.evaluations)
+        self.save_checkpoint()
+        return result
+
+    def save_checkpoint(self) -> None:
+        """Write checkpoint k + 1 (tensors and arrays only), then `state.json` pointing at it; older files go."""
+        k = self.state["checkpoint"] + 1
+        model = self.model
+        params = {"params": model.get_parameters(),
+                  "variables": {name: getattr(model, name).detach().clone()
+                                for name in model._get_torch_save_params()[1]}}
+        buf = io.BytesIO()
+        th.save(params, buf)
+        write_atomic(self.checkpoints / f"params-{k}.pt", buf.getvalue())
+        if isinstance(model, OffPolicyAlgorithm):
+            write_atomic(self.checkpoints / f"replay-{k}.npz", _replay_npz(model))
+        self.state.update(checkpoint=k, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates),
+                          episode_num=int(model._episode_num))
+        write_json(self.checkpoints / "state.json", self.state)
+        for old in self.checkpoints.glob("*-*.*"):
+            if old.stem.rsplit("-", 1)[-1] != str(k):
+                old.unlink()
+
+    def load_checkpoint(self) -> None:
+        self.state = json.loads((self.checkpoints / "state.json").read_text())
+        self.evaluations = json.loads((self.out / "evaluations.json").read_text())
+        k, model = self.state["checkpoint"], self.model
+        saved = th.load(self.checkpoints / f"params-{k}.pt", weights_only=True)
+        model.set_parameters(saved["params"], exact_match=True)
+        with th.no_grad():
+            for name, value in saved["variables"].items():
+                getattr(model, name).copy_(value)
+        if isinstance(model, OffPolicyAlgorithm):
+            _load_replay(model, self.checkpoints / f"replay-{k}.npz")
+        model.num_timesteps = self.state["num_timesteps"]
+        model._n_updates = self.state["n_updates"]
+        model._episode_num = self.state["episode_num"]
+        # evaluations newer than the checkpoint belong to steps that will be redone
+        keep = [i for i, t in enumerate(self.evaluations["timesteps"]) if t <= model.num_timesteps]
+        self.evaluations["timesteps"] = [self.evaluations["timesteps"][i] for i in keep]
+        self.evaluations["results"] = [self.evaluations["results"][i] for i in keep]
+
+
+_REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _replay_npz(model: OffPolicyAlgorithm) -> bytes:
+    rb = model.replay_buffer
+    size = rb.buffer_size if rb.full else rb.pos
+    arrays = {name: getattr(rb, name)[:size] for name in _REPLAY_FIELDS}
+    buf = io.BytesIO()
+    np.savez(buf, pos=np.array(rb.pos), full=np.array(rb.full), **arrays)
+    return buf.getvalue()
+
+
+def _load_replay(model: OffPolicyAlgorithm, path: Path) -> None:
+    rb = model.replay_buffer
+    with np.load(path, allow_pickle=False) as data:
+        for name in _REPLAY_FIELDS:
+            saved = data[name]
+            target = getattr(rb, name)
+            if saved.shape[1:] != target.shape[1:] or saved.shape[0] > target.shape[0]:
+                raise ValueError(f"{path}: replay buffer field {name} of shape {saved.shape} does not fit "
+                                 f"the buffer's {target.shape}")
+            target[:saved.shape[0]] = saved
+        rb.pos, rb.full = int(data["pos"]), bool(data["full"])
+
+
+def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, out: str | Path,
+          resume: bool = False, progress: bool = True, hyperparams: str | Path | None = None) -> Path:
+    """Train (or, with `resume`, continue) a run in `out` (see the module docstring); returns `out/model.zip`."""
+    th.set_num_threads(1)
+    out = Path(out)
+    if resume:
+        if not (out / "checkpoint" / "state.json").is_file():
+            raise FileNotFoundError(f"--resume: {out} holds no checkpoint (checkpoint/state.json)")
+        config = json.loads((out / "config.json").read_text())
+        if timesteps is not None:
+            config["n_timesteps"] = int(timesteps)
+    else:
+        if (out / "config.json").exists():
+            raise FileExistsError(f"{out} already holds a run; use --resume to continue it or another --out")
+        config = resolve_config(algo, env_id, base, seed, timesteps, hyperparams)
+        write_json(out / "config.json", config)
+    env = make_env(config, config["seed"])
+    model = make_model(config, env, str(out / "tb"))
+    run = Run(out, config, model)
+    if resume:
+        run.load_checkpoint()
+        env.seed(config["seed"] + model.num_timesteps)
+        th.manual_seed(config["seed"] + model.num_timesteps)
+    else:
+        run.evaluations["base"] = evaluate(None, config, config["eval_envs"])
+        if isinstance(model, OffPolicyAlgorithm) and config["warm_start"] > 0:
+            run.state["warm_start"] = warm_start(model, env, config["warm_start"])
+            env.seed(config["seed"])
+    callbacks = [_Periodic(run, progress)]
+    if not resume and isinstance(model, OffPolicyAlgorithm):
+        callbacks.insert(0, _BurnIn(config["critic_burn_in"]))
+    remaining = config["n_timesteps"] - model.num_timesteps
+    if remaining > 0:
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resume,
+                    tb_log_name=config["algo"])
+    if remaining > 0 or run.state.get("num_timesteps") != model.num_timesteps:
+        run.evaluate_and_checkpoint()
+    meta = {"wrapper": "residual", "wrapper_kwargs": config["residual"], "env_id": config["env_id"],
+            "description": f"{config['algo'].upper()} residual on {config['residual']['base']} "
+                           f"({model.num_timesteps} steps, seed {config['seed']})",
+            "info": {"config": config}}
+    return export_sb3_model(model, out / "model.zip", meta)

@@ -1,0 +1,130 @@
+"""Training: the residual starts at zero, a tiny run exports a zip the safe loader accepts, checkpoints round
+trip exactly, and a killed run resumes to its total with its history."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+
+import ehss_gym
+from agents import train as T
+from ehss_gym.submissions import load_policy
+
+TASK = "ehss_gym/EHSS-Robust-v0"
+
+
+@pytest.fixture
+def hyperparams(tmp_path):
+    """The committed yaml of each algorithm, shrunk: 1.2 s episodes, tiny buffers and frequent checkpoints."""
+    def make(algo):
+        hp = T.load_hyperparams(algo)
+        hp.update(n_envs=2, env_kwargs={"duration": 1.2})
+        hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=64)
+        hp["ehss_gym"]["residual"]["decision_rate"] = 100
+        if algo == "ppo":
+            hp.update(n_steps=32, batch_size=32, n_epochs=1)
+        else:
+            hp["ehss_gym"].update(warm_start=64, critic_burn_in=4)
+            hp.update(buffer_size=2000, batch_size=32)
+        path = tmp_path / f"{algo}.yml"
+        path.write_text(yaml.safe_dump({ehss_gym.RESIDUAL_ENV_ID: hp}))
+        return path
+    return make
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_residual_starts_at_exactly_zero(algo, hyperparams):
+    config = T.resolve_config(algo, TASK, "eso-arise", 0, 64, hyperparams(algo))
+    model = T.make_model(config, T.make_env(config, 0), None)
+    obs = np.random.default_rng(0).uniform(-1, 1, (16, model.observation_space.shape[0])).astype(np.float32)
+    action, _ = model.policy.predict(obs, deterministic=True)
+    assert np.array_equal(action, np.zeros_like(action))
+
+
+def test_tiny_run_exports_a_zip_the_safe_loader_accepts(hyperparams, tmp_path):
+    out = tmp_path / "run"
+    path = T.train("sac", TASK, "eso-arise", 128, 1, out, progress=False, hyperparams=hyperparams("sac"))
+    curve = json.loads((out / "evaluations.json").read_text())
+    assert curve["timesteps"] == [64, 128]
+    assert len(curve["results"][-1]["mean_abs_error"]) == 2
+    env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
+    policy = load_policy(str(path), env)
+    obs, _ = env.reset(seed=0)
+    action, _ = policy.predict(obs, episode_start=np.ones(2, dtype=bool))
+    assert action.shape == (2, 1) and np.isfinite(action).all()
+    # the loaded policy is the trained one: the same numbers as the run's last evaluation
+    config = json.loads((out / "config.json").read_text())
+    again = T.evaluate(policy.actor, config, 2)
+    assert again["mean_abs_error"] == curve["results"][-1]["mean_abs_error"]
+
+
+def test_checkpoint_round_trips_weights_optimizers_buffer_and_counters(hyperparams, tmp_path):
+    config = T.resolve_config("sac", TASK, "eso-arise", 0, 64, hyperparams("sac"))
+    env = T.make_env(config, 0)
+    model = T.make_model(config, env, None)
+    T.warm_start(model, env, 64)
+    model.learn(64)
+    run = T.Run(tmp_path, config, model)
+    run.evaluations["timesteps"], run.evaluations["results"] = [64], [{}]
+    (tmp_path / "evaluations.json").write_text(json.dumps(run.evaluations))
+    run.save_checkpoint()
+    fresh = T.make_model(config, T.make_env(config, 5), None)
+    T.Run(tmp_path, config, fresh).load_checkpoint()
+    for name, state in model.get_parameters().items():
+        flat_a, flat_b = _tensors(state), _tensors(fresh.get_parameters()[name])
+        assert len(flat_a) == len(flat_b) > 0
+        assert all(th.equal(a, b) for a, b in zip(flat_a, flat_b, strict=True)), name
+    assert th.equal(model.log_ent_coef, fresh.log_ent_coef)
+    rb, rb2 = model.replay_buffer, fresh.replay_buffer
+    assert rb2.pos == rb.pos == 64 and np.array_equal(rb.observations, rb2.observations)
+    assert np.array_equal(rb.rewards, rb2.rewards) and np.array_equal(rb.timeouts, rb2.timeouts)
+    assert (fresh.num_timesteps, fresh._n_updates) == (model.num_timesteps, model._n_updates)
+
+
+def _tensors(state):
+    if isinstance(state, th.Tensor):
+        return [state]
+    if isinstance(state, dict):
+        return [t for key in sorted(state, key=str) for t in _tensors(state[key])]
+    if isinstance(state, (list, tuple)):
+        return [t for item in state for t in _tensors(item)]
+    return [th.tensor(state)] if isinstance(state, (int, float)) else []
+
+
+def test_killed_run_resumes_to_its_total(hyperparams, tmp_path, monkeypatch):
+    out, hp = tmp_path / "run", hyperparams("sac")
+    step = T._Periodic._on_step
+
+    def killed(self):
+        if self.model.num_timesteps >= 100:
+            raise KeyboardInterrupt
+        return step(self)
+
+    monkeypatch.setattr(T._Periodic, "_on_step", killed)
+    with pytest.raises(KeyboardInterrupt):
+        T.train("sac", TASK, "eso-arise", 192, 2, out, progress=False, hyperparams=hp)
+    assert json.loads((out / "checkpoint" / "state.json").read_text())["num_timesteps"] == 64
+    assert not (out / "model.zip").exists()
+    monkeypatch.setattr(T._Periodic, "_on_step", step)
+    with pytest.raises(FileExistsError):
+        T.train("sac", TASK, "eso-arise", 192, 2, out, progress=False, hyperparams=hp)
+    T.train("sac", TASK, "eso-arise", None, 2, out, resume=True, progress=False)
+    state = json.loads((out / "checkpoint" / "state.json").read_text())
+    curve = json.loads((out / "evaluations.json").read_text())
+    assert state["num_timesteps"] == 192 and curve["timesteps"] == [64, 128, 192]
+    assert curve["base"] is not None and (out / "model.zip").is_file()
+    assert len(list((out / "tb").iterdir())) == 1  # one TensorBoard run, continued
+
+
+def test_cli_train_smoke(hyperparams, tmp_path):
+    from ehss_gym.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["train", "--algo", "td3", "--env", TASK, "--timesteps", "64", "--seed", "3", "--out", str(out),
+                 "--hyperparams", str(hyperparams("td3")), "--quiet"]) == 0
+    assert (out / "model.zip").is_file()
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "dqn", "--out", str(out)])
