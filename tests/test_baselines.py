@@ -3,6 +3,8 @@ convergence, batch/single equality, resets, and argument errors."""
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,17 +15,22 @@ from baselines.eso import ExtendedStateObserver
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym.evaluation import rollout
 from ehss_gym.metrics import last_periods_indices, tracking_indices
+from ehss_gym.reproduce import INDICES, run_one
+from ehss_gym.signals import MultiSine
 from ehss_gym.trajectories import TRAJECTORY_CLASSES
 
 POLICIES = baselines.list_policies()
 CLASSES = sorted(TRAJECTORY_CLASSES)
 DURATION = 4.0
-#: bound on max |e| [m] over an episode of every trajectory class, by (policy, sensors). PI and BP-PID lag
-#: fast references by about 10 % of their amplitude (1.3 mm on the article's 2 Hz case); ARISE with
-#: measured states tracks to micrometres, with ESO estimates to about a tenth of a millimetre.
-ERROR_BOUND = {("eso-arise", "full"): 1e-4, ("arise", "full"): 1e-4, ("eso-arise", "pressure"): 1e-3,
-               ("arise", "pressure"): 1e-3, ("pi", "full"): 3e-3, ("pi", "pressure"): 3e-3,
-               ("bp-pid", "full"): 3e-3, ("bp-pid", "pressure"): 3e-3}
+#: max |e| [m] over an episode of the trajectory classes, measured on main: (worst class, median class) by
+#: (policy, sensors). PI and BP-PID lag fast references by about 10 % of their amplitude; ARISE with measured
+#: states tracks to tens of micrometres at worst, with ESO estimates to about 0.16 mm. The test allows
+#: ERROR_MARGIN times these: the scenarios are fixed, so only a change of the code moves them.
+MEASURED_ERROR = {("eso-arise", "full"): (1.98e-5, 4.51e-7), ("arise", "full"): (1.98e-5, 1.59e-6),
+                  ("eso-arise", "pressure"): (1.57e-4, 3.41e-5), ("arise", "pressure"): (1.58e-4, 3.55e-5),
+                  ("pi", "full"): (1.25e-3, 3.40e-4), ("pi", "pressure"): (1.25e-3, 3.40e-4),
+                  ("bp-pid", "full"): (1.28e-3, 3.36e-4), ("bp-pid", "pressure"): (1.28e-3, 3.36e-4)}
+ERROR_MARGIN = 1.5
 
 
 def _scenarios(sensors: str) -> list[dict]:
@@ -64,8 +71,10 @@ def test_every_controller_stabilises_every_trajectory_class(name, sensors):
     policy = baselines.make_policy(name, env)
     errors, clipped, _ = _run_vector(env, policy, options={"scenario": _scenarios(sensors)})
     worst = np.abs(errors).max(axis=0)
-    bad = {cls: float(w) for cls, w in zip(CLASSES, worst, strict=True) if not w < ERROR_BOUND[(name, sensors)]}
-    assert not bad, f"{name} ({sensors}): max |e| [m] above {ERROR_BOUND[(name, sensors)]} for {bad}"
+    measured_worst, measured_median = MEASURED_ERROR[(name, sensors)]
+    print(f"{name} ({sensors}): max |e| worst class {worst.max():.3g} m, median class {np.median(worst):.3g} m")
+    assert worst.max() < ERROR_MARGIN * measured_worst, dict(zip(CLASSES, worst.tolist(), strict=True))
+    assert np.median(worst) < ERROR_MARGIN * measured_median, dict(zip(CLASSES, worst.tolist(), strict=True))
     assert clipped.mean(axis=0).max() <= 0.01, "saturation storm"
 
 
@@ -82,14 +91,13 @@ def test_adaptation_never_leaves_its_bounds(regressor):
     assert at_bound.any(), "the test did not reach any bound: it proves nothing"
 
 
-@pytest.mark.parametrize("measured_rates", [False, True])
-def test_eso_converges_on_a_known_plant(measured_rates):
-    """x''' = theta1 u - theta2 x - theta3 v - theta4 a + Delta with the ESO's own model and constant Delta:
-    the estimates must converge to the true states and Delta. Position-only, the error dynamics have a slow
-    pole near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+def _eso_on_its_own_model(measured_rates: bool, steps: int, delta: float = 50.0
+                          ) -> tuple[ExtendedStateObserver, np.ndarray, np.ndarray]:
+    """The ESO on the model x^(3) = theta1 u - theta2 x - theta3 v - theta4 a + Delta (its own, nominal theta),
+    constant Delta [m/s^3], a 2 Hz command, integrated finely (RK4, 20 substeps per 1 ms). Returns the ESO, the
+    final true (x, v, a) and the disturbance estimate x4h after every step."""
     theta = ehss_gym.theta(ehss_gym.PlantParams())
-    delta, dt, n_fine = 50.0, 1e-3, 20
-    steps = 1000 if measured_rates else 3000
+    dt, n_fine = 1e-3, 20
     eso = ExtendedStateObserver(100.0, dt, measured_rates=measured_rates)
     state = np.zeros(3)
 
@@ -98,6 +106,7 @@ def test_eso_converges_on_a_known_plant(measured_rates):
 
     eso.start(np.array([True]), state[:1], state[1:2], state[2:3])
     th = np.tile(theta[:, None], (1, 1))
+    x4 = np.zeros(steps)
     for k in range(steps):
         u = 1e-3 * np.sin(2 * np.pi * 2.0 * k * dt)
         h = dt / n_fine
@@ -108,10 +117,35 @@ def test_eso_converges_on_a_known_plant(measured_rates):
             k4 = rhs(state + h * k3, u)
             state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         eso.update(state[:1], np.array([u]), th, state[1:2], state[2:3])
+        x4[k] = eso.z[3, 0]
+    return eso, state, x4
+
+
+@pytest.mark.parametrize("measured_rates", [False, True])
+def test_eso_converges_on_a_known_plant(measured_rates):
+    """The estimates converge to the true states and Delta. Position-only, the error dynamics have a slow pole
+    near -3.3 rad/s (see `baselines.eso`), hence the longer run."""
+    delta = 50.0
+    eso, state, _ = _eso_on_its_own_model(measured_rates, 1000 if measured_rates else 3000, delta)
     est = eso.xhat[0]
     assert abs(est[3] - delta) < 1e-3 * delta
     assert abs(est[1] - state[1]) < 1e-3 * max(abs(state[1]), 1e-3)
     assert abs(est[2] - state[2]) < 1e-3 * max(abs(state[2]), 1e-1)
+
+
+def test_position_only_eso_disturbance_time_constant():
+    """Position-only, the model part moves the ESO's error poles to about -327, -100 +- 287j and -3.31 rad/s on
+    the nominal plant (docs/model.md, "Extended state observer"): once the fast modes have died out, the
+    disturbance error decays as exp(-t / 0.302 s). Measured from the log-slope between 0.5 and 1.5 s: 0.3021 s;
+    allowed 2 %. With measured rates the error is gone within 0.2 s (quadruple pole -100 rad/s)."""
+    delta = 50.0
+    _, _, x4 = _eso_on_its_own_model(False, 1500, delta)
+    error = np.abs(x4 - delta)
+    tau = 1.0 / (np.log(error[499]) - np.log(error[1499]))
+    print(f"disturbance time constant {tau:.4f} s")
+    assert tau == pytest.approx(0.302, rel=0.02)
+    _, _, x4_rates = _eso_on_its_own_model(True, 200, delta)
+    assert abs(x4_rates[-1] - delta) < 1e-2 * delta
 
 
 @pytest.mark.parametrize("sensors", ["full", "pressure"])
@@ -183,24 +217,32 @@ def test_make_policy_reads_env_and_wrappers():
     assert baselines.make_policy("bp-pid", vec).num_envs == 4
 
 
-def test_bad_arguments_raise_errors_naming_them():
+@pytest.mark.parametrize(("name", "gains", "error", "message"), [
+    ("nope", {}, ValueError, "unknown policy 'nope'; valid names: ['eso-arise', 'arise', 'pi', 'bp-pid']"),
+    ("pi", {"kP": -1.0}, ValueError, "kP must be a finite number >= 0, got -1.0"),
+    ("eso-arise", {"omega0": 0.0}, ValueError, "omega0 must be a finite number > 0, got 0.0"),
+    ("eso-arise", {"alpha0": [1e-4, 0.04, 3.0, 8.2e-3]}, ValueError,
+     "alpha0 must lie inside [alpha_min, alpha_max], got alpha0=[0.0001, 0.04, 3.0, 0.0082]"),
+    ("eso-arise", {"alpha_min": [8e-5, 0.03, 2.5, 8e-3]}, ValueError,
+     "alpha_min must be <= alpha_max with alpha_min[0] > 0, got alpha_min=[8e-05, 0.03, 2.5, 0.008]"),
+    ("arise", {"regressor": "phi3"}, ValueError, "regressor must be one of ('phi2', 'phi2_dot'), got 'phi3'"),
+    ("eso-arise", {"gamma": [1.0, 2.0]}, ValueError, "gamma must be 4 finite number(s), got [1.0, 2.0]"),
+    ("eso-arise", {"gamma": [-1.0, 0, 0, 0]}, ValueError, "gamma must be >= 0, got [-1.0, 0, 0, 0]"),
+    ("bp-pid", {"momentum": 1.5}, ValueError, "momentum must be < 1, got 1.5"),
+    ("bp-pid", {"span": [-1, 0, 0]}, ValueError, "span must be >= 0, got [-1, 0, 0]"),
+    ("bp-pid", {"seed": 1.5}, ValueError, "seed must be an integer, got 1.5"),
+    ("eso-arise", {"k9": 1.0}, TypeError, "got an unexpected keyword argument 'k9'"),
+])
+def test_bad_arguments_raise_errors_naming_them(name, gains, error, message):
     env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
-    with pytest.raises(ValueError, match="'nope'.*eso-arise"):
-        baselines.make_policy("nope", env)
-    with pytest.raises(ValueError, match="kP"):
-        baselines.make_policy("pi", env, kP=-1.0)
-    with pytest.raises(ValueError, match="alpha0"):
-        baselines.make_policy("eso-arise", env, alpha0=[1e-4, 0.04, 3.0, 8.2e-3])
-    with pytest.raises(ValueError, match="regressor"):
-        baselines.make_policy("arise", env, regressor="phi3")
-    with pytest.raises(ValueError, match="gamma"):
-        baselines.make_policy("eso-arise", env, gamma=[1.0, 2.0])
-    with pytest.raises(ValueError, match="momentum"):
-        baselines.make_policy("bp-pid", env, momentum=1.5)
-    with pytest.raises(TypeError, match="k9"):
-        baselines.make_policy("eso-arise", env, k9=1.0)
-    policy = baselines.make_policy("pi", env)
-    with pytest.raises(ValueError, match="observation must have shape"):
+    with pytest.raises(error, match=re.escape(message)):
+        baselines.make_policy(name, env, **gains)
+
+
+def test_misshapen_observation_raises():
+    policy = baselines.make_policy("pi", gym.make("ehss_gym/EHSS-Paper-Normal-v0"))
+    with pytest.raises(ValueError, match=re.escape("observation must have shape (10,) or (1, 10) for this pi policy "
+                                                   "of num_envs=1, got (3,)")):
         policy.predict(np.zeros(3, dtype=np.float32))
 
 
@@ -214,7 +256,105 @@ def test_metrics_of_a_sine():
     # only the last two periods count
     e_late = np.where(t < 2.0, 100.0, e)
     assert last_periods_indices(t, e_late, period=1.0)["Me"] == pytest.approx(2.0, rel=1e-6)
-    with pytest.raises(ValueError, match="shorter"):
+    # a record exactly n_periods long is accepted and used whole (its first sample included)
+    whole = last_periods_indices(t[:20001], np.where(t[:20001] == 0.0, 100.0, e[:20001]), period=1.0)
+    assert whole["Me"] == 100.0
+    with pytest.raises(ValueError, match=re.escape("the record (4 s) is shorter than 2.0 period(s) of 3.0 s")):
         last_periods_indices(t, e, period=3.0)
-    with pytest.raises(ValueError, match="same length"):
+    with pytest.raises(ValueError, match=re.escape("t and error must have the same length, got (40000,) and (40001,)")):
         last_periods_indices(t[:-1], e, period=1.0)
+    with pytest.raises(ValueError, match=re.escape("period and n_periods must be finite numbers > 0, got 0.0, 2.0")):
+        last_periods_indices(t, e, period=0.0)
+    with pytest.raises(ValueError, match="error must hold at least one sample"):
+        tracking_indices([])
+    with pytest.raises(ValueError, match="error must be finite"):
+        tracking_indices([0.0, np.nan])
+
+
+def _adaptation_run(gamma_scale: float, steps: int = 5000) -> tuple[np.ndarray, float]:
+    """Controller II with sensors="full" (no ESO in the loop) and its RISE terms off (kr = beta = 0), so that the
+    adaptation alone supplies the feedforward, on a three-tone reference (persistently exciting for the four
+    regressor entries), regressor Phi2' (the proof's). alpha_hat(0) is 10-15 % off the true alpha; Gamma_i =
+    gamma_scale / (theta1 Ts mean(Phi2'_i^2)) normalises the four rates. Returns the final relative error of
+    alpha_hat and the mean |e| [m] over the last second."""
+    traj = MultiSine(amplitudes=(0.004, 0.003, 0.002), omegas=(np.pi, 2.6 * np.pi, 6.2 * np.pi), phases=(0, 1, 2),
+                     ramp_tau=0.5)
+    plant = ehss_gym.PlantParams()
+    true, theta1 = ehss_gym.alpha(plant), ehss_gym.theta(plant)[0]
+    jet = traj.derivatives(np.arange(2.0, 22.0, 1e-3), 4)[[4, 1, 2, 3]]
+    gamma = gamma_scale / (theta1 * 1e-3 * (jet**2).mean(axis=1))
+    env = gym.make("ehss_gym/EHSS-v0", trajectory=traj.to_dict(), force="none", randomize=False, params=None,
+                   sensors="full", duration=steps * 1e-3)
+    policy = baselines.make_policy("arise", env, gamma=gamma, regressor="phi2_dot", kr=0.0, beta=0.0,
+                                   alpha0=true * np.array([0.9, 1.15, 0.9, 1.15]))
+    trace = rollout(env, policy, seed=0)
+    return (policy.alpha_hat[0] - true) / true, float(np.mean(np.abs(trace["error"][-1000:])))
+
+
+def test_adaptation_identifies_alpha3_and_lowers_the_error():
+    """With Gamma raised, alpha3 (the velocity feedforward, the largest term) goes from 10 % off to within 0.5 %
+    of its true value in 5 s (measured 0.32 %) and the tracking error falls by more than 5x (measured 11x)
+    against gamma = 0, which leaves alpha_hat where it started. (alpha1, alpha2, alpha4 converge more slowly
+    and are not asserted; with the printed regressor Phi2 the estimates drift instead: see docs/model.md.)"""
+    frozen, e_frozen = _adaptation_run(0.0)
+    adapted, e_adapted = _adaptation_run(1.0)
+    assert np.allclose(frozen, [-0.1, 0.15, -0.1, 0.15], atol=1e-12)
+    print(f"alpha3 relative error {adapted[2]:.2e}, mean |e| {e_adapted:.3g} m against {e_frozen:.3g} m")
+    assert abs(adapted[2]) < 5e-3
+    assert e_adapted < e_frozen / 5
+
+
+@pytest.mark.parametrize(("error_um", "dx_mm"), [(50.0, 0.01), (50.0, -0.01), (-50.0, 0.01), (-50.0, -0.01)])
+def test_bp_network_moves_the_gains_to_lower_the_error(error_um, dx_mm):
+    """One learning step of the BP-PID, seen through the gains it gives for the same inputs before and after:
+    the increment (K_after - K_before) . dU/dK has the sign of eps * sign(dy/du), i.e. the next command moves
+    the output toward the reference (gradient descent on J = eps^2 / 2, with the plant's Jacobian replaced by
+    its sign). Both signs of the error and of the estimated Jacobian are covered."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    policy = baselines.make_policy("bp-pid", env, momentum=0.0)
+    index, dt, u_max = env.unwrapped.obs_index, env.unwrapped.config.dt, env.unwrapped.config.u_max
+
+    def obs(x_mm: float, e_um: float) -> np.ndarray:
+        o = np.zeros(policy.n_obs, dtype=np.float32)
+        o[index["x"]], o[index["error"]], o[index["x_ref"]] = x_mm, e_um, x_mm - e_um * 1e-3
+        return o
+
+    # a history with eps, the output and the command all changing, then the same observation twice
+    history = [obs(0.0, 0.0), obs(dx_mm, 0.3 * error_um), obs(2 * dx_mm, 0.6 * error_um), obs(3 * dx_mm, error_um)]
+    actions = [policy.predict(o, episode_start=np.array([k == 0]))[0][0] for k, o in enumerate(history)]
+    gains_before = policy.gains[0].copy()
+    policy.predict(history[-1])
+    gains_after = policy.gains[0]
+    eps = -np.array([history[k][index["error"]] for k in (3, 2, 1)], dtype=np.float64) * 1e-6
+    du_dk = np.array([eps[0] - eps[1], dt * eps[0], (eps[0] - 2 * eps[1] + eps[2]) / dt])
+    u_applied = np.clip(np.array(actions, dtype=np.float64) * u_max, -u_max, u_max)
+    jacobian_sign = np.sign(dx_mm) * np.sign(u_applied[2] - u_applied[1])
+    assert jacobian_sign != 0
+    change = float((gains_after - gains_before) @ du_dk)
+    assert change != 0.0 and np.sign(change) == np.sign(eps[0] * jacobian_sign)
+
+
+def test_pi_law_on_a_constant_error():
+    """u = -(kP e + kI sum(e) Ts), the integral by the right-rectangle rule: with e = 2 um held, the k-th call
+    (k = 1, 2, ...) gives -(kP e + kI k e Ts) / u_max."""
+    env = gym.make("ehss_gym/EHSS-Paper-Normal-v0")
+    policy = baselines.make_policy("pi", env, kP=400.0, kI=50.0)
+    obs = np.zeros(policy.n_obs, dtype=np.float32)
+    obs[env.unwrapped.obs_index["error"]] = 2.0
+    e, dt, u_max = 2e-6, env.unwrapped.config.dt, env.unwrapped.config.u_max
+    for k in range(1, 4):
+        action, _ = policy.predict(obs)
+        assert action[0] == pytest.approx(-(400.0 * e + 50.0 * k * e * dt) / u_max, rel=1e-6)
+
+
+@pytest.mark.parametrize(("case", "measured"), [("normal", 0.0065), ("fast", 0.057)])
+def test_bp_pid_stays_close_to_pi(case, measured):
+    """With the default box around the PI gains the network's gains move little within an episode (Kp by at most
+    4.1 V/m of its +-10, measured on the fast case), so controller IV stays close to III: the largest relative
+    difference of an index is `measured` (Me; mu and sigma differ by under 0.6 %), allowed 1.5x. (The article
+    lists IV within 0.1 % of III; ours is a different network tuning, see `baselines.bp_pid`.)"""
+    bp, pi = run_one("pressure", case, "bp-pid"), run_one("pressure", case, "pi")
+    differences = [abs(bp["metrics"][k] / pi["metrics"][k] - 1) for k in INDICES]
+    assert max(differences) < 1.5 * measured
+    moved = np.abs(bp["gains"] - bp["gains"][0]).max(axis=0)
+    assert np.all(moved < 1.5 * np.array([4.1, 2.5, 0.016]))

@@ -126,7 +126,8 @@ def test_cli_evaluate_writes_the_result_and_refuses_bad_input(tmp_path, capsys):
     result = json.loads((tmp_path / "tiny" / "pi.json").read_text())
     assert result["suite"]["sha256"] == tiny_suite(n=2, t1=0.3).sha256 and len(result["episodes"]) == 2
     capsys.readouterr()
-    assert main(["evaluate", "--policy", "no-such-policy", "--suite", str(suite_file), "--out", str(tmp_path)]) == 1
+    assert main(["evaluate", "--policy", "no-such-policy", "--suite", str(suite_file), "--out", str(tmp_path),
+                 "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
     assert "no-such-policy" in err and len(err.splitlines()) == 1
     assert main(["evaluate", "--policy", "pi", "--suite", "no-such-suite", "--out", str(tmp_path)]) == 1
@@ -152,3 +153,47 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
     assert "| opener |" in (tmp_path / "lb" / "tiny.md").read_text()
     for kind in ("bars", "errors", "profile"):
         assert (tmp_path / "lb" / "figures" / f"tiny-{kind}.png").stat().st_size > 1000
+
+
+def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_path):
+    """The zip's policy acts on the whole batch; env i gets what SB3's own model predicts for its observations."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from ehss_gym.submissions import export_sb3_model
+
+    suite = tiny_suite(n=3, t1=0.2)
+    model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
+    path = export_sb3_model(model, tmp_path / "ppo.zip")
+    result = evaluate(suite, str(path), out=tmp_path / "out", progress=False)
+    assert result["policy_key"].startswith("ppo-") and len(result["episodes"]) == 3
+    env = gym.make("ehss_gym/EHSS-v0", sensors=suite.env_kwargs["sensors"], duration=0.2)
+    obs, _ = env.reset(options={"scenario": suite.entries[1]["scenario"]})
+    actions = []
+    for _ in range(200):
+        action, _ = model.predict(obs, deterministic=True)
+        actions.append(float(np.clip(action[0], -1, 1)))
+        obs, *_ = env.step(action)
+    # the same episode through the single env under SB3's own predict gives the same command statistics
+    assert result["episodes"][1]["u_rms"] == pytest.approx(float(np.sqrt(np.mean(np.square(actions[99:])))),
+                                                            rel=1e-5)
+
+
+def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
+    """Matrix products of a network depend on the batch size in their last bits, so a split batch is not
+    bit-identical for an SB3 policy; measured relative differences of mean |e|: 2e-8 here, 2e-6 over 32
+    scenarios of `wide` (5 s; SAC [64, 64]). Asserted: below 1e-4."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    from ehss_gym.submissions import export_sb3_model
+
+    suite = tiny_suite(n=6, t1=0.5)
+    model = SAC("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [64, 64]}, seed=0,
+                device="cpu")
+    path = str(export_sb3_model(model, tmp_path / "sac.zip"))
+    one = run_episodes(suite, path, range(6))
+    split = [ep for part in backends.run_chunks(suite, path, backends.split(list(range(6)), 1, 4)) for ep in part]
+    for a, b in zip(one, sorted(split, key=lambda ep: ep["index"]), strict=True):
+        assert b["mu_mm"] == pytest.approx(a["mu_mm"], rel=1e-4)
+        assert b["failure"] == a["failure"]
