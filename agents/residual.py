@@ -100,7 +100,7 @@ class ResidualConfig:
     base: str = "eso-arise"
     base_kwargs: dict[str, Any] = field(default_factory=dict)
     scale: float = 0.1
-    decision_rate: float = 250.0
+    decision_rate: float = 1000.0
     e0: float = 1e-6
     eps: float = 1e-7
     e_max: float = 1e-2

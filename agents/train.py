@@ -30,9 +30,10 @@ evaluate). The keys of this package are under `ehss_gym`:
 | checkpoint_freq | steps between evaluations and checkpoints                                          |
 
 ## Run folder
-`config.json` (the resolved settings), `evaluations.json` (the learning curve: mean abs(e) per evaluation
-scenario), `tb/` (TensorBoard), `checkpoint/` (`params-<k>.pt`: the torch state dicts of the networks and
-optimizers, `replay-<k>.npz`: the replay buffer, `state.json`: counters; nothing pickled), `model.zip`.
+`config.json` (the resolved settings), `evaluations.json` (the learning curve: per evaluation the steps, the
+wall time since the run began and the scores of `agents.episodes`, and those of the base controller alone),
+`tb/` (TensorBoard), `checkpoint/` (`params-<k>.pt`: the torch state dicts of the networks and optimizers,
+`replay-<k>.npz`: the replay buffer, `state.json`: counters; nothing pickled), `model.zip`.
 `--resume` rebuilds the model from `config.json` and the latest checkpoint (tensors only, `torch.load` with
 `weights_only=True`) and continues to the total number of steps: the weights, optimizer states, replay
 buffer, counters, learning curve and TensorBoard run continue; the envs start new episodes (reseeded from the
@@ -48,7 +49,7 @@ from __future__ import annotations
 
 import io
 import json
-import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -66,16 +67,13 @@ import ehss_gym
 from ehss_gym.io import write_atomic, write_json
 from ehss_gym.submissions import export_sb3_model
 
-from .residual import ResidualConfig, ResidualPolicy, make_base, plant_kwargs
+from .episodes import run_scenarios
+from .residual import ResidualConfig, ResidualPolicy, make_base
 from .sb3_vecenv import make_sb3_vec_env
 
 ALGOS = {"sac": SAC, "td3": TD3, "ppo": PPO}
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 EVAL_SEED = 1_000_003
-#: metrics leave out the first second (references ramp in), as the benchmark suites do
-EVAL_TRANSIENT = 1.0
-#: max abs(e) above which an evaluation episode counts as a limit cycle / loss of tracking [m]
-LIMIT_CYCLE_ERROR = 1e-3
 _OURS = "ehss_gym"
 
 
@@ -186,40 +184,15 @@ def critic_burn_in(model: OffPolicyAlgorithm, steps: int) -> None:
         actor.requires_grad_(True)
 
 
-def evaluate(actor: Any, config: dict[str, Any], n: int, seed: int = EVAL_SEED) -> dict[str, Any]:
-    """Run `actor` (SB3 `predict` over the residual observation; None: the base controller alone) on `n`
-    scenarios of the plant task through `ResidualPolicy`, the code the benchmark scores submissions with.
-
-    Returns per-scenario mean abs(e) and max abs(e) after `EVAL_TRANSIENT` [m], their IQM and median, and the
-    fraction of scenarios with max abs(e) above `LIMIT_CYCLE_ERROR`.
-    """
-    plant = ehss_gym.EHSSVectorEnv(n, **plant_kwargs(config["env_id"], config["env_kwargs"]))
+def evaluate(actor: Any, config: dict[str, Any]) -> dict[str, Any]:
+    """`actor` (SB3 `predict` over the residual observation; None: the base controller alone) on the run's
+    `eval_envs` evaluation scenarios, through `ResidualPolicy`: the code the benchmark scores submissions with."""
     residual = ResidualConfig.from_dict(config["residual"])
-    policy = make_base(residual, plant) if actor is None else ResidualPolicy(actor, residual, plant)
-    obs, info = plant.reset(seed=seed)
-    start = np.ones(n, dtype=bool)
-    abs_sum, peak, count = np.zeros(n), np.zeros(n), 0
-    alive = np.ones(n, dtype=bool)
-    for _ in range(plant.config.max_steps):
-        action, _ = policy.predict(obs, episode_start=start)
-        start[:] = False
-        obs, _, terminated, _, info = plant.step(action)
-        err = np.where(alive, np.abs(info["error"]), LIMIT_CYCLE_ERROR * 10)
-        if info["t"][0] >= EVAL_TRANSIENT - 1e-9:
-            abs_sum += err
-            peak = np.maximum(peak, err)
-            count += 1
-        alive &= ~terminated
-    mean_abs = abs_sum / max(count, 1)
-    return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(), "iqm": iqm(mean_abs),
-            "median": float(np.median(mean_abs)), "limit_cycles": float(np.mean(peak > LIMIT_CYCLE_ERROR))}
 
+    def policy(plant: Any) -> Any:
+        return make_base(residual, plant) if actor is None else ResidualPolicy(actor, residual, plant)
 
-def iqm(values: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle half of the sorted values (25 % cut at each end)."""
-    x = np.sort(np.asarray(values, dtype=np.float64))
-    k = int(math.floor(0.25 * x.size))
-    return float(x[k:x.size - k].mean())
+    return run_scenarios(policy, config["env_id"], config["eval_envs"], EVAL_SEED, config["env_kwargs"])
 
 
 class _Periodic(BaseCallback):
@@ -243,7 +216,8 @@ class _Periodic(BaseCallback):
             result = self.run.evaluate_and_checkpoint()
             self.logger.record("eval/iqm_mean_abs_error_um", result["iqm"] * 1e6)
             self.logger.record("eval/median_mean_abs_error_um", result["median"] * 1e6)
-            self.logger.record("eval/limit_cycles", result["limit_cycles"])
+            self.logger.record("eval/mean_log10_error_m", result["mean_log10"])
+            self.logger.record("eval/failures", result["failures"])
             self.logger.dump(self.model.num_timesteps)
             self.next_at = self.run.next_checkpoint()
         return True
@@ -276,13 +250,19 @@ class Run:
         self.checkpoints = self.out / "checkpoint"
         self.evaluations: dict[str, Any] = {"base": None, "timesteps": [], "results": []}
         self.state: dict[str, Any] = {"checkpoint": 0, "warm_start": 0}
+        self.started = time.perf_counter()
 
     def next_checkpoint(self) -> int:
         freq = self.config["checkpoint_freq"]
         return (self.model.num_timesteps // freq + 1) * freq
 
+    def elapsed(self) -> float:
+        """Wall time of the run so far [s], over all its sessions (up to the last checkpoint before this one)."""
+        return self.state.get("wall_s", 0.0) + time.perf_counter() - self.started
+
     def evaluate_and_checkpoint(self) -> dict[str, Any]:
-        result = evaluate(self.model.policy, self.config, self.config["eval_envs"])
+        result = evaluate(self.model.policy, self.config)
+        result["wall_s"] = self.elapsed()
         self.evaluations["timesteps"].append(int(self.model.num_timesteps))
         self.evaluations["results"].append(result)
         write_json(self.out / "evaluations.json", self.evaluations)
@@ -302,7 +282,8 @@ class Run:
         if isinstance(model, OffPolicyAlgorithm):
             write_atomic(self.checkpoints / f"replay-{k}.npz", _replay_npz(model))
         self.state.update(checkpoint=k, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates),
-                          episode_num=int(model._episode_num))
+                          episode_num=int(model._episode_num), wall_s=self.elapsed())
+        self.started = time.perf_counter()
         write_json(self.checkpoints / "state.json", self.state)
         for old in self.checkpoints.glob("*-*.*"):
             if old.stem.rsplit("-", 1)[-1] != str(k):
@@ -310,6 +291,7 @@ class Run:
 
     def load_checkpoint(self) -> None:
         self.state = json.loads((self.checkpoints / "state.json").read_text())
+        self.started = time.perf_counter()
         self.evaluations = json.loads((self.out / "evaluations.json").read_text())
         k, model = self.state["checkpoint"], self.model
         saved = th.load(self.checkpoints / f"params-{k}.pt", weights_only=True)
@@ -377,7 +359,7 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
         env.seed(config["seed"] + model.num_timesteps)
         th.manual_seed(config["seed"] + model.num_timesteps)
     else:
-        run.evaluations["base"] = evaluate(None, config, config["eval_envs"])
+        run.evaluations["base"] = evaluate(None, config)
         if isinstance(model, OffPolicyAlgorithm) and config["warm_start"] > 0:
             run.state["warm_start"] = warm_start(model, env, config["warm_start"])
             env.seed(config["seed"])

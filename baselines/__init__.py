@@ -1,7 +1,8 @@
 """The reference article's four controllers as scripted, batched policies with SB3's `predict`.
 
 `make_policy(name, env, **gains)` builds one for a single env, a vector env, or a wrapper of either;
-`list_policies()` lists the names: "eso-arise" (I), "arise" (II), "pi" (III), "bp-pid" (IV).
+`list_policies()` lists the names: "eso-arise" (I), "arise" (II), "pi" (III), "bp-pid" (IV), then the tuned
+rivals "eso-arise-tuned" (-realistic, -wide) of `baselines.tuned`.
 """
 
 from __future__ import annotations
@@ -14,12 +15,15 @@ from .bp_pid import BPPID
 from .eso import ExtendedStateObserver
 from .eso_arise import EsoArise
 from .pi import PI
+from .tuned import EsoAriseTuned, EsoAriseTunedRealistic, EsoAriseTunedWide
 
 _POLICIES: dict[str, type[BatchPolicy]] = {"eso-arise": EsoArise, "arise": Arise, "pi": PI, "bp-pid": BPPID}
+#: ESO-ARISE with gains tuned per training distribution (`baselines.tuned`)
+_POLICIES.update({cls.name: cls for cls in (EsoAriseTuned, EsoAriseTunedRealistic, EsoAriseTunedWide)})
 
 
 def list_policies() -> list[str]:
-    """Names `make_policy` accepts, in the article's order (controllers I-IV)."""
+    """Names `make_policy` accepts, in the article's order (controllers I-IV), then the tuned rivals."""
     return list(_POLICIES)
 
 

@@ -65,6 +65,19 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("tqdm", "tools", "ehss-gym tune")
+    from agents.tune import tune, write_tuned
+
+    result = tune(args.env, n=args.scenarios, progress=not args.quiet)
+    path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
+    print(f"{args.env}: {result['gains']} mean log10 error {result['mean_log10']:.3f} (article gains "
+          f"{result['article_mean_log10']:.3f}), IQM {result['iqm'] * 1e6:.3g} um; wrote {path}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from .evaluate import evaluate, format_summary
     from .extras import require
@@ -173,6 +186,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
+    tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
+                                       "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
+    tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
+    tune.add_argument("--scenarios", type=_positive_int, default=64, help="scenarios per gain set")
+    tune.add_argument("--out", default=None, help="gains file (default: the package's baselines/tuned_gains.json)")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    tune.set_defaults(func=_tune)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")

@@ -57,7 +57,7 @@ def test_tiny_run_exports_a_zip_the_safe_loader_accepts(hyperparams, tmp_path):
     assert action.shape == (2, 1) and np.isfinite(action).all()
     # the loaded policy is the trained one: the same numbers as the run's last evaluation
     config = json.loads((out / "config.json").read_text())
-    again = T.evaluate(policy.actor, config, 2)
+    again = T.evaluate(policy.actor, config)
     assert again["mean_abs_error"] == curve["results"][-1]["mean_abs_error"]
 
 

@@ -8,7 +8,7 @@ ehss_gym/EHSS-Residual-v0:
   batch_size: 256
   n_epochs: 5
   learning_rate: 3.0e-4
-  gamma: 0.98
+  gamma: 0.995           # a 0.2 s horizon at 1000 decisions/s
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
@@ -16,6 +16,6 @@ ehss_gym/EHSS-Residual-v0:
     net_arch: [64, 64]
     log_std_init: -2.0
   ehss_gym:
-    residual: {scale: 0.1, decision_rate: 250}
+    residual: {scale: 0.1, decision_rate: 1000}
     eval_envs: 8
     checkpoint_freq: 20000

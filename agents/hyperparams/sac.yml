@@ -8,7 +8,7 @@ ehss_gym/EHSS-Residual-v0:
   buffer_size: 300000
   batch_size: 256
   learning_starts: 0      # no uniform random actions: the residual starts at zero and explores a little
-  gamma: 0.98
+  gamma: 0.995           # a 0.2 s horizon at 1000 decisions/s
   tau: 0.005
   train_freq: 1
   gradient_steps: 1
@@ -17,7 +17,7 @@ ehss_gym/EHSS-Residual-v0:
   policy_kwargs:
     net_arch: [64, 64]
   ehss_gym:
-    residual: {scale: 0.1, decision_rate: 250}
+    residual: {scale: 0.1, decision_rate: 1000}
     initial_log_std: -3.0
     warm_start: 10000
     critic_burn_in: 2000
