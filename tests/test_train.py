@@ -128,3 +128,6 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert (out / "model.zip").is_file()
     with pytest.raises(SystemExit):
         main(["train", "--algo", "dqn", "--out", str(out)])
+    assert main(["train", "--base", "lqr", "--out", str(tmp_path / "bad"), "--quiet"]) == 1
+    assert not (tmp_path / "bad").exists()
+    assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1

@@ -1,0 +1,42 @@
+"""The results report: groups runs by base, pairs each seed's episodes with the references' by scenario."""
+
+import json
+
+import pytest
+
+from agents.report import report
+from ehss_gym.evaluate import policy_key
+
+
+def _episodes(mu_mm, cycles=()):
+    return [{"index": i, "mu_mm": mu, "failure": "", "limit_cycle": i in cycles} for i, mu in enumerate(mu_mm)]
+
+
+def test_report_pairs_seeds_with_the_references(tmp_path):
+    runs, ev = tmp_path / "runs", tmp_path / "eval"
+    n = 8
+    for seed, factor in ((0, 0.5), (1, 0.25)):
+        run = runs / f"eso-arise-s{seed}"
+        run.mkdir(parents=True)
+        (run / "model.zip").write_bytes(f"model {seed}".encode())  # only hashed, never opened
+        (run / "config.json").write_text(json.dumps({"seed": seed, "residual": {"base": "eso-arise"}}))
+        curve = {"base": {"iqm": 1e-5}, "timesteps": [10, 20],
+                 "results": [{"iqm": 5e-6, "wall_s": 1.0}, {"iqm": 4e-6, "wall_s": 2.0}]}
+        (run / "evaluations.json").write_text(json.dumps(curve))
+        episodes = _episodes([0.01 * factor * (1 + i) for i in range(n)], cycles={0})
+        (ev / "robust").mkdir(parents=True, exist_ok=True)
+        (ev / "robust" / f"{policy_key(str(run / 'model.zip'))}.json").write_text(
+            json.dumps({"complete": True, "episodes": episodes}))
+    for name, factor in (("eso-arise", 1.0), ("eso-arise-tuned", 0.5)):
+        (ev / "robust" / f"{name}.json").write_text(
+            json.dumps({"complete": True, "episodes": _episodes([0.01 * factor * (1 + i) for i in range(n)])}))
+    summary = report(runs, ev, tmp_path)
+    rows = {row["policy"]: row for row in summary["suites"]["robust"]}
+    agent = rows["residual SAC on eso-arise"]
+    assert agent["seeds"] == 2 and agent["limit_cycles"] == [1 / n, 1 / n]
+    assert [r["ratio"] for r in agent["vs"]["eso-arise"]] == pytest.approx([0.5, 0.25])
+    assert [r["ratio"] for r in agent["vs"]["eso-arise-tuned"]] == pytest.approx([1.0, 0.5])
+    assert agent["iqm_mm"][0] == pytest.approx(0.5 * rows["eso-arise"]["iqm_mm"][0])
+    assert summary["suites"]["paper"] == []
+    assert "| residual SAC on eso-arise | 2 |" in (tmp_path / "tables.md").read_text()
+    assert (tmp_path / "learning_curves.png").stat().st_size > 0
