@@ -24,7 +24,8 @@ from ehss_gym.io import write_atomic, write_json
 from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
-REFERENCES = ("eso-arise", "eso-arise-tuned")
+#: reference label -> policy spec of `ehss-gym evaluate`
+REFERENCES = {"eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned"}
 LABELS = {"eso-arise": "residual SAC on eso-arise", "eso-arise-tuned": "residual SAC on eso-arise-tuned",
           "none": "pure SAC"}
 
@@ -56,7 +57,7 @@ def _episodes(eval_dir: Path, suite: str, policy: str) -> list[dict[str, Any]] |
 def suite_rows(groups: dict[str, list[dict[str, Any]]], eval_dir: Path, suite: str) -> list[dict[str, Any]]:
     """Per reference and per group: IQM of mean abs(e) [mm], paired ratios against the references, failure and
     limit-cycle rates; None where an evaluation file is missing."""
-    refs = {name: _episodes(eval_dir, suite, name) for name in REFERENCES}
+    refs = {name: _episodes(eval_dir, suite, spec) for name, spec in REFERENCES.items()}
     rows = []
     for name, eps in refs.items():
         if eps is not None:

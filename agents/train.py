@@ -92,10 +92,10 @@ def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any
 def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int | None,
                    hyperparams: str | Path | None = None) -> dict[str, Any]:
     """Everything a run is made of, as JSON-able data (what `config.json` holds)."""
-    from baselines import list_policies
+    from baselines import list_policies, list_rivals
 
-    if base != "none" and base not in list_policies():
-        raise ValueError(f"base must be 'none' or a baseline name {list_policies()}, got {base!r}")
+    if base != "none" and base not in list_policies() + list_rivals():
+        raise ValueError(f"base must be 'none' or a baseline name {list_policies() + list_rivals()}, got {base!r}")
     hp = load_hyperparams(algo, hyperparams)
     ours = dict(hp.pop(_OURS, {}))
     residual = dict(ours.pop("residual", {}), base=base)

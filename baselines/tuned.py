@@ -2,13 +2,14 @@
 
 The gains live in `tuned_gains.json` next to this file, written by `ehss-gym tune --env ID` (`agents.tune`:
 a grid over the observer bandwidth omega0 and the feedback gains k3, kr on the training env's scenarios only,
-never on a benchmark suite). Each name uses the gains of one distribution:
+never on a benchmark suite). Each name uses the gains of one distribution; `baselines.make_policy` takes the
+names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
 
-| name                       | tuned on                      |
-|----------------------------|-------------------------------|
-| eso-arise-tuned            | ehss_gym/EHSS-Robust-v0       |
-| eso-arise-tuned-realistic  | ehss_gym/EHSS-Realistic-v0    |
-| eso-arise-tuned-wide       | ehss_gym/EHSS-v0              |
+| name                       | entry point                                 | tuned on                      |
+|----------------------------|---------------------------------------------|-------------------------------|
+| eso-arise-tuned            | baselines.tuned:eso_arise_tuned             | ehss_gym/EHSS-Robust-v0       |
+| eso-arise-tuned-realistic  | baselines.tuned:eso_arise_tuned_realistic   | ehss_gym/EHSS-Realistic-v0    |
+| eso-arise-tuned-wide       | baselines.tuned:eso_arise_tuned_wide        | ehss_gym/EHSS-v0              |
 """
 
 from __future__ import annotations
@@ -52,3 +53,29 @@ class EsoAriseTunedRealistic(EsoAriseTuned):
 class EsoAriseTunedWide(EsoAriseTuned):
     name = "eso-arise-tuned-wide"
     distribution = "ehss_gym/EHSS-v0"
+
+
+#: name -> class, the registry entries of the rivals
+RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in (EsoAriseTuned, EsoAriseTunedRealistic,
+                                                                    EsoAriseTunedWide)}
+
+
+def eso_arise_tuned(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tuned" for `env` (single or vector)."""
+    from . import make_policy
+
+    return make_policy(EsoAriseTuned.name, env)
+
+
+def eso_arise_tuned_realistic(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tuned-realistic" for `env` (single or vector)."""
+    from . import make_policy
+
+    return make_policy(EsoAriseTunedRealistic.name, env)
+
+
+def eso_arise_tuned_wide(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tuned-wide" for `env` (single or vector)."""
+    from . import make_policy
+
+    return make_policy(EsoAriseTunedWide.name, env)

@@ -27,8 +27,8 @@ def test_report_pairs_seeds_with_the_references(tmp_path):
         (ev / "robust").mkdir(parents=True, exist_ok=True)
         (ev / "robust" / f"{policy_key(str(run / 'model.zip'))}.json").write_text(
             json.dumps({"complete": True, "episodes": episodes}))
-    for name, factor in (("eso-arise", 1.0), ("eso-arise-tuned", 0.5)):
-        (ev / "robust" / f"{name}.json").write_text(
+    for spec, factor in (("eso-arise", 1.0), ("baselines.tuned:eso_arise_tuned", 0.5)):
+        (ev / "robust" / f"{policy_key(spec)}.json").write_text(
             json.dumps({"complete": True, "episodes": _episodes([0.01 * factor * (1 + i) for i in range(n)])}))
     summary = report(runs, ev, tmp_path)
     rows = {row["policy"]: row for row in summary["suites"]["robust"]}

@@ -7,8 +7,9 @@ import gymnasium as gym
 import pytest
 
 from agents import tune as U
-from baselines import list_policies, make_policy
+from baselines import list_rivals, make_policy
 from baselines.tuned import GAINS_FILE, tuned_gains
+from ehss_gym.submissions import load_policy
 
 TASK = "ehss_gym/EHSS-Robust-v0"
 
@@ -32,10 +33,14 @@ def test_grid_picks_the_lowest_mean_log10_error(monkeypatch, tmp_path):
                                           ("eso-arise-tuned-realistic", "ehss_gym/EHSS-Realistic-v0"),
                                           ("eso-arise-tuned-wide", "ehss_gym/EHSS-v0")])
 def test_tuned_policies_use_the_committed_gains(name, env_id):
-    assert name in list_policies()
+    assert name in list_rivals()
     gains = json.loads(GAINS_FILE.read_text())[env_id]["gains"]
     assert gains == tuned_gains(env_id)
     env = gym.make(env_id)
     policy = make_policy(name, env)
     assert (policy.eso.omega0, policy.k3, policy.kr) == (gains["omega0"], gains["k3"], gains["kr"])
     assert make_policy(name, env, omega0=77.0).eso.omega0 == 77.0
+    # the evaluator's route: the entry point, loaded as a submission
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    loaded = load_policy(f"baselines.tuned:{name.replace('-', '_')}", vec)
+    assert type(loaded) is type(policy) and loaded.num_envs == 2 and loaded.eso.omega0 == gains["omega0"]
