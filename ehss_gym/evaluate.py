@@ -22,16 +22,19 @@ from . import __version__
 from .backends import run_chunks, split
 from .extras import require
 from .io import write_json
-from .suite import Suite, build_suite, content_hash, load_suite, suite_from_dict
+from .suite import Suite, build_suite, content_hash, list_suites, load_suite, suite_from_dict
 
 #: the two policies that anchor the normalised score (`ehss_gym.scoring`)
 SCORE_REFERENCES = ("pi", "eso-arise")
 
 
 def policy_key(policy: str) -> str:
-    """A file-name-safe key of a policy spec; a .zip's key carries the start of its sha256, so that a changed
-    file is never mistaken for results already computed."""
-    if policy.endswith(".zip") and Path(policy).is_file():
+    """A file-name-safe key of a policy spec; a model file's key (a .zip, or any file `load_policy` reads as
+    one) carries the start of its sha256, so that a changed file is never mistaken for results already
+    computed."""
+    from baselines import list_policies
+
+    if policy not in list_policies() and Path(policy).is_file():
         digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
         key = f"{Path(policy).stem}-{digest}"
     else:
@@ -48,6 +51,9 @@ def resolve_suite(spec: str | Path | Suite, resample: int | None = None) -> Suit
         suite = load_suite(spec)
     if resample is None:
         return suite
+    if suite.name not in list_suites():
+        raise ValueError(f"--resample draws from a built-in suite's distribution; suite {suite.name!r} is not one "
+                         f"of {list_suites()}")
     content = build_suite(suite.name, resample=resample)
     content["name"] = f"{suite.name}-resample{resample}"
     content["sha256"] = content_hash(content)
@@ -67,6 +73,12 @@ def provenance() -> dict[str, Any]:
     versions = {"ehss-gym": __version__, "python": platform.python_version()}
     for package in ("numpy", "gymnasium", "numba", "scipy"):
         versions[package] = metadata.version(package)
+    # a network submission's float32 arithmetic depends on these too; they are optional (extra 'rl')
+    for package in ("torch", "stable-baselines3", "sb3-contrib"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            pass
     # changes under results/ are outputs (a leaderboard run rewrites them as it goes), not code
     status = git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", ":(top,exclude)results")
     return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(status) if status is not None else None,
@@ -79,10 +91,15 @@ def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, 
 
     if not path.is_file():
         return {}, 0.0
-    old = json.loads(path.read_text())
-    if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
-        return {}, 0.0
-    return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
+    try:
+        old = json.loads(path.read_text())
+        if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
+            return {}, 0.0
+        return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
+    except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, KeyError, TypeError) as exc:
+        # written atomically, a result file is never half-written: this one was changed by something else
+        raise ValueError(f"{path}: not a result file of ehss-gym evaluate ({type(exc).__name__}: {exc}); "
+                         "delete it to recompute") from exc
 
 
 def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",
@@ -158,21 +175,30 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/
     return result
 
 
+def format_number(value: float, fmt: str) -> str:
+    text = f"{value:{fmt}}"
+    # a tiny negative value rounds to "-0", which reads as a sign where there is none
+    return text.lstrip("-") if float(text) == 0 else text
+
+
+def format_ci(d: dict[str, Any], fmt: str) -> str:
+    """A value with its interval, "v [lo, hi]", from a {"value", "ci95"} dict."""
+    low, high = d["ci95"]
+    return f"{format_number(d['value'], fmt)} [{format_number(low, fmt)}, {format_number(high, fmt)}]"
+
+
 def format_summary(result: dict[str, Any]) -> str:
     """A few lines for the terminal."""
     s = result["summary"]
     mu, fr, lc, sc = s["mu_mm"], s["failure_rate"], s["limit_cycle_rate"], s["score"]
     vs = s["vs_reference"]
-
-    def ci(d: dict[str, Any], fmt: str = ".4g") -> str:
-        return f"{d['value']:{fmt}} [{d['ci95'][0]:{fmt}}, {d['ci95'][1]:{fmt}}]"
-
     return "\n".join([
         f"{result['policy']} on {result['suite']['name']} ({result['suite']['n_scenarios']} scenarios, "
         f"suite {result['suite']['sha256'][:12]}, {result['provenance']['wall_s']:.1f} s)",
-        f"  mean |e| [mm]: IQM {ci(mu['iqm'])}, median {ci(mu['median'])}, mean {ci(mu['mean'])}",
-        f"  failures {ci(fr, '.3f')}, limit cycles {ci(lc, '.3f')}",
-        f"  score {ci(sc, '.1f')} (PI = 0, ESO-ARISE = 100)",
+        f"  mean |e| [mm]: IQM {format_ci(mu['iqm'], '.4g')}, median {format_ci(mu['median'], '.4g')}, "
+        f"mean {format_ci(mu['mean'], '.4g')}",
+        f"  failures {format_ci(fr, '.3f')}, limit cycles {format_ci(lc, '.3f')}",
+        f"  score {format_ci(sc, '.1f')} (PI = 0, ESO-ARISE = 100)",
         f"  error ratio vs {vs['reference']}: {vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}], "
         f"better on {vs['wins']:.0%} of scenarios",
     ])

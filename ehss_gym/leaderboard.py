@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .evaluate import evaluate, policy_key, provenance
+from .evaluate import format_ci as _ci
 from .extras import require
 from .io import write_atomic, write_json
 from .scoring import FAIL_MM, FLOOR_MM, scored_error
@@ -34,7 +35,10 @@ def read_submissions(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     if not path.is_file():
         return []
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
     subs = data.get("submissions") if isinstance(data, dict) else None
     if not isinstance(subs, list) or not all(isinstance(s, dict) and {"name", "policy"} <= set(s) for s in subs):
         raise ValueError(f"{path}: expected {{\"submissions\": [{{\"name\": ..., \"policy\": ...}}, ...]}}")
@@ -102,16 +106,6 @@ def to_csv(board: dict[str, Any]) -> str:
     for name, row in board["policies"].items():
         writer.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in _csv_row(name, row)])
     return buf.getvalue()
-
-
-def format_number(value: float, fmt: str) -> str:
-    text = f"{value:{fmt}}"
-    # a tiny negative value rounds to "-0", which reads as a sign where there is none
-    return text.lstrip("-") if float(text) == 0 else text
-
-
-def _ci(d: dict[str, Any], fmt: str) -> str:
-    return f"{format_number(d['value'], fmt)} [{format_number(d['ci95'][0], fmt)}, {format_number(d['ci95'][1], fmt)}]"
 
 
 def _pct(d: dict[str, Any]) -> str:
@@ -230,6 +224,8 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
     write the leaderboard files."""
     out = Path(out)
     suites = list_suites() if suites is None else suites
+    if submissions is not None and not Path(submissions).is_file():
+        raise ValueError(f"submissions file {str(submissions)!r} does not exist")
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
     boards = []
     for spec in suites:

@@ -61,12 +61,14 @@ import json
 import math
 import os
 import re
+import sys
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .extras import require
 from .io import write_atomic
 
 #: policy_class.__module__ written by SB3 -> algorithm name (A2C and PPO share ActorCriticPolicy)
@@ -167,7 +169,15 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
 
 
 def _load_entry_point(spec: str, env: Any) -> Any:
-    policy = _import_callable(spec, f"entry point {spec!r}")(env)
+    # `ehss-gym` as a console script has its own folder, not the working directory, on sys.path; a submitter's
+    # module usually sits in the working directory (appended: it never shadows an installed package)
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
+    factory = _import_callable(spec, f"entry point {spec!r}")
+    try:
+        policy = factory(env)
+    except Exception as exc:  # the submitter's code: any failure is a broken submission, reported on one line
+        raise SubmissionError(f"entry point {spec!r} raised {type(exc).__name__}: {exc}") from exc
     if not callable(getattr(policy, "predict", None)):
         raise SubmissionError(f"entry point {spec!r} returned {type(policy).__name__}, which has no predict()")
     return policy
@@ -188,10 +198,7 @@ def _import_callable(target: str, label: str) -> Any:
 
 def load_sb3_zip(path: str | os.PathLike, env: Any, algo: str | None = None) -> Any:
     """The policy saved by SB3 (or `export_sb3_model`) at `path`, rebuilt without unpickling; see `load_policy`."""
-    try:
-        importlib.import_module("stable_baselines3")
-    except ImportError as exc:
-        raise SubmissionError("loading an SB3 zip needs the 'rl' extra: pip install 'ehss-gym[rl]'") from exc
+    require("stable_baselines3", "rl", "loading an SB3 zip")
     path = Path(path)
     members = _read_members(path)
     where = f"{path}:"
@@ -378,14 +385,30 @@ def _check_space(declared: Any, actual: Any, label: str, where: str) -> None:
                               f"{declared.high.tolist()} differ from the env's {low.tolist()}, {high.tolist()}")
 
 
+def _check_unpacked_size(raw: bytes, where: str) -> None:
+    """torch's format is itself a zip whose records may be deflated (a 40 MB tensor packs into 40 kB): bound what
+    torch.load would unpack, as the outer members are bounded."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as inner:
+            total = sum(info.file_size for info in inner.infolist())
+    except zipfile.BadZipFile:
+        return  # not a zip (torch's legacy format, or garbage): torch.load reads it as it is or refuses it
+    if total > _MAX_BYTES["policy.pth"]:
+        raise SubmissionError(f"{where} policy.pth unpacks to {total} bytes, more than the "
+                              f"{_MAX_BYTES['policy.pth']} accepted")
+
+
 def _load_state_dict(raw: bytes, where: str) -> dict[str, Any]:
     import torch
 
+    _check_unpacked_size(raw, where)
     try:
         state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:  # weights_only refusals come as UnpicklingError, corrupt files as RuntimeError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise SubmissionError(f"{where} policy.pth refused by torch.load(weights_only=True): {first}") from exc
+        lines = [line for line in str(exc).splitlines() if line.strip()] or [type(exc).__name__]
+        # torch's refusal opens with advice to retry unsafely; the line naming the refused global says why
+        reason = next((line for line in lines if "unsupported" in line.lower()), lines[0])
+        raise SubmissionError(f"{where} policy.pth refused by torch.load(weights_only=True): {reason}") from exc
     if not (isinstance(state, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor)
                                             for k, v in state.items())):
         raise SubmissionError(f"{where} policy.pth must hold a state dict of named tensors")
