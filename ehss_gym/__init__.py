@@ -17,6 +17,10 @@ PAPER_TASKS = {"Normal": ("normal", 10.0), "Low": ("low", 30.0), "Fast": ("fast"
 #: The randomised training distributions first (`ehss_gym.distributions`), then the article's cases.
 ENV_IDS = list(TRAINING_ENVS) + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PAPER_TASKS]
 
+#: The residual task (`agents.residual`): an agent's correction on top of a base controller, on any plant task
+#: above (kwarg `task`).
+RESIDUAL_ENV_ID = "ehss_gym/EHSS-Residual-v0"
+
 
 def _register() -> None:
     if ENV_IDS[0] in registry:
@@ -28,9 +32,11 @@ def _register() -> None:
         register(id=f"ehss_gym/EHSS-Paper-{case}-v0", entry_point="ehss_gym.env:EHSSEnv",
                  vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv",
                  kwargs={"trajectory": trajectory, "force": "paper", "randomize": False, "duration": duration})
+    register(id=RESIDUAL_ENV_ID, entry_point="agents.residual:ResidualEnv",
+             vector_entry_point="agents.residual:ResidualVectorEnv")
 
 
 _register()
 
 __all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS",
-           "PlantParams", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "theta"]
+           "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "theta"]

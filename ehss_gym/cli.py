@@ -61,6 +61,37 @@ def _suites(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    for module in ("stable_baselines3", "torch", "yaml", "tqdm", "tensorboard"):
+        require(module, "rl", "ehss-gym train")
+    from agents.train import train
+
+    try:
+        path = train(args.algo, args.env, args.base, args.timesteps, args.seed, args.out, resume=args.resume,
+                     progress=not args.quiet, hyperparams=args.hyperparams)
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"wrote {path} (learning curve: {args.out}/evaluations.json, TensorBoard: {args.out}/tb)")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("tqdm", "tools", "ehss-gym tune")
+    from agents.tune import tune, write_tuned
+
+    result = tune(args.env, n=args.scenarios, progress=not args.quiet)
+    path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
+    print(f"{args.env}: {result['gains']} mean log10 error {result['mean_log10']:.3f} (article gains "
+          f"{result['article_mean_log10']:.3f}), IQM {result['iqm'] * 1e6:.3g} um; wrote {path}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from .evaluate import evaluate, format_summary
     from .extras import require
@@ -169,6 +200,27 @@ def build_parser() -> argparse.ArgumentParser:
                              "check: exit 1 if a committed file differs from its rebuild")
     suites.add_argument("--out", default=None, help="folder for `build` (default: the package's suites/)")
     suites.set_defaults(func=_suites)
+    train = sub.add_parser("train", help="train a residual (or, with --base none, pure) RL agent with SB3")
+    train.add_argument("--algo", choices=["sac", "td3", "ppo"], default="sac", help="algorithm (default sac)")
+    train.add_argument("--base", default="eso-arise",
+                       help="base controller under the residual (a baseline name), or 'none' for pure RL")
+    train.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="plant task (training distribution) id")
+    train.add_argument("--timesteps", type=_positive_int, default=None,
+                       help="agent decisions over all envs (default: the yaml's n_timesteps)")
+    train.add_argument("--seed", type=int, default=0, help="seed of the run (training envs get seed + i)")
+    train.add_argument("--out", required=True, help="run folder (config, checkpoints, TensorBoard, model.zip)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--hyperparams", metavar="FILE", default=None,
+                       help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(func=_train)
+    tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
+                                       "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
+    tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
+    tune.add_argument("--scenarios", type=_positive_int, default=64, help="scenarios per gain set")
+    tune.add_argument("--out", default=None, help="gains file (default: the package's baselines/tuned_gains.json)")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    tune.set_defaults(func=_tune)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")
