@@ -37,8 +37,10 @@ well-behaved controller stays far below that (measured values in docs/benchmark.
 
 from __future__ import annotations
 
+import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -104,6 +106,23 @@ def episode_metrics(t: np.ndarray, error: np.ndarray, action: np.ndarray, failur
     }
 
 
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run network policies on one torch thread (restored afterwards): their batched predict is small matrix
+    products, which torch's default threads slowed down about 6x on this project's shared 2-core machines, and
+    `predict_us` is only comparable between policies and machines with a fixed thread count."""
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: Any = None) -> list[dict[str, Any]]:
     """Run `policy` (a spec for `ehss_gym.submissions.load_policy`: a baseline name, "module:factory" or an SB3
     .zip, loaded without unpickling) on the scenarios `indices` of `suite` in one vector env batch.
@@ -133,26 +152,27 @@ def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: An
     live = np.ones(n, dtype=bool)
     start = np.ones(n, dtype=bool)
     predict_s = 0.0
-    for k in range(1, steps + 1):
-        tic = time.perf_counter()
-        try:
-            action, _ = pol.predict(obs, episode_start=start, deterministic=True)
-        except Exception as exc:  # a submitter's predict: any failure is a broken submission, on one line
-            raise SubmissionError(f"policy {policy!r}: predict raised {type(exc).__name__}: {exc}") from exc
-        predict_s += time.perf_counter() - tic
-        start[:] = False
-        obs, _, terminated, _, info = env.step(action)
-        err[k, live] = info["error"][live]
-        act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
-        failed = live & terminated
-        failure[failed] = info["failure"][failed]
-        ended = failed | (live & (k * dt >= t_end - 1e-9))
-        length[ended] = k
-        live &= ~ended
-        if progress is not None:
-            progress(1)
-        if not live.any():
-            break
+    with one_torch_thread():
+        for k in range(1, steps + 1):
+            tic = time.perf_counter()
+            try:
+                action, _ = pol.predict(obs, episode_start=start, deterministic=True)
+            except Exception as exc:  # a submitter's predict: any failure is a broken submission, on one line
+                raise SubmissionError(f"policy {policy!r}: predict raised {type(exc).__name__}: {exc}") from exc
+            predict_s += time.perf_counter() - tic
+            start[:] = False
+            obs, _, terminated, _, info = env.step(action)
+            err[k, live] = info["error"][live]
+            act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
+            failed = live & terminated
+            failure[failed] = info["failure"][failed]
+            ended = failed | (live & (k * dt >= t_end - 1e-9))
+            length[ended] = k
+            live &= ~ended
+            if progress is not None:
+                progress(1)
+            if not live.any():
+                break
     env.close()
     t = np.arange(steps + 1) * dt
     out = []

@@ -197,3 +197,13 @@ def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
     for a, b in zip(one, sorted(split, key=lambda ep: ep["index"]), strict=True):
         assert b["mu_mm"] == pytest.approx(a["mu_mm"], rel=1e-4)
         assert b["failure"] == a["failure"]
+
+
+def test_network_policies_are_scored_on_one_torch_thread_and_the_count_restored():
+    torch = pytest.importorskip("torch")
+    from ehss_gym.benchmark import one_torch_thread
+
+    torch.set_num_threads(2)
+    with one_torch_thread():
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == 2
