@@ -24,8 +24,10 @@ from ehss_gym.io import write_atomic, write_json
 from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
-#: reference label -> policy spec of `ehss-gym evaluate`
-REFERENCES = {"eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned"}
+#: the tuned rival of each training distribution (`baselines.tuned`)
+TUNED = {"ehss_gym/EHSS-Robust-v0": "baselines.tuned:eso_arise_tuned",
+         "ehss_gym/EHSS-Realistic-v0": "baselines.tuned:eso_arise_tuned_realistic",
+         "ehss_gym/EHSS-v0": "baselines.tuned:eso_arise_tuned_wide"}
 LABELS = {"eso-arise": "residual SAC on eso-arise", "eso-arise-tuned": "residual SAC on eso-arise-tuned",
           "none": "pure SAC"}
 
@@ -54,10 +56,20 @@ def _episodes(eval_dir: Path, suite: str, policy: str) -> list[dict[str, Any]] |
     return data["episodes"] if data.get("complete") else None
 
 
+def references(groups: dict[str, list[dict[str, Any]]]) -> dict[str, str]:
+    """Reference label -> policy spec of `ehss-gym evaluate`: the article's ESO-ARISE and the rival tuned on the
+    runs' training distribution (one distribution per runs folder)."""
+    envs = {run["config"]["env_id"] for members in groups.values() for run in members}
+    if len(envs) != 1 or next(iter(envs)) not in TUNED:
+        raise ValueError(f"the runs must share one training distribution with a tuned rival {sorted(TUNED)}, "
+                         f"got {sorted(envs)}")
+    return {"eso-arise": "eso-arise", "eso-arise-tuned": TUNED[envs.pop()]}
+
+
 def suite_rows(groups: dict[str, list[dict[str, Any]]], eval_dir: Path, suite: str) -> list[dict[str, Any]]:
     """Per reference and per group: IQM of mean abs(e) [mm], paired ratios against the references, failure and
     limit-cycle rates; None where an evaluation file is missing."""
-    refs = {name: _episodes(eval_dir, suite, spec) for name, spec in REFERENCES.items()}
+    refs = {name: _episodes(eval_dir, suite, spec) for name, spec in references(groups).items()}
     rows = []
     for name, eps in refs.items():
         if eps is not None:
@@ -151,7 +163,8 @@ def report(runs: Path, eval_dir: Path, out: Path) -> dict[str, Any]:
     tables = {suite: suite_rows(groups, eval_dir, suite) for suite in SUITES}
     write_atomic(out / "tables.md", format_tables(groups, tables))
     plot_curves(groups, out / "learning_curves.png")
-    summary = {"runs": {base: [run["name"] for run in members] for base, members in groups.items()},
+    summary = {"training_env": next(iter(groups.values()))[0]["config"]["env_id"], "references": references(groups),
+               "runs": {base: [run["name"] for run in members] for base, members in groups.items()},
                "suites": tables}
     write_json(out / "summary.json", summary)
     return summary

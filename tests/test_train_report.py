@@ -19,7 +19,8 @@ def test_report_pairs_seeds_with_the_references(tmp_path):
         run = runs / f"eso-arise-s{seed}"
         run.mkdir(parents=True)
         (run / "model.zip").write_bytes(f"model {seed}".encode())  # only hashed, never opened
-        (run / "config.json").write_text(json.dumps({"seed": seed, "residual": {"base": "eso-arise"}}))
+        (run / "config.json").write_text(json.dumps({"seed": seed, "env_id": "ehss_gym/EHSS-Robust-v0",
+                                                         "residual": {"base": "eso-arise"}}))
         curve = {"base": {"iqm": 1e-5}, "timesteps": [10, 20],
                  "results": [{"iqm": 5e-6, "wall_s": 1.0}, {"iqm": 4e-6, "wall_s": 2.0}]}
         (run / "evaluations.json").write_text(json.dumps(curve))
@@ -40,3 +41,15 @@ def test_report_pairs_seeds_with_the_references(tmp_path):
     assert summary["suites"]["paper"] == []
     assert "| residual SAC on eso-arise | 2 |" in (tmp_path / "tables.md").read_text()
     assert (tmp_path / "learning_curves.png").stat().st_size > 0
+    assert summary["references"]["eso-arise-tuned"] == "baselines.tuned:eso_arise_tuned"
+
+
+def test_report_refuses_runs_of_two_training_distributions(tmp_path):
+    for name, env_id in (("a", "ehss_gym/EHSS-Robust-v0"), ("b", "ehss_gym/EHSS-Realistic-v0")):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "model.zip").write_bytes(name.encode())
+        (run / "config.json").write_text(json.dumps({"seed": 0, "env_id": env_id, "residual": {"base": name}}))
+        (run / "evaluations.json").write_text(json.dumps({"results": []}))
+    with pytest.raises(ValueError, match=r"the runs must share one training distribution with a tuned rival"):
+        report(tmp_path, tmp_path / "eval", tmp_path / "out")
