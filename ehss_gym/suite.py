@@ -99,9 +99,10 @@ _DESCRIPTIONS = {
         "What no registered training distribution (EHSS-v0, -Nominal, -Robust, -Realistic) contains. Plant: "
         "m_p 0.88-1.05 kg, k 13000-16000 N/m, f_v 60-85 N s/m and k_t 0.70-0.85x nominal, all outside EHSS-v0's "
         "ranges (which contain the others'); beta_e, C_t, P_s, q_1, q_2 inside them; EHSS-v0's sensor noise. "
-        "References at frequencies training never reaches (its classes stay at or below 2 Hz with steps rising "
-        "in at least 0.05 s): a sine of 2-5 mm at 2.2-3.5 Hz, the article's atan(sin) shape of 3-6 mm at "
-        "2.2-3.5 Hz, a two-tone 2-4 mm multisine with components in 2.2-4 Hz, or steps of +-8 mm rising in "
+        "References at frequencies training never reaches (no training class has a component above 3 Hz: the "
+        "'random' class's cutoff is at most 3 Hz, every other class and the article's cases at most 2 Hz; steps "
+        "rise in at least 0.05 s): a sine of 2-5 mm at 3.2-5 Hz, the article's atan(sin) shape of 3-6 mm at "
+        "3.2-5 Hz, a two-tone 2-4 mm multisine with both components in 3.2-5 Hz, or steps of +-8 mm rising in "
         "0.02-0.04 s; one chosen uniformly. Loads beyond training's 40 N: a constant 40-60 N (either sign) or a "
         "1-5 Hz sine of 40-60 N peak. 5 s, metrics after 1 s. Training distribution named: EHSS-v0."),
 }
@@ -176,7 +177,7 @@ def _paper_entries() -> list[dict[str, Any]]:
 
 def _held_out_trajectory(rng: np.random.Generator) -> Signal:
     kind = int(rng.integers(4))
-    omega = 2.0 * math.pi * rng.uniform(2.2, 3.5)
+    omega = 2.0 * math.pi * rng.uniform(3.2, 5.0)
     if kind == 0:
         return sine(rng.uniform(0.002, 0.005), omega, rng.uniform(0.0, 2.0 * math.pi), ramp_tau=0.5)
     if kind == 1:
@@ -184,7 +185,7 @@ def _held_out_trajectory(rng: np.random.Generator) -> Signal:
     if kind == 2:
         amps = rng.uniform(0.3, 1.0, 2)
         amps *= rng.uniform(0.002, 0.004) / amps.sum()
-        return MultiSine(tuple(amps), tuple(2.0 * math.pi * rng.uniform(2.2, 4.0, 2)),
+        return MultiSine(tuple(amps), tuple(2.0 * math.pi * rng.uniform(3.2, 5.0, 2)),
                          tuple(rng.uniform(0.0, 2.0 * math.pi, 2)), ramp_tau=0.5)
     n = int(rng.integers(2, 5, endpoint=True))
     times = 0.5 + np.cumsum(rng.uniform(0.6, 1.0, n))

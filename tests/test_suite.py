@@ -22,6 +22,7 @@ from ehss_gym.suite import (
     scenario_rng,
     suite_from_dict,
 )
+from ehss_gym.trajectories import PAPER_CASES, TRAJECTORY_RANGES
 
 
 @pytest.mark.parametrize("name", list_suites())
@@ -80,9 +81,15 @@ def test_held_out_is_outside_every_training_range():
             low, high, _ = DEFAULT_RANGES[field]
             assert not low <= p[field] <= high, (field, p[field])
         traj = entry["scenario"]["trajectory"]
-        if traj["kind"] in ("multisine", "atan_sine"):
+        if traj["kind"] in ("multisine", "atan_sine"):  # a sine is a one-component multisine
             omegas = traj.get("omegas", [traj.get("omega")])
-            assert min(omegas) > 2 * np.pi * 2.0
+            assert min(omegas) > 2 * np.pi * TRAINING_MAX_HZ, traj
+
+
+#: the highest frequency any training trajectory class can draw [Hz]
+TRAINING_MAX_HZ = max([high for ranges in TRAJECTORY_RANGES.values() for key, (_, high) in ranges.items()
+                       if key in ("frequency", "max_frequency", "f1", "cutoff")]
+                      + [omega / (2 * np.pi) for omega in PAPER_CASES.values()])
 
 
 def test_suite_seeds_are_not_reached_by_training_seeds():
