@@ -24,10 +24,10 @@ from ehss_gym.io import write_atomic, write_json
 from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
-#: the tuned rival of each training distribution (`baselines.tuned`)
-TUNED = {"ehss_gym/EHSS-Robust-v0": "baselines.tuned:eso_arise_tuned",
-         "ehss_gym/EHSS-Realistic-v0": "baselines.tuned:eso_arise_tuned_realistic",
-         "ehss_gym/EHSS-v0": "baselines.tuned:eso_arise_tuned_wide"}
+#: the tuned rival of each training distribution: (name, policy spec of `ehss-gym evaluate`) (`baselines.tuned`)
+TUNED = {"ehss_gym/EHSS-Robust-v0": ("eso-arise-tuned", "baselines.tuned:eso_arise_tuned"),
+         "ehss_gym/EHSS-Realistic-v0": ("eso-arise-tuned-realistic", "baselines.tuned:eso_arise_tuned_realistic"),
+         "ehss_gym/EHSS-v0": ("eso-arise-tuned-wide", "baselines.tuned:eso_arise_tuned_wide")}
 LABELS = {"eso-arise": "residual SAC on eso-arise", "eso-arise-tuned": "residual SAC on eso-arise-tuned",
           "none": "pure SAC"}
 
@@ -63,7 +63,8 @@ def references(groups: dict[str, list[dict[str, Any]]]) -> dict[str, str]:
     if len(envs) != 1 or next(iter(envs)) not in TUNED:
         raise ValueError(f"the runs must share one training distribution with a tuned rival {sorted(TUNED)}, "
                          f"got {sorted(envs)}")
-    return {"eso-arise": "eso-arise", "eso-arise-tuned": TUNED[envs.pop()]}
+    name, spec = TUNED[envs.pop()]
+    return {"eso-arise": "eso-arise", name: spec}
 
 
 def suite_rows(groups: dict[str, list[dict[str, Any]]], eval_dir: Path, suite: str) -> list[dict[str, Any]]:
@@ -117,15 +118,16 @@ def format_tables(groups: dict[str, list[dict[str, Any]]], tables: dict[str, lis
             last = run["curve"]["results"][-1]
             lines.append(f"| {run['name']} | {base} | {run['curve']['timesteps'][-1]} | {last['wall_s']:.0f} | "
                          f"{last['iqm'] * 1e6:.3g} | {run['curve']['base']['iqm'] * 1e6:.3g} |")
+    tuned = [name for name in references(groups) if name != "eso-arise"][0]
     for suite, rows in tables.items():
         if not rows:
             continue
         lines += ["", f"## Suite `{suite}`", "",
-                  "| policy | seeds | IQM mean abs(e) [mm] | ratio vs eso-arise | ratio vs eso-arise-tuned | "
+                  f"| policy | seeds | IQM mean abs(e) [mm] | ratio vs eso-arise | ratio vs {tuned} | "
                   "limit cycles | failures |", "|---|---|---|---|---|---|---|"]
         for row in rows:
             lines.append(f"| {row['policy']} | {row['seeds']} | {_spread(row['iqm_mm'])} | "
-                         f"{_ratio(row['vs'].get('eso-arise', []))} | {_ratio(row['vs'].get('eso-arise-tuned', []))} "
+                         f"{_ratio(row['vs'].get('eso-arise', []))} | {_ratio(row['vs'].get(tuned, []))} "
                          f"| {_spread([100 * v for v in row['limit_cycles']], '.0f')} % | "
                          f"{_spread([100 * v for v in row['failures']], '.0f')} % |")
     return "\n".join(lines) + "\n"
