@@ -23,7 +23,7 @@ from .evaluate import evaluate, policy_key, provenance
 from .evaluate import format_ci as _ci
 from .extras import require
 from .io import write_atomic, write_json
-from .scoring import FAIL_MM, FLOOR_MM, scored_error
+from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
 from .suite import list_suites, load_suite
 
 DEFAULT_OUT = "results/leaderboard"
@@ -78,7 +78,7 @@ def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: i
     return {"suite": suite.name, "suite_hash": suite.sha256, "version": suite.version,
             "description": suite.description, "n_scenarios": len(suite), "training_env": suite.training_env,
             "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"], "versions": prov["versions"],
-            "seeds": {"suite": suite.seed, "bootstrap": 0},
+            "seeds": {"suite": suite.seed, "bootstrap": BOOTSTRAP_SEED},
             "wall_s": sum(row["wall_s"] for row in rows.values()),
             "wall_s_this_run": time.perf_counter() - tic,
             "policies": dict(sorted(rows.items(), key=lambda kv: kv[1]["mu_mm"]["iqm"]["value"]))}, episodes
