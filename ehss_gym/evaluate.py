@@ -156,22 +156,23 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/
     folder = Path(out) / suite.name
     runs: dict[str, list[dict[str, Any]]] = {}
     walls: dict[str, float] = {}
-    for name in dict.fromkeys([policy, *SCORE_REFERENCES, reference]):
-        runs[name], walls[name] = run_policy(suite, name, folder / f"{policy_key(name)}.json", workers, backend,
-                                             chunk, progress, address)
+    keys = {name: policy_key(name) for name in [policy, *SCORE_REFERENCES, reference]}
+    for name, key in keys.items():
+        runs[name], walls[name] = run_policy(suite, name, folder / f"{key}.json", workers, backend, chunk,
+                                             progress, address)
     summary = summarize(runs[policy], {name: runs[name] for name in {*SCORE_REFERENCES, reference}}, reference)
     result = {
         "suite": {"name": suite.name, "sha256": suite.sha256, "version": suite.version, "seed": suite.seed,
                   "n_scenarios": len(suite), "training_env": suite.training_env},
         "policy": policy,
-        "policy_key": policy_key(policy),
+        "policy_key": keys[policy],
         "complete": True,
         "summary": summary,
         "episodes": runs[policy],
         "provenance": {**provenance(), "wall_s": walls[policy], "workers": workers, "backend": backend,
                        "resample": resample, "bootstrap_seed": BOOTSTRAP_SEED},
     }
-    write_json(folder / f"{policy_key(policy)}.json", result)
+    write_json(folder / f"{keys[policy]}.json", result)
     return result
 
 

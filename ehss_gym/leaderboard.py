@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .evaluate import evaluate, policy_key, provenance
+from .evaluate import evaluate, provenance
 from .evaluate import format_ci as _ci
 from .extras import require
 from .io import write_atomic, write_json
@@ -68,7 +68,7 @@ def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: i
         result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=progress,
                           address=address)
         s = result["summary"]
-        rows[name] = {"policy": spec, "policy_key": policy_key(spec), "mu_mm": s["mu_mm"],
+        rows[name] = {"policy": spec, "policy_key": result["policy_key"], "mu_mm": s["mu_mm"],
                       "failure_rate": s["failure_rate"], "limit_cycle_rate": s["limit_cycle_rate"],
                       "score": s["score"], "vs_reference": s["vs_reference"], "profile": s["profile"],
                       "metric_means": s["metric_means"], "predict_us": s["predict_us"],
