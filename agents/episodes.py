@@ -10,11 +10,13 @@ from typing import Any
 
 import numpy as np
 
+from ehss_gym.scoring import FAIL_MM, FLOOR_MM
+
 TRANSIENT = 1.0
-#: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m], as the
-#: benchmark's scoring (`ehss_gym.scoring.FAIL_MM`, `FLOOR_MM`)
-FAIL_ERROR = 0.05
-FLOOR_ERROR = 1e-9
+#: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m]: the
+#: benchmark's scoring constants in metres
+FAIL_ERROR = FAIL_MM * 1e-3
+FLOOR_ERROR = FLOOR_MM * 1e-3
 
 
 def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: int,
