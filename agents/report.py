@@ -71,27 +71,25 @@ def suite_rows(groups: dict[str, list[dict[str, Any]]], eval_dir: Path, suite: s
     """Per reference and per group: IQM of mean abs(e) [mm], paired ratios against the references, failure and
     limit-cycle rates; None where an evaluation file is missing."""
     refs = {name: _episodes(eval_dir, suite, spec) for name, spec in references(groups).items()}
-    rows = []
-    for name, eps in refs.items():
-        if eps is not None:
-            e = scored_error(eps)
-            rows.append({"policy": name, "seeds": 1, "iqm_mm": [float(iqm(e))],
-                         "limit_cycles": [float(np.mean([ep["limit_cycle"] for ep in eps]))],
-                         "failures": [float(np.mean([bool(ep["failure"]) for ep in eps]))], "vs": {}})
+    rows = [_row(name, [eps]) for name, eps in refs.items() if eps is not None]
     for base, members in groups.items():
         per_seed = [_episodes(eval_dir, suite, str(run["model"])) for run in members]
         done = [eps for eps in per_seed if eps is not None]
         if not done:
             continue
-        row = {"policy": LABELS.get(base, f"residual SAC on {base}"), "seeds": len(done),
-               "iqm_mm": [float(iqm(scored_error(eps))) for eps in done],
-               "limit_cycles": [float(np.mean([ep["limit_cycle"] for ep in eps])) for eps in done],
-               "failures": [float(np.mean([bool(ep["failure"]) for ep in eps])) for eps in done], "vs": {}}
+        row = _row(LABELS.get(base, f"residual SAC on {base}"), done)
         for ref, ref_eps in refs.items():
             if ref_eps is not None:
                 row["vs"][ref] = [paired_ratio(scored_error(eps), scored_error(ref_eps)) for eps in done]
         rows.append(row)
     return rows
+
+
+def _row(policy: str, per_seed: list[list[dict[str, Any]]]) -> dict[str, Any]:
+    """A table row of `policy` from its episodes on the suite, one list per seed (the "vs" entries empty)."""
+    return {"policy": policy, "seeds": len(per_seed), "iqm_mm": [float(iqm(scored_error(eps))) for eps in per_seed],
+            "limit_cycles": [float(np.mean([ep["limit_cycle"] for ep in eps])) for eps in per_seed],
+            "failures": [float(np.mean([bool(ep["failure"]) for ep in eps])) for eps in per_seed], "vs": {}}
 
 
 def _spread(values: list[float], fmt: str = ".3g") -> str:
