@@ -113,15 +113,15 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
     if todo:
         chunks = split(todo, workers, chunk)
         bar = None
+        in_process = workers == 1 and backend == "local"
         if progress:
             tqdm = require("tqdm", "tools", "progress bars").tqdm
-            in_process = workers == 1 and backend == "local"
             steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
             bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=False,
                        unit="step" if in_process else "episode", desc=f"{suite.name}: {policy}")
         base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key}
         tic = time.perf_counter()
-        on_steps = bar.update if bar is not None and workers == 1 and backend == "local" else None
+        on_steps = bar.update if bar is not None and in_process else None
         try:
             for episodes in run_chunks(suite, policy, chunks, workers, backend, address, on_steps):
                 done.update({ep["index"]: ep for ep in episodes})
