@@ -19,15 +19,14 @@ from typing import Any
 
 import numpy as np
 
+from baselines.tuned import RIVALS
 from ehss_gym.evaluate import policy_key
 from ehss_gym.io import write_atomic, write_json
 from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
-#: the tuned rival of each training distribution: (name, policy spec of `ehss-gym evaluate`) (`baselines.tuned`)
-TUNED = {"ehss_gym/EHSS-Robust-v0": ("eso-arise-tuned", "baselines.tuned:eso_arise_tuned"),
-         "ehss_gym/EHSS-Realistic-v0": ("eso-arise-tuned-realistic", "baselines.tuned:eso_arise_tuned_realistic"),
-         "ehss_gym/EHSS-v0": ("eso-arise-tuned-wide", "baselines.tuned:eso_arise_tuned_wide")}
+#: the tuned rival of each training distribution: (name, policy spec of `ehss-gym evaluate`)
+TUNED = {cls.distribution: (cls.name, cls.entry_point) for cls in RIVALS.values()}
 LABELS = {"eso-arise": "residual SAC on eso-arise", "eso-arise-tuned": "residual SAC on eso-arise-tuned",
           "none": "pure SAC"}
 

@@ -39,6 +39,8 @@ class EsoAriseTuned(EsoArise):
 
     name = "eso-arise-tuned"
     distribution = "ehss_gym/EHSS-Robust-v0"
+    #: the `module:factory` spec under which `ehss-gym evaluate` reaches it (defined below)
+    entry_point = "baselines.tuned:eso_arise_tuned"
 
     def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1,
                  **gains: Any) -> None:
@@ -48,11 +50,13 @@ class EsoAriseTuned(EsoArise):
 class EsoAriseTunedRealistic(EsoAriseTuned):
     name = "eso-arise-tuned-realistic"
     distribution = "ehss_gym/EHSS-Realistic-v0"
+    entry_point = "baselines.tuned:eso_arise_tuned_realistic"
 
 
 class EsoAriseTunedWide(EsoAriseTuned):
     name = "eso-arise-tuned-wide"
     distribution = "ehss_gym/EHSS-v0"
+    entry_point = "baselines.tuned:eso_arise_tuned_wide"
 
 
 #: name -> class, the registry entries of the rivals

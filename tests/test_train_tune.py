@@ -42,5 +42,5 @@ def test_tuned_policies_use_the_committed_gains(name, env_id):
     assert make_policy(name, env, omega0=77.0).eso.omega0 == 77.0
     # the evaluator's route: the entry point, loaded as a submission
     vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
-    loaded = load_policy(f"baselines.tuned:{name.replace('-', '_')}", vec)
+    loaded = load_policy(type(policy).entry_point, vec)
     assert type(loaded) is type(policy) and loaded.num_envs == 2 and loaded.eso.omega0 == gains["omega0"]
