@@ -66,11 +66,15 @@ def test_reproduce_rejects_bad_arguments(tmp_path):
         reproduce(out=tmp_path, duration_scale=0.02, jobs=0)
 
 
-def test_reproduce_without_its_extra_names_the_extra(monkeypatch, tmp_path, capsys):
-    monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm now raises ImportError
-    assert cli.main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 2
+@pytest.mark.parametrize("module", ["tqdm", "matplotlib"])
+def test_reproduce_without_its_extra_names_the_extra(monkeypatch, tmp_path, capsys, module):
+    """Refused before the simulations: matplotlib is only used after them, so a late check would have written
+    metrics.json and tables.md first."""
+    monkeypatch.setitem(sys.modules, module, None)  # import <module> now raises ImportError
+    argv = ["reproduce", "--out", str(tmp_path), "--quiet", "--duration-scale", "0.02", "--jobs", "1"]
+    assert cli.main(argv) == 2
     err = capsys.readouterr().err
-    assert err.strip() == ("error: ehss-gym reproduce needs tqdm, which is not installed: "
+    assert err.strip() == (f"error: ehss-gym reproduce needs {module}, which is not installed: "
                            "pip install 'ehss-gym[tools]'")
     assert not any(tmp_path.iterdir())
 
