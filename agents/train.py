@@ -1,27 +1,31 @@
-"""Train a residual (or pure) RL agent on the residual task with Stable-Baselines3, read top to bottom:
+"""Train a residual (or pure) RL agent on the residual task, or a gain scheduler on the gain-scheduling task, with
+Stable-Baselines3, read top to bottom:
 
 1. hyperparameters from `agents/hyperparams/<algo>.yml` (the RL Zoo's format, below), or from the run
    folder's `config.json` when resuming;
-2. the residual task (`agents.residual`) over the plant task `env_id`, batched (`agents.sb3_vecenv`);
-3. the model, with the residual starting at exactly zero (the actor's last layer zeroed) and small
-   exploration (`initial_log_std`, or TD3's action noise);
+2. the task of the file (`agents.residual`, or `agents.gains`) over the plant task `env_id`, batched
+   (`agents.sb3_vecenv`);
+3. the model, with the action starting at exactly zero (the actor's last layer zeroed: no residual, or the base
+   controller's own gains) and small exploration (`initial_log_std`, or TD3's action noise);
 4. off-policy algorithms: the replay buffer warm-started with base-only transitions (a = 0), then an
    optional critic-only burn-in on them (the actor frozen), so that the first actor updates follow a critic
    that already knows the base controller;
 5. `model.learn` with a progress bar, TensorBoard logs, and every `checkpoint_freq` steps an evaluation and
    a checkpoint;
-6. the final model exported with `ehss_gym.submissions.export_sb3_model` (wrapper "residual"), which the
-   benchmark's safe loader accepts.
+6. the final model exported with `ehss_gym.submissions.export_sb3_model` (wrapper "residual" or "gains"), which
+   the benchmark's safe loader accepts.
 
 ## Hyperparameter files
 `<env id>: {...}` mappings as in rl-baselines3-zoo (`n_timesteps`, `n_envs`, `policy`, `policy_kwargs`,
 `env_kwargs` (plant kwargs over the task's, e.g. `duration`) and the algorithm's keyword arguments), looked up
-by the residual env id (`ehss_gym.RESIDUAL_ENV_ID`). `policy_kwargs` is a YAML mapping (never a string to
-evaluate). The keys of this package are under `ehss_gym`:
+by the task's env id: the residual task (`ehss_gym.RESIDUAL_ENV_ID`) or the gain-scheduling task
+(`ehss_gym.GAIN_SCHEDULE_ENV_ID`); a file holds exactly one of them, which says what is trained. `policy_kwargs`
+is a YAML mapping (never a string to evaluate). The keys of this package are under `ehss_gym`:
 
 | key             | meaning                                                                            |
 |-----------------|------------------------------------------------------------------------------------|
 | residual        | `ResidualConfig` fields (decision rate, scale, reward weights); `--base` sets base |
+| gains           | `GainScheduleConfig` fields (gain-scheduling task; `--base` sets base)             |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
 | action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
@@ -67,26 +71,38 @@ import ehss_gym
 from ehss_gym.io import write_atomic, write_json
 from ehss_gym.submissions import export_sb3_model
 
+from . import gains, residual
 from .episodes import run_scenarios
-from .residual import ResidualConfig, ResidualPolicy, make_base
 from .sb3_vecenv import make_sb3_vec_env
 
 ALGOS = {"sac": SAC, "td3": TD3, "ppo": PPO}
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 EVAL_SEED = 1_000_003
 _OURS = "ehss_gym"
+#: task env id -> its key in the config (the task's settings) and its wrapper name in the exported zip
+TASKS = {ehss_gym.RESIDUAL_ENV_ID: "residual", ehss_gym.GAIN_SCHEDULE_ENV_ID: "gains"}
+
+
+def _task(config: dict[str, Any]) -> tuple[str, Any, Any, Any]:
+    """(config key, Config class, Policy class, make_base) of the run's task (runs before gain scheduling
+    existed have no "task_id": the residual task)."""
+    key = TASKS[config.get("task_id", ehss_gym.RESIDUAL_ENV_ID)]
+    if key == "gains":
+        return key, gains.GainScheduleConfig, gains.GainSchedulePolicy, gains.make_base
+    return key, residual.ResidualConfig, residual.ResidualPolicy, residual.make_base
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The settings of `algo` for the residual env from the RL Zoo-style yaml (default
-    `agents/hyperparams/<algo>.yml`)."""
+    """The settings of `algo` for its task from the RL Zoo-style yaml (default `agents/hyperparams/<algo>.yml`),
+    with "task_id": the task's env id (a key of `TASKS`, exactly one of which the file holds)."""
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     path = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     table = yaml.safe_load(path.read_text())
-    if not isinstance(table, dict) or ehss_gym.RESIDUAL_ENV_ID not in table:
-        raise ValueError(f"{path} has no entry for {ehss_gym.RESIDUAL_ENV_ID!r}")
-    return dict(table[ehss_gym.RESIDUAL_ENV_ID])
+    found = [task for task in TASKS if isinstance(table, dict) and task in table]
+    if len(found) != 1:
+        raise ValueError(f"{path} must have an entry for exactly one of {list(TASKS)}, has {found}")
+    return {**table[found[0]], "task_id": found[0]}
 
 
 def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int | None,
@@ -97,17 +113,23 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
     if base != "none" and base not in list_policies() + list_rivals():
         raise ValueError(f"base must be 'none' or a baseline name {list_policies() + list_rivals()}, got {base!r}")
     hp = load_hyperparams(algo, hyperparams)
+    task_id = hp.pop("task_id")
     ours = dict(hp.pop(_OURS, {}))
-    residual = dict(ours.pop("residual", {}), base=base)
-    if base == "none":
-        residual["scale"] = 1.0  # pure RL: the agent's action is the whole command
-    ResidualConfig.from_dict(residual)
+    if task_id == ehss_gym.GAIN_SCHEDULE_ENV_ID:
+        task = {"task_id": task_id,
+                "gains": gains.GainScheduleConfig.from_dict(dict(ours.pop("gains", {}), base=base)).to_dict()}
+    else:
+        residual_kw = dict(ours.pop("residual", {}), base=base)
+        if base == "none":
+            residual_kw["scale"] = 1.0  # pure RL: the agent's action is the whole command
+        residual.ResidualConfig.from_dict(residual_kw)
+        task = {"residual": residual_kw}
     n_timesteps = int(hp.pop("n_timesteps")) if timesteps is None else int(timesteps)
     hp.pop("n_timesteps", None)
     return {"algo": algo, "env_id": env_id, "seed": int(seed), "n_timesteps": n_timesteps,
             "n_envs": int(hp.pop("n_envs", 1)), "policy": hp.pop("policy", "MlpPolicy"),
             "policy_kwargs": dict(hp.pop("policy_kwargs", {})), "env_kwargs": dict(hp.pop("env_kwargs", {})),
-            "algo_kwargs": hp, "residual": residual,
+            "algo_kwargs": hp, **task,
             "initial_log_std": ours.pop("initial_log_std", None), "action_noise": ours.pop("action_noise", None),
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
@@ -121,9 +143,10 @@ def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_env(config: dict[str, Any], seed: int) -> VecEnv:
-    """The training env: the residual task over `config["env_id"]`, `n_envs` envs seeded seed, seed + 1, ..."""
-    venv = make_sb3_vec_env(ehss_gym.RESIDUAL_ENV_ID, config["n_envs"], seed=seed, task=config["env_id"],
-                            residual=config["residual"], **config["env_kwargs"])
+    """The training env: the run's task over `config["env_id"]`, `n_envs` envs seeded seed, seed + 1, ..."""
+    key = _task(config)[0]
+    venv = make_sb3_vec_env(config.get("task_id", ehss_gym.RESIDUAL_ENV_ID), config["n_envs"], seed=seed,
+                            task=config["env_id"], **{key: config[key]}, **config["env_kwargs"])
     return VecMonitor(venv)
 
 
@@ -132,7 +155,8 @@ def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None)
     algo = config["algo"]
     kwargs = dict(config["algo_kwargs"])
     if config["action_noise"] is not None:
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(config["action_noise"])))
+        dim = env.action_space.shape[0]
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, float(config["action_noise"])))
     model = ALGOS[algo](config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
                         tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
     zero_residual(model, config["initial_log_std"])
@@ -189,12 +213,14 @@ def critic_burn_in(model: OffPolicyAlgorithm, steps: int) -> None:
 
 
 def evaluate(actor: Any, config: dict[str, Any]) -> dict[str, Any]:
-    """`actor` (SB3 `predict` over the residual observation; None: the base controller alone) on the run's
-    `eval_envs` evaluation scenarios, through `ResidualPolicy`: the code the benchmark scores submissions with."""
-    residual = ResidualConfig.from_dict(config["residual"])
+    """`actor` (SB3 `predict` over the task's observation; None: the base controller alone) on the run's
+    `eval_envs` evaluation scenarios, through the task's policy wrapper (`ResidualPolicy`,
+    `GainSchedulePolicy`): the code the benchmark scores submissions with."""
+    key, config_class, policy_class, make_base = _task(config)
+    task = config_class.from_dict(config[key])
 
     def policy(plant: Any) -> Any:
-        return make_base(residual, plant) if actor is None else ResidualPolicy(actor, residual, plant)
+        return make_base(task, plant) if actor is None else policy_class(actor, task, plant)
 
     return run_scenarios(policy, config["env_id"], config["eval_envs"], EVAL_SEED, config["env_kwargs"])
 
@@ -376,8 +402,10 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
                     tb_log_name=config["algo"])
     if remaining > 0 or run.state.get("num_timesteps") != model.num_timesteps:
         run.evaluate_and_checkpoint()
-    meta = {"wrapper": "residual", "wrapper_kwargs": config["residual"], "env_id": config["env_id"],
-            "description": f"{config['algo'].upper()} residual on {config['residual']['base']} "
+    key = _task(config)[0]
+    kind = "residual" if key == "residual" else "gain scheduler"
+    meta = {"wrapper": key, "wrapper_kwargs": config[key], "env_id": config["env_id"],
+            "description": f"{config['algo'].upper()} {kind} on {config[key]['base']} "
                            f"({model.num_timesteps} steps, seed {config['seed']})",
             "info": {"config": config}}
     return export_sb3_model(model, out / "model.zip", meta)

@@ -25,6 +25,10 @@ is evaluated: with few numpy calls per step. A depends on theta3_hat, theta4_hat
 so an env's maps are recomputed when either has moved by more than `refresh_rtol` (1e-6) relative since they
 were built (with the article's Gamma they move by about 1e-4 over a whole run). With w0 = 100 rad/s and the
 model modes near 220 rad/s, h |lambda| <= 0.25 at Ts = 1 ms, where RK4's local error is below 1e-5.
+
+The bandwidth can differ per env and change during an episode (`set_omega0`, used by gain scheduling): the
+estimate z is kept and only the envs' one-step maps are rebuilt, so the observer continues from its state with
+the new error dynamics.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ class ExtendedStateObserver:
             one-step maps are recomputed.
 
     Attributes:
+        omega0: the bandwidth given at construction [rad/s]; `omega` holds each env's current one.
         z: (4, N) estimates of position [m], velocity [m/s], acceleration [m/s^2] and Delta [m/s^3], one row
             each (`xhat` is its (N, 4) transpose).
     """
@@ -57,9 +62,9 @@ class ExtendedStateObserver:
         self.refresh_rtol = check_gain(refresh_rtol, "refresh_rtol")
         self.measured_rates = bool(measured_rates)
         self.num_envs = int(num_envs)
-        w = self.omega0
-        self._gains = np.array([4.0 * w, 6.0 * w**2, 4.0 * w**3, w**4])
         n = self.num_envs
+        self._gains = np.zeros((4, n))
+        self._set_gains(np.ones(n, dtype=bool), np.full(n, self.omega0))
         self.z = np.zeros((4, n))
         # previous measurement (x, v, a) for the first-order hold
         self._prev = np.zeros((3, n))
@@ -72,6 +77,33 @@ class ExtendedStateObserver:
             self._refresh(np.ones(n, dtype=bool), np.zeros(n), np.zeros(n))
 
     @property
+    def omega(self) -> np.ndarray:
+        """(N,) current bandwidth of each env [rad/s] (a copy)."""
+        return self._gains[0] / 4.0
+
+    def _set_gains(self, mask: np.ndarray, w: np.ndarray) -> None:
+        w = w[mask]
+        self._gains[:, mask] = np.stack([4.0 * w, 6.0 * w**2, 4.0 * w**3, w**4])
+
+    def set_omega0(self, omega0: np.ndarray, mask: np.ndarray) -> None:
+        """Give the envs in `mask` (bool (N,)) the bandwidths `omega0[mask]` [rad/s] (each finite and > 0),
+        keeping their estimates: their one-step maps are rebuilt for the new observer gains."""
+        omega0 = np.broadcast_to(np.asarray(omega0, dtype=np.float64), (self.num_envs,))
+        mask = np.asarray(mask, dtype=bool).reshape(self.num_envs)
+        bad = mask & ~(np.isfinite(omega0) & (omega0 > 0))
+        if bad.any():
+            raise ValueError(f"omega0 must be finite and > 0 [rad/s], got {omega0[bad]!r}")
+        if not mask.any():
+            return
+        self._set_gains(mask, omega0)
+        th = self._map_theta
+        if self.measured_rates:
+            self._refresh(mask, th[0], th[1])
+        else:
+            # rebuilt at the next update, for the theta_hat of that update
+            th[:, mask] = np.nan
+
+    @property
     def xhat(self) -> np.ndarray:
         """(N, 4) view of the estimates (x1h, x2h, x3h, x4h) per env."""
         return self.z.T
@@ -79,9 +111,9 @@ class ExtendedStateObserver:
     def _refresh(self, mask: np.ndarray, th3: np.ndarray, th4: np.ndarray) -> None:
         """Recompute the RK4 one-step maps of the envs in `mask` for their (theta3, theta4)."""
         k = int(mask.sum())
-        l1, l2, l3, l4 = self._gains
+        gains = self._gains[:, mask].T
         A = np.zeros((k, 4, 4))
-        A[:, :, 0] = -self._gains
+        A[:, :, 0] = -gains
         A[:, 0, 1] = A[:, 1, 2] = A[:, 2, 3] = 1.0
         if not self.measured_rates:
             A[:, 2, 1], A[:, 2, 2] = -th3[mask], -th4[mask]
@@ -100,7 +132,7 @@ class ExtendedStateObserver:
         Q0 = self.dt * (eye + X / 2 + X2 / 6 + X3 / 24)
         Q1 = self.dt * (eye / 2 + X / 6 + X2 / 24)
         B = np.zeros((k, 4, 2))
-        B[:, :, 0] = self._gains
+        B[:, :, 0] = gains
         B[:, 2, 1] = 1.0
         self._R[:, :, mask] = R.transpose(1, 2, 0)
         self._G0[:, :, mask] = mul(Q0, B).transpose(1, 2, 0)

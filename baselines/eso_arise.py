@@ -29,6 +29,18 @@ theta_hat = (1, alpha2, alpha3, alpha4) / alpha1 of the current estimate and is 
 actually applied (the observation's u_prev, after saturation), never this controller's unsaturated output.
 
 The output is saturated to the valve range: action = clip(u / u_max, -1, 1).
+
+## Gains scheduled during an episode
+`set_multipliers(multipliers, mask)` scales omega0, k3 and kr of some envs by factors of the constructor's
+gains (a gain scheduler's action, `agents.gains`), bumplessly:
+- kr: the RISE term is carried as its increments, d u_s2 = -kr dz3 - (kr k3r z3 + beta sign z3) dt, so that a
+  new kr acts on the error's changes from now on and never steps the command. It is realised on the closed form
+  above by moving the integral by (kr_old - kr_new)(z3 - z3(0)) when kr changes, which keeps
+  -kr (z3 - z3(0)) - integral continuous: with constant gains the arithmetic is exactly the closed form's.
+- k3 and omega0: moved geometrically (linearly in log) from the current value to the new one over
+  `ramp_steps` control periods, so that -k3 z3 changes by at most (k_new/k_old)^(1/ramp_steps) - 1 of itself
+  per period; the ESO keeps its state (`ExtendedStateObserver.set_omega0`). kr follows the same ramp.
+An episode start puts the env's multipliers back to 1 at once.
 """
 
 from __future__ import annotations
@@ -52,6 +64,8 @@ REGRESSORS = ("phi2", "phi2_dot")
 #: Phi2' = [x_d'''', x_d', x_d'', x_d''']
 _PHI2_ROWS = [3, 0, 1, 2]
 _PHI2_DOT_ROWS = [4, 1, 2, 3]
+#: the gains `EsoArise.set_multipliers` schedules, in the order of its multipliers
+SCHEDULED = ("omega0", "k3", "kr")
 
 
 class EsoArise(BatchPolicy):
@@ -70,6 +84,10 @@ class EsoArise(BatchPolicy):
         alpha0: initial estimate alpha_hat(0), inside the bounds.
         gamma: diagonal of the adaptation rate Gamma.
         regressor: "phi2" (as printed, default) or "phi2_dot" (as the proof needs).
+        ramp_steps: control periods over which a `set_multipliers` change of k3, kr or omega0 is spread (>= 1).
+
+    The gain arguments are the base values; each env's current k3, kr and omega0 are these times its
+    multipliers (`multipliers`, `set_multipliers`; module docstring).
 
     Attributes:
         alpha_hat: (N, 4) current parameter estimates.
@@ -84,7 +102,7 @@ class EsoArise(BatchPolicy):
                  k1: float = 200.0, k2: float = 180.0, k3: float = 0.08, k3r: float = 0.08, kr: float = 0.012,
                  beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
                  alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
-                 gamma: Sequence[float] = GAMMA, regressor: str = "phi2") -> None:
+                 gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10) -> None:
         super().__init__(obs_index, sensors, dt, u_max, num_envs)
         self.k1, self.k2 = check_gain(k1, "k1"), check_gain(k2, "k2")
         self.k3, self.k3r = check_gain(k3, "k3"), check_gain(k3r, "k3r")
@@ -103,6 +121,9 @@ class EsoArise(BatchPolicy):
         if regressor not in REGRESSORS:
             raise ValueError(f"regressor must be one of {REGRESSORS}, got {regressor!r}")
         self.regressor = regressor
+        if isinstance(ramp_steps, bool) or not isinstance(ramp_steps, (int, np.integer)) or ramp_steps < 1:
+            raise ValueError(f"ramp_steps must be an integer >= 1, got {ramp_steps!r}")
+        self.ramp_steps = int(ramp_steps)
         self._gamma_col, self._min_col, self._max_col = (c[:, None] for c in (self.gamma, self.alpha_min,
                                                                                 self.alpha_max))
         self.eso = ExtendedStateObserver(omega0, dt, self.measured_rates, self.num_envs)
@@ -113,6 +134,65 @@ class EsoArise(BatchPolicy):
         self._z3_prev = np.zeros(n)
         self._integral = np.zeros(n)
         self._reg_prev = np.zeros((4, n))
+        # per env: current gains, and log multipliers (rows: SCHEDULED) now, targeted, per ramp step, steps left
+        self._k3 = np.full(n, self.k3)
+        self._kr = np.full(n, self.kr)
+        self._log_m = np.zeros((len(SCHEDULED), n))
+        self._log_target = np.zeros((len(SCHEDULED), n))
+        self._log_step = np.zeros((len(SCHEDULED), n))
+        self._ramp_left = np.zeros(n, dtype=np.int64)
+
+    @property
+    def u_s2(self) -> np.ndarray:
+        """(N,) the RISE term -kr (z3 - z3(0)) - integral of the last `predict` call [V] (a copy)."""
+        return -self._kr * (self._z3_prev - self._z3_0) - self._integral
+
+    @property
+    def multipliers(self) -> np.ndarray:
+        """(N, 3) multipliers of (omega0, k3, kr) each env is heading to (set by `set_multipliers`; a copy)."""
+        return np.exp(self._log_target.T)
+
+    @property
+    def gains(self) -> dict[str, np.ndarray]:
+        """Each env's current omega0 [rad/s], k3 and kr [V/(m/s^2)], arrays of shape (N,) (copies)."""
+        return {"omega0": self.eso.omega, "k3": self._k3.copy(), "kr": self._kr.copy()}
+
+    def set_multipliers(self, multipliers: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Head the gains (omega0, k3, kr) of the envs in `mask` (bool (N,), default all) for their base values
+        times `multipliers` ((N, 3) or (3,), finite and > 0), reached over `ramp_steps` control periods from the
+        next `predict` call on (module docstring); an env restarted by `predict` goes back to multipliers 1."""
+        n = self.num_envs
+        m = np.asarray(multipliers, dtype=np.float64)
+        if m.shape == (len(SCHEDULED),):
+            m = np.broadcast_to(m, (n, len(SCHEDULED)))
+        if m.shape != (n, len(SCHEDULED)) or not (np.isfinite(m).all() and (m > 0).all()):
+            raise ValueError(f"multipliers of {SCHEDULED} must be finite numbers > 0 of shape ({len(SCHEDULED)},) "
+                             f"or ({n}, {len(SCHEDULED)}), got {multipliers!r}")
+        mask = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(n)
+        target = np.log(m.T)
+        changed = mask & (target != self._log_target).any(axis=0)
+        if not changed.any():
+            return
+        self._log_target[:, changed] = target[:, changed]
+        self._log_step[:, changed] = (target[:, changed] - self._log_m[:, changed]) / self.ramp_steps
+        self._ramp_left[changed] = self.ramp_steps
+
+    def _advance_gains(self) -> None:
+        """One control period of the ramps: the envs still ramping move their log multipliers by one step
+        (the last step lands exactly on the target), kr changes re-anchor the RISE integral."""
+        moving = self._ramp_left > 0
+        self._ramp_left[moving] -= 1
+        done = moving & (self._ramp_left == 0)
+        log_m = np.where(moving, self._log_m + self._log_step, self._log_m)
+        log_m[:, done] = self._log_target[:, done]
+        self._log_m = log_m
+        m = np.exp(log_m[:, moving])
+        self.eso.set_omega0(np.where(moving, self.eso.omega0 * np.exp(log_m[0]), 0.0), moving)
+        self._k3[moving] = self.k3 * m[1]
+        kr_new = self.kr * m[2]
+        # -kr (z3 - z3(0)) - integral stays what it was at the last z3
+        self._integral[moving] += (self._kr[moving] - kr_new) * (self._z3_prev[moving] - self._z3_0[moving])
+        self._kr[moving] = kr_new
 
     @property
     def alpha_hat(self) -> np.ndarray:
@@ -145,16 +225,23 @@ class EsoArise(BatchPolicy):
         self._z3_prev[mask] = z3[mask]
         self._integral[mask] = 0.0
         self._reg_prev[:, mask] = self._regressor(s)[:, mask]
+        self._log_m[:, mask] = self._log_target[:, mask] = self._log_step[:, mask] = 0.0
+        self._ramp_left[mask] = 0
+        self._k3[mask], self._kr[mask] = self.k3, self.kr
+        if (self.eso.omega[mask] != self.eso.omega0).any():
+            self.eso.set_omega0(np.full(self.num_envs, self.eso.omega0), mask)
 
     def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
         any_start = bool(start.any())
+        if self._ramp_left.any():
+            self._advance_gains()
         self.eso.update(s.x, s.u_prev, theta_from_alpha(self._alpha), s.v, s.a, mask=~start if any_start else None)
         z3 = self._z3(s)
         z3p = self._z3_prev
         # r Ts = dz3 + k3r z3 Ts: the realisable form of tau = -r R
         r_ts = z3 - z3p + (self.k3r * self.dt) * z3p
         d_alpha = self._gamma_col * self._reg_prev * r_ts
-        d_integral = (self.kr * self.k3r * self.dt) * z3p + (self.beta * self.dt) * np.sign(z3p)
+        d_integral = (self._kr * self.k3r * self.dt) * z3p + (self.beta * self.dt) * np.sign(z3p)
         if any_start:
             d_alpha = d_alpha * ~start
             d_integral = d_integral * ~start
@@ -162,7 +249,7 @@ class EsoArise(BatchPolicy):
         self._integral = self._integral + d_integral
         al, phi2 = self._alpha, s.xd[_PHI2_ROWS]
         u = (al[0] * phi2[0] + al[1] * phi2[1] + al[2] * phi2[2] + al[3] * phi2[3]
-             - self.k3 * z3 - self.kr * (z3 - self._z3_0) - self._integral)
+             - self._k3 * z3 - self._kr * (z3 - self._z3_0) - self._integral)
         if self.compensate:
             u = u - al[0] * self.eso.z[3]
         self._z3_prev = z3

@@ -21,6 +21,10 @@ ENV_IDS = list(TRAINING_ENVS) + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PA
 #: above (kwarg `task`).
 RESIDUAL_ENV_ID = "ehss_gym/EHSS-Residual-v0"
 
+#: The gain-scheduling task (`agents.gains`): an agent's multipliers on ESO-ARISE's gains, on any plant task above
+#: (kwarg `task`).
+GAIN_SCHEDULE_ENV_ID = "ehss_gym/EHSS-GainSchedule-v0"
+
 
 def _register() -> None:
     if ENV_IDS[0] in registry:
@@ -34,9 +38,12 @@ def _register() -> None:
                  kwargs={"trajectory": trajectory, "force": "paper", "randomize": False, "duration": duration})
     register(id=RESIDUAL_ENV_ID, entry_point="agents.residual:ResidualEnv",
              vector_entry_point="agents.residual:ResidualVectorEnv")
+    register(id=GAIN_SCHEDULE_ENV_ID, entry_point="agents.gains:GainScheduleEnv",
+             vector_entry_point="agents.gains:GainScheduleVectorEnv")
 
 
 _register()
 
-__all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS",
+__all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "GAIN_SCHEDULE_ENV_ID",
+           "PAPER_TASKS",
            "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "theta"]

@@ -82,7 +82,7 @@ ALGORITHMS = {"SAC": ("stable_baselines3.sac.policies", "SACPolicy"),
               "TQC": ("sb3_contrib.tqc.policies", "TQCPolicy")}
 
 #: wrapper name -> "module:factory" of an ehss-gym policy wrapper (see the module docstring)
-WRAPPERS = {"residual": "agents.residual:policy_from_submission"}
+WRAPPERS = {"residual": "agents.residual:policy_from_submission", "gains": "agents.gains:policy_from_submission"}
 
 #: policy_kwargs accepted from `data`: passed to the policy class (plain JSON scalars only) ...
 _POLICY_KWARGS = {"use_sde", "log_std_init", "use_expln", "clip_mean", "squash_output", "full_std",

@@ -1,0 +1,563 @@
+"""The gain-scheduling task: an RL agent chooses, at a low decision rate, multipliers on ESO-ARISE's gains.
+
+The base controller (`baselines.make_policy(base, ...)`, ESO-ARISE or one of its tuned rivals; by default the
+rival tuned on the plant task, else the article's gains) runs inside the env at the plant rate, batched over all
+envs, and alone writes the valve command. Every `hold` plant steps the agent picks a in [-1, 1]^2, held until its
+next decision, which sets
+
+    omega0 = omega0_base m_w,   k3 = k3_base m_k,   kr = kr_base m_k,
+    log m = a log(m_max) for a >= 0,   log m = -a log(m_min) for a < 0   (a = 0: the base's gains)
+
+with (m_min, m_max) = `GainScheduleConfig.omega0_range` for m_w and `k_range` for m_k. The controller reaches
+new gains bumplessly over `ramp_steps` plant steps (`baselines.eso_arise`, "Gains scheduled during an
+episode"): a decision never steps the command. The command stays ESO-ARISE's, so the policy can only trade the
+gains off, never inject a high-frequency signal of its own.
+
+## Action space
+`Box(-1, 1, (2,), float32)`: (a_w, a_k), the log-multipliers of omega0 and of k3 and kr together, scaled as above.
+
+## Observation space
+`Box` of float32, entries clipped to the bound, built by `GainObservation` from the plant's raw observation
+(measured signals only), the base controller's state and the statistics of the last decision's plant steps
+(measured error e [m] and command u in action units, u / u_max):
+
+| name       | scaling                                                        | bound | when                  |
+|------------|----------------------------------------------------------------|-------|-----------------------|
+| error      | symlog(e / e0), measured e now                                 | 10    | always                |
+| x          | measured x / x_stroke                                          | 2     | always                |
+| P1, P2     | measured pressure / nominal P_s                                | 2     | sensors with pressure |
+| P_L        | (P1 - P2) / nominal P_s                                        | 2     | sensors with pressure |
+| ref_0..3   | x_d^(k) / (A w^k), A = 10 mm, w = 4 pi rad/s                   | 10    | always                |
+| u          | the base's command for this step                               | 1     | always                |
+| z3         | symlog(z3 / (k1 k2 e0))                                        | 10    | always                |
+| de_hat     | symlog((v_hat - x_d') / (e0 w0))                               | 10    | always                |
+| dde_hat    | symlog((a_hat - x_d'') / (e0 w0^2))                            | 10    | always                |
+| dist       | alpha1_hat x4_hat / u_max (the ESO's disturbance estimate)     | 10    | always                |
+| alpha_1..4 | alpha_hat mapped from [alpha_min, alpha_max] to [-1, 1]        | 1     | always                |
+| e_mean     | log10(1 + mean abs(e) / e0) over the last decision's steps     | 10    | always                |
+| e_rms      | log10(1 + RMS(e) / e0) over them                               | 10    | always                |
+| e_max      | log10(1 + max abs(e) / e0) over them                           | 10    | always                |
+| u_mean     | mean of u over them                                            | 1     | always                |
+| u_rms      | RMS of u over them                                             | 1     | always                |
+| du_rms     | log10(1 + RMS(u_k - u_{k-1}) / du0) over them                  | 10    | always                |
+| saturated  | share of them with abs(u) >= 1                                 | 1     | always                |
+| a_w, a_k   | the action in force (the multipliers the gains head to)        | 1     | always                |
+
+symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`; v_hat, a_hat are the ESO's
+estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so that the
+scale does not move with the action). The statistics of an episode's first observation are 0 (no steps yet);
+the first difference of an episode's first command is 0.
+
+## Rewards
+Per decision, over its plant steps k (e the true tracking error, u the command):
+
+    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_hf log10(1 + (RMS_k(u_k - u_{k-1}) / du0)^2)
+        - c_change |a - a_prev|^2
+
+The tracking term is the residual task's (`agents.residual.tracking_reward`: one point per decade of error). The
+first difference of the command measures its high-frequency energy: with the defaults (du0 = 0.003, about the
+tuned rival's median on EHSS-Realistic-v0) a command ten times rougher costs 2 points, a saturated bang-bang
+limit cycle (RMS first difference ~0.7) about 4.7, i.e. as much as 2 to 5 decades of error, so a gain set that
+buys a little error with chatter does not pay. The logarithm keeps the penalty, like the tracking term, within
+a few points, which the value function can learn.
+
+## Starting state
+That of the plant task (`reset(seed=...)` draws the scenario); the base's gains start at multipliers 1.
+
+## Episode end
+That of the plant task; an episode's length must be a whole number of decisions. An episode that ends (by
+failure) inside a decision is reported by that decision, rewarded over its steps up to the end; the plant
+restarts that env at once and the base controller at its base gains drives the new episode's first steps until
+the next decision. `final_obs` carries the last plant observation with the base controller's signals of the
+step before.
+
+## Arguments
+`task` (a registered id of an `ehss_gym` plant task, default "ehss_gym/EHSS-v0"; its registered kwargs are used,
+overridden by any plant kwargs given here), `gains` (a `GainScheduleConfig` or a dict of its fields).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from baselines import EsoArise, make_policy
+from baselines.tuned import RIVALS
+
+from .residual import DEFAULT_TASK, _first, _merge_final_info, _symlog, plant_kwargs, tracking_reward
+
+#: (a_w, a_k)
+ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+#: reference amplitude [m] and angular frequency [rad/s] that scale x_d and its derivatives
+_REF_AMPLITUDE, _REF_OMEGA = 0.01, 4.0 * np.pi
+
+
+def default_base(task: str) -> str:
+    """The tuned rival of the plant task `task` (`baselines.tuned`), or "eso-arise" (the article's gains)."""
+    for name, cls in RIVALS.items():
+        if cls.distribution == task:
+            return name
+    return "eso-arise"
+
+
+@dataclass(frozen=True)
+class GainScheduleConfig:
+    """Settings of the gain-scheduling task (module docstring).
+
+    Args:
+        base: ESO-ARISE or one of its tuned rivals (`baselines.list_rivals()`); None: `default_base(task)`.
+        base_kwargs: gains passed to `baselines.make_policy` (the base values the multipliers scale).
+        decision_rate: agent decisions per second [Hz]; must divide the plant's control rate.
+        omega0_range: (m_min, m_max) of the omega0 multiplier, m_min <= 1 <= m_max.
+        k_range: (m_min, m_max) of the common k3, kr multiplier, m_min <= 1 <= m_max.
+        ramp_steps: plant steps over which the controller moves to new gains (`EsoArise.ramp_steps`).
+        e0: error scale of the observation [m].
+        du0: scale of the command's first difference (action units per plant step), observation and penalty.
+        eps: error floor of the reward [m].
+        e_max: error at which the tracking reward reaches 0 [m].
+        c_hf: weight of log10(1 + (RMS of the command's first difference / du0)^2).
+        c_change: weight of |a - a_prev|^2.
+    """
+
+    base: str | None = None
+    base_kwargs: dict[str, Any] = field(default_factory=dict)
+    decision_rate: float = 50.0
+    omega0_range: tuple[float, float] = (0.5, 8.0)
+    k_range: tuple[float, float] = (0.25, 4.0)
+    ramp_steps: int = 10
+    e0: float = 1e-6
+    du0: float = 3e-3
+    eps: float = 1e-7
+    e_max: float = 1e-2
+    c_hf: float = 1.0
+    c_change: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.base is not None and self.base not in ["eso-arise", *RIVALS]:
+            raise ValueError(f"GainScheduleConfig.base must be None, 'eso-arise' or a tuned rival {list(RIVALS)}, "
+                             f"got {self.base!r}")
+        if not isinstance(self.base_kwargs, dict):
+            raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
+        for name in ("decision_rate", "e0", "du0", "eps", "e_max"):
+            _check_number(self, name, positive=True)
+        for name in ("c_hf", "c_change"):
+            _check_number(self, name, positive=False)
+        for name in ("omega0_range", "k_range"):
+            value = getattr(self, name)
+            ok = (isinstance(value, (tuple, list)) and len(value) == 2
+                  and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value))
+            if not ok or not 0 < value[0] <= 1 <= value[1]:
+                raise ValueError(f"GainScheduleConfig.{name} must be (m_min, m_max) with 0 < m_min <= 1 <= m_max, "
+                                 f"got {value!r}")
+            object.__setattr__(self, name, (float(value[0]), float(value[1])))
+        if isinstance(self.ramp_steps, bool) or not isinstance(self.ramp_steps, int) or self.ramp_steps < 1:
+            raise ValueError(f"GainScheduleConfig.ramp_steps must be an integer >= 1, got {self.ramp_steps!r}")
+        if self.e_max <= self.eps:
+            raise ValueError(f"GainScheduleConfig.e_max must exceed eps, got e_max={self.e_max!r}, eps={self.eps!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["omega0_range"], d["k_range"] = list(self.omega0_range), list(self.k_range)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | GainScheduleConfig) -> GainScheduleConfig:
+        if isinstance(d, GainScheduleConfig):
+            return d
+        if not isinstance(d, dict):
+            raise TypeError(f"a gain-schedule config must be a GainScheduleConfig or a dict, got {type(d).__name__}")
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown GainScheduleConfig field(s) {sorted(unknown)}")
+        return cls(**d)
+
+    def resolved(self, task: str) -> GainScheduleConfig:
+        """This config with `base` filled in for the plant task `task`."""
+        return self if self.base is not None else dataclasses.replace(self, base=default_base(task))
+
+    def hold(self, control_rate: float) -> int:
+        """Plant steps per decision at the plant's `control_rate` [Hz]."""
+        ratio = control_rate / self.decision_rate
+        hold = int(round(ratio))
+        if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
+            raise ValueError(f"decision_rate {self.decision_rate!r} Hz must divide the control rate "
+                             f"{control_rate!r} Hz")
+        return hold
+
+    def multipliers(self, action: np.ndarray) -> np.ndarray:
+        """(N, 3) multipliers of (omega0, k3, kr) (`EsoArise.set_multipliers`) for actions (N, 2) in [-1, 1]."""
+        a = np.asarray(action, dtype=np.float64)
+        lo = np.log([self.omega0_range[0], self.k_range[0]])
+        hi = np.log([self.omega0_range[1], self.k_range[1]])
+        log_m = np.where(a >= 0, a * hi, -a * lo)
+        return np.exp(log_m[:, [0, 1, 1]])
+
+
+def _check_number(config: Any, name: str, positive: bool) -> None:
+    value = getattr(config, name)
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value)
+            or value < 0 or (positive and value == 0)):
+        raise ValueError(f"{type(config).__name__}.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
+                         f"got {value!r}")
+
+
+def make_base(config: GainScheduleConfig, env: Any) -> EsoArise:
+    """The base controller of `config` (resolved) for `env` (a plant env or vector env)."""
+    return make_policy(config.base, env, ramp_steps=config.ramp_steps, **config.base_kwargs)
+
+
+def measured_error(raw: np.ndarray, column: int) -> np.ndarray:
+    """(N,) measured error [m] from raw plant observations (column `column`, in um), in float64."""
+    return raw[:, column].astype(np.float64) * 1e-6
+
+
+def check_action(action: np.ndarray, n: int) -> np.ndarray:
+    """Actions (N, 2) as float64 clipped to [-1, 1]; misshapen or non-finite ones raise `ValueError`."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape not in ((n, 2), (2,) if n == 1 else (n, 2)) or not np.isfinite(a).all():
+        raise ValueError(f"actions must be finite log-multipliers (a_w, a_k) with shape ({n}, 2), got {action!r}")
+    return np.clip(a.reshape(n, 2), -1.0, 1.0)
+
+
+class DecisionWindow:
+    """Running statistics of the measured error and of the command over the plant steps of each env's current
+    decision (module docstring's e_mean ... saturated), shared by the env and `GainSchedulePolicy` so that both
+    compute bit for bit the same numbers."""
+
+    def __init__(self, num_envs: int) -> None:
+        n = num_envs
+        self.n_e, self.abs_e, self.sq_e, self.max_e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        self.n_u, self.sum_u, self.sq_u, self.sq_du, self.n_sat = (np.zeros(n) for _ in range(5))
+        # the last command, NaN at an episode's start (its first difference counts as 0)
+        self.u_last = np.full(n, np.nan)
+
+    def add_error(self, e: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Count the measured errors e [m] (N,) of the envs in `mask` (default all)."""
+        w = 1.0 if mask is None else mask.astype(np.float64)
+        ae = np.abs(e)
+        self.n_e += w
+        self.abs_e += w * ae
+        self.sq_e += w * ae * ae
+        self.max_e = np.maximum(self.max_e, w * ae)
+
+    def add_command(self, u: np.ndarray) -> None:
+        """Count the commands u (N,) (action units) applied over the next plant step."""
+        du = np.where(np.isnan(self.u_last), 0.0, u - self.u_last)
+        self.n_u += 1.0
+        self.sum_u += u
+        self.sq_u += u * u
+        self.sq_du += du * du
+        self.n_sat += np.abs(u) >= 1.0
+        self.u_last = u.copy()
+
+    def du_rms(self) -> np.ndarray:
+        """(N,) RMS of the command's first difference over the decision (0 before any command)."""
+        return np.sqrt(self.sq_du / np.maximum(self.n_u, 1.0))
+
+    def features(self, e0: float, du0: float) -> list[np.ndarray]:
+        """e_mean, e_rms, e_max, u_mean, u_rms, du_rms, saturated (module docstring), each (N,)."""
+        ne, nu = np.maximum(self.n_e, 1.0), np.maximum(self.n_u, 1.0)
+        return [np.log10(1.0 + self.abs_e / ne / e0), np.log10(1.0 + np.sqrt(self.sq_e / ne) / e0),
+                np.log10(1.0 + self.max_e / e0), self.sum_u / nu, np.sqrt(self.sq_u / nu),
+                np.log10(1.0 + self.du_rms() / du0), self.n_sat / nu]
+
+    def new_decision(self, mask: np.ndarray) -> None:
+        """Start a new decision for the envs in `mask` (the last command is kept for the first difference)."""
+        for arr in (self.n_e, self.abs_e, self.sq_e, self.max_e, self.n_u, self.sum_u, self.sq_u, self.sq_du,
+                    self.n_sat):
+            arr[mask] = 0.0
+
+    def new_episode(self, mask: np.ndarray) -> None:
+        """Start a new episode for the envs in `mask`."""
+        self.new_decision(mask)
+        self.u_last[mask] = np.nan
+
+
+class GainObservation:
+    """Builds the gain scheduler's observation (module docstring's table) from the plant's raw observation,
+    the base controller's state, its command, a `DecisionWindow` and the action in force; shared by the env and
+    by `GainSchedulePolicy`, so that both see bit for bit the same numbers."""
+
+    def __init__(self, plant: Any, base: EsoArise, config: GainScheduleConfig) -> None:
+        unwrapped = plant.unwrapped
+        self.index = unwrapped.obs_index
+        self.sensors = unwrapped.config.sensors
+        p = unwrapped.config.params
+        self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
+        self.e0, self.du0 = config.e0, config.du0
+        self.base = base
+        names, bounds = ["error", "x"], [10.0, 2.0]
+        if self.sensors != "position":
+            names += ["P1", "P2", "P_L"]
+            bounds += [2.0] * 3
+        names += ["ref_0", "ref_1", "ref_2", "ref_3", "u", "z3", "de_hat", "dde_hat", "dist"]
+        bounds += [10.0] * 4 + [1.0] + [10.0] * 4
+        names += ["alpha_1", "alpha_2", "alpha_3", "alpha_4", "e_mean", "e_rms", "e_max", "u_mean", "u_rms",
+                  "du_rms", "saturated", "a_w", "a_k"]
+        bounds += [1.0] * 4 + [10.0] * 3 + [1.0] * 2 + [10.0] + [1.0] * 3
+        self.names = names
+        self.bound = np.array(bounds)
+        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
+        self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
+        # raw units mm, mm/s, ... -> SI, divided by A w^k
+        self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
+
+    def build(self, raw: np.ndarray, u: np.ndarray, window: DecisionWindow, action: np.ndarray) -> np.ndarray:
+        """(N, n) float32 observation from raw plant observations (N, n_raw), the base's commands (N,), the
+        decision's statistics and the actions in force (N, 2)."""
+        raw = np.asarray(raw, dtype=np.float64)
+        ix, b, e0 = self.index, self.base, self.e0
+        cols = [_symlog(raw[:, ix["error"]] * 1e-6 / e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
+        if self.sensors != "position":
+            p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
+            cols += [p1, p2, p1 - p2]
+        ref = raw[:, self._ref_cols] * self._ref_scale
+        xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
+        z = b.eso.z
+        v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
+        w0 = b.eso.omega0
+        alpha = b.alpha_hat
+        span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
+        cols += [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], u, _symlog(b.z3 / (b.k1 * b.k2 * e0)),
+                 _symlog((v_hat - xd1) / (e0 * w0)), _symlog((a_hat - xd2) / (e0 * w0**2)),
+                 alpha[:, 0] * z[3] / self.u_max]
+        cols += list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
+        cols += window.features(e0, self.du0)
+        cols += [action[:, 0], action[:, 1]]
+        obs = np.stack(cols, axis=1)
+        return np.clip(obs, -self.bound, self.bound).astype(np.float32)
+
+
+class GainScheduleVectorEnv(VectorEnv):
+    """The gain-scheduling task (module docstring) on N envs: one `ehss_gym.EHSSVectorEnv` of the plant task,
+    the base controller batched over it, Gymnasium's SAME_STEP autoreset (the ending step returns the next
+    episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
+
+    Info: the plant's step info after the decision's last plant step (arrays over envs), plus "multipliers"
+    ((N, 3): omega0, k3, kr multipliers the action set), "du_rms" (RMS of the command's first difference over
+    the decision) and "tracking" (the reward's tracking term).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
+        from ehss_gym import EHSSVectorEnv
+
+        if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
+            raise ValueError(f"GainScheduleVectorEnv autoresets in the same step only, got autoreset_mode="
+                             f"{autoreset_mode!r}")
+        config = GainScheduleConfig() if gains is None else GainScheduleConfig.from_dict(gains)
+        self.gains = config.resolved(task)
+        self.task = task
+        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
+        self.num_envs = self.plant.num_envs
+        self.config = self.plant.config
+        self.hold = self.gains.hold(self.config.control_rate)
+        if self.config.max_steps % self.hold:
+            raise ValueError(f"the episode ({self.config.max_steps} plant steps) must be a whole number of "
+                             f"decisions of {self.hold} steps")
+        self.render_mode = None
+        self.base = make_base(self.gains, self.plant)
+        self.observer = GainObservation(self.plant, self.base, self.gains)
+        self.window = DecisionWindow(self.num_envs)
+        self.single_observation_space = self.observer.space
+        self.single_action_space = ACTION_SPACE
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        n = self.num_envs
+        self._error_col = self.plant.obs_index["error"]
+        self._raw = np.zeros((n, self.plant.single_observation_space.shape[0]), dtype=np.float32)
+        self._u = np.zeros(n)
+        self._a = np.zeros((n, 2))
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        # a partial reset would advance the other envs' base controllers by one extra call
+        if options is not None and "reset_mask" in options:
+            raise ValueError("GainScheduleVectorEnv.reset does not take 'reset_mask'; valid options: ['scenario']")
+        raw, info = self.plant.reset(seed=seed, options=options)
+        start = np.ones(self.num_envs, dtype=bool)
+        self._raw = raw
+        self.window.new_episode(start)
+        self._u = self._base_command(raw, start)
+        self._a[:] = 0.0
+        return self.observer.build(raw, self._u, self.window, self._a), info
+
+    def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
+        action, _ = self.base.predict(raw, episode_start=start)
+        return np.asarray(action, dtype=np.float64).reshape(self.num_envs)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n, c = self.num_envs, self.gains
+        a = check_action(actions, n)
+        multipliers = c.multipliers(a)
+        self.base.set_multipliers(multipliers)
+        active = np.ones(n, dtype=bool)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        tracking = np.zeros(n)
+        steps = np.zeros(n)
+        du_rms = np.zeros(n)
+        final_obs = np.full(n, None, dtype=object)
+        final_info: dict[str, Any] = {}
+        u = self._u
+        for _ in range(self.hold):
+            self.window.add_command(u)
+            # float32, as a policy's action reaching the plant env would be
+            raw, _, term, trunc, info = self.plant.step(u.astype(np.float32).reshape(n, 1))
+            tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
+            steps += active
+            done = term | trunc
+            last_raw = raw
+            if done.any():
+                last_raw = raw.copy()
+                last_raw[done] = np.stack(list(info["final_obs"][done]))
+            self.window.add_error(measured_error(last_raw, self._error_col))
+            ended = done & active
+            if ended.any():
+                terminated |= term & active
+                truncated |= trunc & active
+                du_rms = np.where(ended, self.window.du_rms(), du_rms)
+                final = self.observer.build(last_raw, u, self.window, a)
+                for i in np.flatnonzero(ended):
+                    final_obs[i] = final[i]
+                final_info = _merge_final_info(final_info, info["final_info"], ended, n)
+                active &= ~ended
+            if done.any():
+                self.window.new_episode(done)
+            u = self._base_command(raw, done)
+        self._raw, self._u = raw, u
+        du_rms = np.where(active, self.window.du_rms(), du_rms)
+        reward = (tracking / steps - c.c_hf * np.log10(1.0 + (du_rms / c.du0) ** 2)
+                  - c.c_change * np.sum((a - self._a) ** 2, axis=1))
+        ended = terminated | truncated
+        self._a = np.where(ended[:, None], 0.0, a)
+        obs = self.observer.build(raw, u, self.window, self._a)
+        self.window.new_decision(np.ones(n, dtype=bool))
+        info = dict(info)
+        for key in ("final_obs", "_final_obs", "final_info", "_final_info"):
+            info.pop(key, None)
+        info["multipliers"] = multipliers
+        info["du_rms"] = du_rms
+        info["tracking"] = tracking / steps
+        if ended.any():
+            info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
+            info["final_info"], info["_final_info"] = final_info, ended.copy()
+        return obs, reward, terminated, truncated, info
+
+
+class GainScheduleEnv(gym.Env[np.ndarray, np.ndarray]):
+    """The gain-scheduling task (module docstring) as a single Gymnasium env: `GainScheduleVectorEnv` with one
+    env. Info: as `GainScheduleVectorEnv`'s, with scalars instead of arrays of one."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
+                 **plant_kw: Any) -> None:
+        self.vector = GainScheduleVectorEnv(1, task, gains, **plant_kw)
+        self.gains, self.config, self.hold = self.vector.gains, self.vector.config, self.vector.hold
+        self.observation_space = self.vector.single_observation_space
+        self.action_space = self.vector.single_action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        obs, info = self.vector.reset(seed=seed, options=options)
+        return obs[0], _first(info)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
+        if terminated[0] or truncated[0]:
+            obs = info["final_obs"]
+            info = {**info["final_info"], **{k: info[k] for k in ("multipliers", "du_rms", "tracking")}}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+
+class GainSchedulePolicy:
+    """A trained gain scheduler on the raw plant task, with SB3's `predict`: the base controller, the hold, the
+    decision statistics, the observation and the action mapping of `GainScheduleVectorEnv`, so that the
+    evaluator scores it with the code it scores the baselines with.
+
+    Args:
+        actor: any object with SB3's `predict(observation, deterministic=...)` over the gain observation.
+        config: the task the actor was trained on (its `base` resolved).
+        env: the plant env or vector env (raw observations) the policy will act on.
+    """
+
+    def __init__(self, actor: Any, config: GainScheduleConfig, env: Any) -> None:
+        if config.base is None:
+            raise ValueError("GainSchedulePolicy needs a config with its base resolved (GainScheduleConfig.resolved)")
+        self.actor = actor
+        self.gains = config
+        unwrapped = env.unwrapped
+        self.num_envs = int(getattr(env, "num_envs", getattr(unwrapped, "num_envs", 1)))
+        self.hold = config.hold(unwrapped.config.control_rate)
+        self.base = make_base(config, env)
+        self.observer = GainObservation(env, self.base, config)
+        self.window = DecisionWindow(self.num_envs)
+        self._error_col = unwrapped.obs_index["error"]
+        n = self.num_envs
+        self._phase = np.zeros(n, dtype=np.int64)
+        self._a = np.zeros((n, 2))
+        self._started = np.zeros(n, dtype=bool)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Restart all envs (or those in `mask`) at their next `predict` call."""
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        self.base.reset(mask)
+        self._started[mask] = False
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions (N, 1) (or (1,) for one observation of shape (n_obs,)) for raw plant observations."""
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        raw = obs.reshape(1, -1) if single else obs
+        n = self.num_envs
+        start = ~self._started
+        if episode_start is not None:
+            start = start | np.asarray(episode_start, bool).reshape(n)
+        self._started[:] = True
+        self._phase[start] = 0
+        self._a[start] = 0.0
+        self.window.new_episode(start)
+        self.window.add_error(measured_error(raw, self._error_col), ~start)
+        action, _ = self.base.predict(raw, episode_start=start)
+        u = np.asarray(action, dtype=np.float64).reshape(n)
+        decide = self._phase == 0
+        if decide.any():
+            gobs = self.observer.build(raw, u, self.window, self._a)
+            a, _ = self.actor.predict(gobs, deterministic=deterministic)
+            a = check_action(a, n)
+            self.base.set_multipliers(self.gains.multipliers(a), decide)
+            self._a = np.where(decide[:, None], a, self._a)
+            self.window.new_decision(decide)
+        self.window.add_command(u)
+        self._phase = (self._phase + 1) % self.hold
+        return (action.reshape(1) if single else action.reshape(n, 1)), state
+
+
+def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) -> GainSchedulePolicy:
+    """The policy of a gain-schedule submission for the raw plant `env`, as `ehss_gym.submissions` calls its
+    wrapper "gains": `sb3_policy` (the trained actor, with SB3's `predict` and the network's `observation_space`,
+    `action_space`) choosing the gains of the base controller of `metadata["wrapper_kwargs"]` (a
+    `GainScheduleConfig` dict with its base resolved, as `agents.train` writes it)."""
+    if not isinstance(metadata, dict) or not isinstance(metadata.get("wrapper_kwargs"), dict):
+        raise ValueError("a gain-schedule submission's metadata needs 'wrapper_kwargs': the GainScheduleConfig dict")
+    policy = GainSchedulePolicy(sb3_policy, GainScheduleConfig.from_dict(metadata["wrapper_kwargs"]), env)
+    for label, ours in (("observation", policy.observer.space), ("action", ACTION_SPACE)):
+        theirs = getattr(sb3_policy, f"{label}_space", None)
+        if theirs is not None and (theirs.shape != ours.shape or not np.array_equal(theirs.low, ours.low)
+                                   or not np.array_equal(theirs.high, ours.high)):
+            raise ValueError(f"the network's {label} space {theirs} is not the gain-schedule task's {ours} "
+                             f"(entries: {policy.observer.names if label == 'observation' else ['a_w', 'a_k']})")
+    return policy
