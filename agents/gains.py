@@ -82,7 +82,6 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -91,13 +90,23 @@ from gymnasium.vector.utils import batch_space
 from baselines import EsoArise, make_policy
 from baselines.tuned import RIVALS
 
-from .residual import DEFAULT_TASK, _first, _merge_final_info, _symlog, plant_kwargs, tracking_reward
+from .residual import (
+    DEFAULT_TASK,
+    PlantObservation,
+    SingleEnv,
+    _merge_final_info,
+    check_network_spaces,
+    check_number,
+    config_from_dict,
+    decision_hold,
+    open_plant,
+    refuse_partial_reset,
+    step_info,
+    tracking_reward,
+)
 
 #: (a_w, a_k)
 ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-
-#: reference amplitude [m] and angular frequency [rad/s] that scale x_d and its derivatives
-_REF_AMPLITUDE, _REF_OMEGA = 0.01, 4.0 * np.pi
 
 
 def default_base(task: str) -> str:
@@ -147,9 +156,9 @@ class GainScheduleConfig:
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
         for name in ("decision_rate", "e0", "du0", "eps", "e_max"):
-            _check_number(self, name, positive=True)
+            check_number(self, name, positive=True)
         for name in ("c_hf", "c_change"):
-            _check_number(self, name, positive=False)
+            check_number(self, name, positive=False)
         for name in ("omega0_range", "k_range"):
             value = getattr(self, name)
             ok = (isinstance(value, (tuple, list)) and len(value) == 2
@@ -170,14 +179,7 @@ class GainScheduleConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | GainScheduleConfig) -> GainScheduleConfig:
-        if isinstance(d, GainScheduleConfig):
-            return d
-        if not isinstance(d, dict):
-            raise TypeError(f"a gain-schedule config must be a GainScheduleConfig or a dict, got {type(d).__name__}")
-        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown GainScheduleConfig field(s) {sorted(unknown)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
     def resolved(self, task: str) -> GainScheduleConfig:
         """This config with `base` filled in for the plant task `task`."""
@@ -185,12 +187,7 @@ class GainScheduleConfig:
 
     def hold(self, control_rate: float) -> int:
         """Plant steps per decision at the plant's `control_rate` [Hz]."""
-        ratio = control_rate / self.decision_rate
-        hold = int(round(ratio))
-        if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
-            raise ValueError(f"decision_rate {self.decision_rate!r} Hz must divide the control rate "
-                             f"{control_rate!r} Hz")
-        return hold
+        return decision_hold(control_rate, self.decision_rate)
 
     def multipliers(self, action: np.ndarray) -> np.ndarray:
         """(N, 3) multipliers of (omega0, k3, kr) (`EsoArise.set_multipliers`) for actions (N, 2) in [-1, 1]."""
@@ -199,14 +196,6 @@ class GainScheduleConfig:
         hi = np.log([self.omega0_range[1], self.k_range[1]])
         log_m = np.where(a >= 0, a * hi, -a * lo)
         return np.exp(log_m[:, [0, 1, 1]])
-
-
-def _check_number(config: Any, name: str, positive: bool) -> None:
-    value = getattr(config, name)
-    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value)
-            or value < 0 or (positive and value == 0)):
-        raise ValueError(f"{type(config).__name__}.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
-                         f"got {value!r}")
 
 
 def make_base(config: GainScheduleConfig, env: Any) -> EsoArise:
@@ -281,59 +270,27 @@ class DecisionWindow:
         self.u_last[mask] = np.nan
 
 
-class GainObservation:
+class GainObservation(PlantObservation):
     """Builds the gain scheduler's observation (module docstring's table) from the plant's raw observation,
     the base controller's state, its command, a `DecisionWindow` and the action in force; shared by the env and
     by `GainSchedulePolicy`, so that both see bit for bit the same numbers."""
 
     def __init__(self, plant: Any, base: EsoArise, config: GainScheduleConfig) -> None:
-        unwrapped = plant.unwrapped
-        self.index = unwrapped.obs_index
-        self.sensors = unwrapped.config.sensors
-        p = unwrapped.config.params
-        self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
-        self.e0, self.du0 = config.e0, config.du0
-        self.base = base
-        names, bounds = ["error", "x"], [10.0, 2.0]
-        if self.sensors != "position":
-            names += ["P1", "P2", "P_L"]
-            bounds += [2.0] * 3
-        names += ["ref_0", "ref_1", "ref_2", "ref_3", "u", "z3", "de_hat", "dde_hat", "dist"]
-        bounds += [10.0] * 4 + [1.0] + [10.0] * 4
-        names += ["alpha_1", "alpha_2", "alpha_3", "alpha_4", "e_mean", "e_rms", "e_max", "u_mean", "u_rms",
-                  "du_rms", "saturated", "a_w", "a_k"]
-        bounds += [1.0] * 4 + [10.0] * 3 + [1.0] * 2 + [10.0] + [1.0] * 3
-        self.names = names
-        self.bound = np.array(bounds)
-        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
-        self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
-        # raw units mm, mm/s, ... -> SI, divided by A w^k
-        self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
+        super().__init__(plant, base, config.e0)
+        self.du0 = config.du0
+        names, bounds = self._plant_names()
+        internal, internal_bounds = self._internal_names()
+        names += ["u", *internal, "e_mean", "e_rms", "e_max", "u_mean", "u_rms", "du_rms", "saturated", "a_w", "a_k"]
+        bounds += [1.0, *internal_bounds] + [10.0] * 3 + [1.0] * 2 + [10.0] + [1.0] * 3
+        self._finish(names, bounds)
 
     def build(self, raw: np.ndarray, u: np.ndarray, window: DecisionWindow, action: np.ndarray) -> np.ndarray:
         """(N, n) float32 observation from raw plant observations (N, n_raw), the base's commands (N,), the
         decision's statistics and the actions in force (N, 2)."""
         raw = np.asarray(raw, dtype=np.float64)
-        ix, b, e0 = self.index, self.base, self.e0
-        cols = [_symlog(raw[:, ix["error"]] * 1e-6 / e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
-        if self.sensors != "position":
-            p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
-            cols += [p1, p2, p1 - p2]
-        ref = raw[:, self._ref_cols] * self._ref_scale
-        xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
-        z = b.eso.z
-        v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
-        w0 = b.eso.omega0
-        alpha = b.alpha_hat
-        span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
-        cols += [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], u, _symlog(b.z3 / (b.k1 * b.k2 * e0)),
-                 _symlog((v_hat - xd1) / (e0 * w0)), _symlog((a_hat - xd2) / (e0 * w0**2)),
-                 alpha[:, 0] * z[3] / self.u_max]
-        cols += list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
-        cols += window.features(e0, self.du0)
-        cols += [action[:, 0], action[:, 1]]
-        obs = np.stack(cols, axis=1)
-        return np.clip(obs, -self.bound, self.bound).astype(np.float32)
+        cols = self._plant_columns(raw) + [u] + self._internal_columns(raw)
+        cols += window.features(self.e0, self.du0) + [action[:, 0], action[:, 1]]
+        return self._clipped(cols)
 
 
 class GainScheduleVectorEnv(VectorEnv):
@@ -350,22 +307,9 @@ class GainScheduleVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
-        from ehss_gym import EHSSVectorEnv
-
-        if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
-            raise ValueError(f"GainScheduleVectorEnv autoresets in the same step only, got autoreset_mode="
-                             f"{autoreset_mode!r}")
         config = GainScheduleConfig() if gains is None else GainScheduleConfig.from_dict(gains)
         self.gains = config.resolved(task)
-        self.task = task
-        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
-        self.num_envs = self.plant.num_envs
-        self.config = self.plant.config
-        self.hold = self.gains.hold(self.config.control_rate)
-        if self.config.max_steps % self.hold:
-            raise ValueError(f"the episode ({self.config.max_steps} plant steps) must be a whole number of "
-                             f"decisions of {self.hold} steps")
-        self.render_mode = None
+        open_plant(self, num_envs, task, autoreset_mode, plant_kw, self.gains.decision_rate)
         self.base = make_base(self.gains, self.plant)
         self.observer = GainObservation(self.plant, self.base, self.gains)
         self.window = DecisionWindow(self.num_envs)
@@ -381,9 +325,7 @@ class GainScheduleVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
-        # a partial reset would advance the other envs' base controllers by one extra call
-        if options is not None and "reset_mask" in options:
-            raise ValueError("GainScheduleVectorEnv.reset does not take 'reset_mask'; valid options: ['scenario']")
+        refuse_partial_reset(self, options)
         raw, info = self.plant.reset(seed=seed, options=options)
         start = np.ones(self.num_envs, dtype=bool)
         self._raw = raw
@@ -443,43 +385,23 @@ class GainScheduleVectorEnv(VectorEnv):
         self._a = np.where(ended[:, None], 0.0, a)
         obs = self.observer.build(raw, u, self.window, self._a)
         self.window.new_decision(np.ones(n, dtype=bool))
-        info = dict(info)
-        for key in ("final_obs", "_final_obs", "final_info", "_final_info"):
-            info.pop(key, None)
+        info = step_info(info, ended, final_obs, final_info)
         info["multipliers"] = multipliers
         info["du_rms"] = du_rms
         info["tracking"] = tracking / steps
-        if ended.any():
-            info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
-            info["final_info"], info["_final_info"] = final_info, ended.copy()
         return obs, reward, terminated, truncated, info
 
 
-class GainScheduleEnv(gym.Env[np.ndarray, np.ndarray]):
+class GainScheduleEnv(SingleEnv):
     """The gain-scheduling task (module docstring) as a single Gymnasium env: `GainScheduleVectorEnv` with one
     env. Info: as `GainScheduleVectorEnv`'s, with scalars instead of arrays of one."""
 
-    metadata = {"render_modes": []}
+    step_info_keys = ("multipliers", "du_rms", "tracking")
 
     def __init__(self, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
                  **plant_kw: Any) -> None:
-        self.vector = GainScheduleVectorEnv(1, task, gains, **plant_kw)
-        self.gains, self.config, self.hold = self.vector.gains, self.vector.config, self.vector.hold
-        self.observation_space = self.vector.single_observation_space
-        self.action_space = self.vector.single_action_space
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        obs, info = self.vector.reset(seed=seed, options=options)
-        return obs[0], _first(info)
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
-        if terminated[0] or truncated[0]:
-            obs = info["final_obs"]
-            info = {**info["final_info"], **{k: info[k] for k in ("multipliers", "du_rms", "tracking")}}
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+        super().__init__(GainScheduleVectorEnv(1, task, gains, **plant_kw))
+        self.gains = self.vector.gains
 
 
 class GainSchedulePolicy:
@@ -554,10 +476,5 @@ def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) 
     if not isinstance(metadata, dict) or not isinstance(metadata.get("wrapper_kwargs"), dict):
         raise ValueError("a gain-schedule submission's metadata needs 'wrapper_kwargs': the GainScheduleConfig dict")
     policy = GainSchedulePolicy(sb3_policy, GainScheduleConfig.from_dict(metadata["wrapper_kwargs"]), env)
-    for label, ours in (("observation", policy.observer.space), ("action", ACTION_SPACE)):
-        theirs = getattr(sb3_policy, f"{label}_space", None)
-        if theirs is not None and (theirs.shape != ours.shape or not np.array_equal(theirs.low, ours.low)
-                                   or not np.array_equal(theirs.high, ours.high)):
-            raise ValueError(f"the network's {label} space {theirs} is not the gain-schedule task's {ours} "
-                             f"(entries: {policy.observer.names if label == 'observation' else ['a_w', 'a_k']})")
+    check_network_spaces(sb3_policy, "gain-schedule", policy.observer, ACTION_SPACE, ["a_w", "a_k"])
     return policy

@@ -113,13 +113,9 @@ class ResidualConfig:
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
         for name in ("scale", "decision_rate", "e0", "eps", "e_max"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-                raise ValueError(f"ResidualConfig.{name} must be a finite number > 0, got {value!r}")
+            check_number(self, name, positive=True)
         for name in ("c_residual", "c_rate"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-                raise ValueError(f"ResidualConfig.{name} must be a finite number >= 0, got {value!r}")
+            check_number(self, name, positive=False)
         if self.e_max <= self.eps:
             raise ValueError(f"ResidualConfig.e_max must exceed eps, got e_max={self.e_max!r}, eps={self.eps!r}")
 
@@ -128,23 +124,43 @@ class ResidualConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ResidualConfig:
-        if isinstance(d, ResidualConfig):
-            return d
-        if not isinstance(d, dict):
-            raise TypeError(f"a residual config must be a ResidualConfig or a dict, got {type(d).__name__}")
-        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown ResidualConfig field(s) {sorted(unknown)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
     def hold(self, control_rate: float) -> int:
         """Plant steps per decision at the plant's `control_rate` [Hz]."""
-        ratio = control_rate / self.decision_rate
-        hold = int(round(ratio))
-        if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
-            raise ValueError(f"decision_rate {self.decision_rate!r} Hz must divide the control rate "
-                             f"{control_rate!r} Hz")
-        return hold
+        return decision_hold(control_rate, self.decision_rate)
+
+
+def check_number(config: Any, name: str, positive: bool) -> None:
+    """Raise `ValueError` naming `config`'s field `name` unless it is a finite real number >= 0 (> 0 if
+    `positive`)."""
+    value = getattr(config, name)
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value)
+            or value < 0 or (positive and value == 0)):
+        raise ValueError(f"{type(config).__name__}.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
+                         f"got {value!r}")
+
+
+def config_from_dict(cls: type, d: Any) -> Any:
+    """The dataclass `cls` from `d` (an instance of it, returned as is, or a dict of its fields); anything else,
+    or unknown fields, raise an error naming them."""
+    if isinstance(d, cls):
+        return d
+    if not isinstance(d, dict):
+        raise TypeError(f"a {cls.__name__} must be given as one or as a dict, got {type(d).__name__}")
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} field(s) {sorted(unknown)}")
+    return cls(**d)
+
+
+def decision_hold(control_rate: float, decision_rate: float) -> int:
+    """Plant steps per decision at the plant's `control_rate` [Hz] for `decision_rate` decisions/s."""
+    ratio = control_rate / decision_rate
+    hold = int(round(ratio))
+    if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
+        raise ValueError(f"decision_rate {decision_rate!r} Hz must divide the control rate {control_rate!r} Hz")
+    return hold
 
 
 class NoBase:
@@ -177,41 +193,43 @@ def _symlog(y: np.ndarray) -> np.ndarray:
     return np.sign(y) * np.log10(1.0 + np.abs(y))
 
 
-class ResidualObservation:
-    """Builds the residual agent's observation (module docstring's table) from the plant's raw observation,
-    the base controller's state, its command and the previous residual; shared by the env and by
-    `policy_from_submission`, so that both see bit for bit the same numbers."""
+class PlantObservation:
+    """What the residual and gain-scheduling observations share: the plant's measured signals and the ESO-ARISE
+    base's internal signals, scaled as the residual module docstring's table says (error ... ref_3, z3 ...
+    alpha_4). A subclass lists its `names` and `bound` (`_plant_names()`, `_internal_names()` and its own) and
+    calls `_finish()`."""
 
-    def __init__(self, plant: Any, base: Any, config: ResidualConfig) -> None:
+    def __init__(self, plant: Any, base: Any, e0: float) -> None:
         unwrapped = plant.unwrapped
         self.index = unwrapped.obs_index
         self.sensors = unwrapped.config.sensors
         p = unwrapped.config.params
         self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
-        self.e0 = config.e0
+        self.e0 = e0
         self.base = base
-        names = ["error", "x"]
-        bounds = [10.0, 2.0]
-        if self.sensors != "position":
-            names += ["P1", "P2", "P_L"]
-            bounds += [2.0, 2.0, 2.0]
-        names += ["ref_0", "ref_1", "ref_2", "ref_3", "u_base", "a_prev"]
-        bounds += [10.0] * 4 + [1.0, 1.0]
-        self.internal = isinstance(base, EsoArise)
-        if self.internal:
-            names += ["z3", "de_hat", "dde_hat", "dist", "alpha_1", "alpha_2", "alpha_3", "alpha_4"]
-            bounds += [10.0] * 4 + [1.0] * 4
-        self.names = names
-        self.bound = np.array(bounds)
-        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
         self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
         # raw units mm, mm/s, ... -> SI, divided by A w^k
         self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
 
-    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray) -> np.ndarray:
-        """(N, n) float32 observation from raw plant observations (N, n_raw), base commands and previous
-        residual actions (N,); the base's internal signals are read from its current state."""
-        raw = np.asarray(raw, dtype=np.float64)
+    def _plant_names(self) -> tuple[list[str], list[float]]:
+        names, bounds = ["error", "x"], [10.0, 2.0]
+        if self.sensors != "position":
+            names += ["P1", "P2", "P_L"]
+            bounds += [2.0, 2.0, 2.0]
+        return names + ["ref_0", "ref_1", "ref_2", "ref_3"], bounds + [10.0] * 4
+
+    @staticmethod
+    def _internal_names() -> tuple[list[str], list[float]]:
+        return (["z3", "de_hat", "dde_hat", "dist", "alpha_1", "alpha_2", "alpha_3", "alpha_4"],
+                [10.0] * 4 + [1.0] * 4)
+
+    def _finish(self, names: list[str], bounds: list[float]) -> None:
+        self.names = names
+        self.bound = np.array(bounds)
+        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
+
+    def _plant_columns(self, raw: np.ndarray) -> list[np.ndarray]:
+        """error, x, (P1, P2, P_L), ref_0..3 of raw plant observations (N, n_raw) in float64."""
         ix = self.index
         e = raw[:, ix["error"]] * 1e-6
         cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
@@ -219,20 +237,89 @@ class ResidualObservation:
             p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
             cols += [p1, p2, p1 - p2]
         ref = raw[:, self._ref_cols] * self._ref_scale
-        cols += [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], u_base, a_prev]
+        return cols + [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3]]
+
+    def _internal_columns(self, raw: np.ndarray) -> list[np.ndarray]:
+        """z3, de_hat, dde_hat, dist, alpha_1..4 from the ESO-ARISE base's current state."""
+        ix, b = self.index, self.base
+        xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
+        z = b.eso.z
+        v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
+        w0 = b.eso.omega0
+        alpha = b.alpha_hat
+        span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
+        cols = [_symlog(b.z3 / (b.k1 * b.k2 * self.e0)), _symlog((v_hat - xd1) / (self.e0 * w0)),
+                _symlog((a_hat - xd2) / (self.e0 * w0**2)), alpha[:, 0] * z[3] / self.u_max]
+        return cols + list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
+
+    def _clipped(self, cols: list[np.ndarray]) -> np.ndarray:
+        return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
+
+
+class ResidualObservation(PlantObservation):
+    """Builds the residual agent's observation (module docstring's table) from the plant's raw observation,
+    the base controller's state, its command and the previous residual; shared by the env and by
+    `policy_from_submission`, so that both see bit for bit the same numbers."""
+
+    def __init__(self, plant: Any, base: Any, config: ResidualConfig) -> None:
+        super().__init__(plant, base, config.e0)
+        names, bounds = self._plant_names()
+        names += ["u_base", "a_prev"]
+        bounds += [1.0, 1.0]
+        self.internal = isinstance(base, EsoArise)
         if self.internal:
-            b = self.base
-            xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
-            z = b.eso.z
-            v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
-            w0 = b.eso.omega0
-            alpha = b.alpha_hat
-            span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
-            cols += [_symlog(b.z3 / (b.k1 * b.k2 * self.e0)), _symlog((v_hat - xd1) / (self.e0 * w0)),
-                     _symlog((a_hat - xd2) / (self.e0 * w0**2)), alpha[:, 0] * z[3] / self.u_max]
-            cols += list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
-        obs = np.stack(cols, axis=1)
-        return np.clip(obs, -self.bound, self.bound).astype(np.float32)
+            more, more_bounds = self._internal_names()
+            names += more
+            bounds += more_bounds
+        self._finish(names, bounds)
+
+    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray) -> np.ndarray:
+        """(N, n) float32 observation from raw plant observations (N, n_raw), base commands and previous
+        residual actions (N,); the base's internal signals are read from its current state."""
+        raw = np.asarray(raw, dtype=np.float64)
+        cols = self._plant_columns(raw) + [u_base, a_prev]
+        if self.internal:
+            cols += self._internal_columns(raw)
+        return self._clipped(cols)
+
+
+def open_plant(env: VectorEnv, num_envs: int, task: str, autoreset_mode: str | AutoresetMode,
+               plant_kw: dict[str, Any], decision_rate: float) -> None:
+    """Give a task's vector env `env` its plant: `plant` (an `ehss_gym.EHSSVectorEnv` of the plant task `task`
+    with SAME_STEP autoreset), `task`, `num_envs`, `config` (the plant's), `hold` (plant steps per decision at
+    `decision_rate` [Hz], which must divide the episode) and `render_mode`."""
+    from ehss_gym import EHSSVectorEnv
+
+    name = type(env).__name__
+    if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
+        raise ValueError(f"{name} autoresets in the same step only, got autoreset_mode={autoreset_mode!r}")
+    env.task = task
+    env.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
+    env.num_envs = env.plant.num_envs
+    env.config = env.plant.config
+    env.hold = decision_hold(env.config.control_rate, decision_rate)
+    if env.config.max_steps % env.hold:
+        raise ValueError(f"the episode ({env.config.max_steps} plant steps) must be a whole number of "
+                         f"decisions of {env.hold} steps")
+    env.render_mode = None
+
+
+def refuse_partial_reset(env: VectorEnv, options: dict[str, Any] | None) -> None:
+    """A partial reset would advance the other envs' base controllers by one extra call: refuse it."""
+    if options is not None and "reset_mask" in options:
+        raise ValueError(f"{type(env).__name__}.reset does not take 'reset_mask'; valid options: ['scenario']")
+
+
+def step_info(info: dict[str, Any], ended: np.ndarray, final_obs: np.ndarray, final_info: dict[str, Any]
+              ) -> dict[str, Any]:
+    """The plant's last step info without its own final entries, with the decision's `final_obs` and
+    `final_info` of the envs that `ended` during it."""
+    info = {key: value for key, value in info.items()
+            if key not in ("final_obs", "_final_obs", "final_info", "_final_info")}
+    if ended.any():
+        info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
+        info["final_info"], info["_final_info"] = final_info, ended.copy()
+    return info
 
 
 def plant_kwargs(task: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -262,21 +349,8 @@ class ResidualVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
-        from ehss_gym import EHSSVectorEnv
-
-        if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
-            raise ValueError(f"ResidualVectorEnv autoresets in the same step only, got autoreset_mode="
-                             f"{autoreset_mode!r}")
         self.residual = ResidualConfig() if residual is None else ResidualConfig.from_dict(residual)
-        self.task = task
-        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
-        self.num_envs = self.plant.num_envs
-        self.config = self.plant.config
-        self.hold = self.residual.hold(self.config.control_rate)
-        if self.config.max_steps % self.hold:
-            raise ValueError(f"the episode ({self.config.max_steps} plant steps) must be a whole number of "
-                             f"decisions of {self.hold} steps")
-        self.render_mode = None
+        open_plant(self, num_envs, task, autoreset_mode, plant_kw, self.residual.decision_rate)
         self.base = make_base(self.residual, self.plant)
         self.observer = ResidualObservation(self.plant, self.base, self.residual)
         self.single_observation_space = self.observer.space
@@ -290,9 +364,7 @@ class ResidualVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
-        # a partial reset would advance the other envs' base controllers by one extra call
-        if options is not None and "reset_mask" in options:
-            raise ValueError("ResidualVectorEnv.reset does not take 'reset_mask'; valid options: ['scenario']")
+        refuse_partial_reset(self, options)
         raw, info = self.plant.reset(seed=seed, options=options)
         start = np.ones(self.num_envs, dtype=bool)
         self._raw = raw
@@ -343,14 +415,9 @@ class ResidualVectorEnv(VectorEnv):
         reward = tracking / steps - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2
         ended = terminated | truncated
         self._a_prev = np.where(ended, 0.0, a)
-        info = dict(info)
-        for key in ("final_obs", "_final_obs", "final_info", "_final_info"):
-            info.pop(key, None)
+        info = step_info(info, ended, final_obs, final_info)
         info["u_base"] = self._u_base.copy()
         info["residual"] = res
-        if ended.any():
-            info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
-            info["final_info"], info["_final_info"] = final_info, ended.copy()
         return self._observe(), reward, terminated, truncated, info
 
 
@@ -366,20 +433,19 @@ def _merge_final_info(acc: dict[str, Any], new: dict[str, Any], ended: np.ndarra
     return acc
 
 
-class ResidualEnv(gym.Env[np.ndarray, np.ndarray]):
-    """The residual task (module docstring) as a single Gymnasium env: `ResidualVectorEnv` with one env.
-
-    Info: as `ResidualVectorEnv`'s, with scalars instead of arrays of one.
-    """
+class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A task's vector env with one env as a single Gymnasium env (`vector`); info as the vector env's, with
+    scalars instead of arrays of one. A subclass sets `step_info_keys`: the vector env's own info entries, kept
+    beside the plant's final info when an episode ends."""
 
     metadata = {"render_modes": []}
+    step_info_keys: tuple[str, ...] = ()
 
-    def __init__(self, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
-                 **plant_kw: Any) -> None:
-        self.vector = ResidualVectorEnv(1, task, residual, **plant_kw)
-        self.residual, self.config, self.hold = self.vector.residual, self.vector.config, self.vector.hold
-        self.observation_space = self.vector.single_observation_space
-        self.action_space = self.vector.single_action_space
+    def __init__(self, vector: VectorEnv) -> None:
+        self.vector = vector
+        self.config, self.hold = vector.config, vector.hold
+        self.observation_space = vector.single_observation_space
+        self.action_space = vector.single_action_space
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -391,8 +457,22 @@ class ResidualEnv(gym.Env[np.ndarray, np.ndarray]):
         obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
         if terminated[0] or truncated[0]:
             obs = info["final_obs"]
-            info = {**info["final_info"], "u_base": info["u_base"], "residual": info["residual"]}
+            info = {**info["final_info"], **{key: info[key] for key in self.step_info_keys}}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+
+class ResidualEnv(SingleEnv):
+    """The residual task (module docstring) as a single Gymnasium env: `ResidualVectorEnv` with one env.
+
+    Info: as `ResidualVectorEnv`'s, with scalars instead of arrays of one.
+    """
+
+    step_info_keys = ("u_base", "residual")
+
+    def __init__(self, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
+                 **plant_kw: Any) -> None:
+        super().__init__(ResidualVectorEnv(1, task, residual, **plant_kw))
+        self.residual = self.vector.residual
 
 
 def _first(info: dict[str, Any]) -> dict[str, Any]:
@@ -473,10 +553,17 @@ def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) 
     if not isinstance(metadata, dict) or not isinstance(metadata.get("wrapper_kwargs"), dict):
         raise ValueError("a residual submission's metadata needs 'wrapper_kwargs': the ResidualConfig dict")
     policy = ResidualPolicy(sb3_policy, ResidualConfig.from_dict(metadata["wrapper_kwargs"]), env)
-    for label, ours in (("observation", policy.observer.space), ("action", ACTION_SPACE)):
+    check_network_spaces(sb3_policy, "residual", policy.observer, ACTION_SPACE, ["a"])
+    return policy
+
+
+def check_network_spaces(sb3_policy: Any, task: str, observer: PlantObservation, action_space: spaces.Box,
+                         action_names: list[str]) -> None:
+    """Raise `ValueError` unless the network's declared observation and action spaces (if any) are the task's."""
+    for label, ours, names in (("observation", observer.space, observer.names), ("action", action_space,
+                                                                                 action_names)):
         theirs = getattr(sb3_policy, f"{label}_space", None)
         if theirs is not None and (theirs.shape != ours.shape or not np.array_equal(theirs.low, ours.low)
                                    or not np.array_equal(theirs.high, ours.high)):
-            raise ValueError(f"the network's {label} space {theirs} is not the residual task's {ours} "
-                             f"(entries: {policy.observer.names if label == 'observation' else ['a']})")
-    return policy
+            raise ValueError(f"the network's {label} space {theirs} is not the {task} task's {ours} "
+                             f"(entries: {names})")
