@@ -40,26 +40,31 @@ gains off, never inject a high-frequency signal of its own.
 | u_mean     | mean of u over them                                            | 1     | always                |
 | u_rms      | RMS of u over them                                             | 1     | always                |
 | du_rms     | log10(1 + RMS(u_k - u_{k-1}) / du0) over them                  | 10    | always                |
+| hf_rms     | log10(1 + RMS(u_hf) / hf0) over them                           | 10    | always                |
 | saturated  | share of them with abs(u) >= 1                                 | 1     | always                |
 | a_w, a_k   | the action in force (the multipliers the gains head to)        | 1     | always                |
 
-symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`; v_hat, a_hat are the ESO's
-estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so that the
-scale does not move with the action). The statistics of an episode's first observation are 0 (no steps yet);
-the first difference of an episode's first command is 0.
+symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`, hf0 = `hf0`; v_hat, a_hat are
+the ESO's estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so
+that the scale does not move with the action). u_hf is the command through a causal 2nd-order Butterworth
+high-pass at `HF_CUTOFF` = 10 Hz (the evaluator's limit-cycle band, `ehss_gym.benchmark.LIMIT_CYCLE_HZ`, which
+filters the whole episode forwards and backwards), run over the episode from rest at its first command. The
+statistics of an episode's first observation are 0 (no steps yet); the first difference of an episode's first
+command is 0.
 
 ## Rewards
 Per decision, over its plant steps k (e the true tracking error, u the command):
 
-    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_hf log10(1 + (RMS_k(u_k - u_{k-1}) / du0)^2)
+    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_hf log10(1 + (RMS_k(u_hf,k) / hf0)^2)
         - c_change |a - a_prev|^2
 
 The tracking term is the residual task's (`agents.residual.tracking_reward`: one point per decade of error). The
-first difference of the command measures its high-frequency energy: with the defaults (du0 = 0.003, about the
-tuned rival's median on EHSS-Realistic-v0) a command ten times rougher costs 2 points, a saturated bang-bang
-limit cycle (RMS first difference ~0.7) about 4.7, i.e. as much as 2 to 5 decades of error, so a gain set that
-buys a little error with chatter does not pay. The logarithm keeps the penalty, like the tracking term, within
-a few points, which the value function can learn.
+penalty is on the command's energy above 10 Hz, what the evaluator flags a limit cycle by (RMS over 0.02): with
+the default hf0 = 0.01 it costs 0.3 points at hf0, 0.7 at the limit-cycle threshold 0.02, 2 at 0.1 and about
+4 at a saturated bang-bang cycle, i.e. as much as 2 to 4 decades of error, so a gain set that buys a little
+error with chatter does not pay, while the noise-driven command of a smooth loop (RMS well below hf0) costs
+almost nothing. The logarithm keeps the penalty, like the tracking term, within a few points, which the value
+function can learn.
 
 ## Starting state
 That of the plant task (`reset(seed=...)` draws the scenario); the base's gains start at multipliers 1.
@@ -108,6 +113,18 @@ from .residual import (
 #: (a_w, a_k)
 ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
+#: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]
+HF_CUTOFF = 10.0
+
+
+def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the 2nd-order Butterworth high-pass at `cutoff` [Hz] for the period `dt` [s] (bilinear
+    transform, prewarped; a[0] = 1): what `scipy.signal.butter(2, cutoff, "highpass", fs=1/dt)` returns."""
+    k = np.tan(np.pi * cutoff * dt)
+    norm = 1.0 / (1.0 + np.sqrt(2.0) * k + k * k)
+    return (np.array([norm, -2.0 * norm, norm]),
+            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - np.sqrt(2.0) * k + k * k) * norm]))
+
 
 def default_base(task: str) -> str:
     """The tuned rival of the plant task `task` (`baselines.tuned`), or "eso-arise" (the article's gains)."""
@@ -129,10 +146,11 @@ class GainScheduleConfig:
         k_range: (m_min, m_max) of the common k3, kr multiplier, m_min <= 1 <= m_max.
         ramp_steps: plant steps over which the controller moves to new gains (`EsoArise.ramp_steps`).
         e0: error scale of the observation [m].
-        du0: scale of the command's first difference (action units per plant step), observation and penalty.
+        du0: scale of the command's first difference in the observation (action units per plant step).
+        hf0: scale of the command's RMS above 10 Hz in the observation and the penalty (action units).
         eps: error floor of the reward [m].
         e_max: error at which the tracking reward reaches 0 [m].
-        c_hf: weight of log10(1 + (RMS of the command's first difference / du0)^2).
+        c_hf: weight of log10(1 + (RMS of the command above 10 Hz / hf0)^2).
         c_change: weight of |a - a_prev|^2.
     """
 
@@ -143,7 +161,8 @@ class GainScheduleConfig:
     k_range: tuple[float, float] = (0.25, 4.0)
     ramp_steps: int = 10
     e0: float = 1e-6
-    du0: float = 3e-3
+    du0: float = 1e-3
+    hf0: float = 1e-2
     eps: float = 1e-7
     e_max: float = 1e-2
     c_hf: float = 1.0
@@ -155,7 +174,7 @@ class GainScheduleConfig:
                              f"got {self.base!r}")
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
-        for name in ("decision_rate", "e0", "du0", "eps", "e_max"):
+        for name in ("decision_rate", "e0", "du0", "hf0", "eps", "e_max"):
             check_number(self, name, positive=True)
         for name in ("c_hf", "c_change"):
             check_number(self, name, positive=False)
@@ -221,12 +240,15 @@ class DecisionWindow:
     decision (module docstring's e_mean ... saturated), shared by the env and `GainSchedulePolicy` so that both
     compute bit for bit the same numbers."""
 
-    def __init__(self, num_envs: int) -> None:
+    def __init__(self, num_envs: int, dt: float) -> None:
         n = num_envs
         self.n_e, self.abs_e, self.sq_e, self.max_e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
-        self.n_u, self.sum_u, self.sq_u, self.sq_du, self.n_sat = (np.zeros(n) for _ in range(5))
-        # the last command, NaN at an episode's start (its first difference counts as 0)
+        self.n_u, self.sum_u, self.sq_u, self.sq_du, self.sq_hf, self.n_sat = (np.zeros(n) for _ in range(6))
+        # the last command, NaN at an episode's start (its first difference counts as 0; the high-pass starts)
         self.u_last = np.full(n, np.nan)
+        self._b, self._a = high_pass(HF_CUTOFF, dt)
+        # the high-pass's state (transposed direct form II)
+        self._s1, self._s2 = np.zeros(n), np.zeros(n)
 
     def add_error(self, e: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Count the measured errors e [m] (N,) of the envs in `mask` (default all)."""
@@ -239,11 +261,21 @@ class DecisionWindow:
 
     def add_command(self, u: np.ndarray) -> None:
         """Count the commands u (N,) (action units) applied over the next plant step."""
-        du = np.where(np.isnan(self.u_last), 0.0, u - self.u_last)
+        fresh = np.isnan(self.u_last)
+        du = np.where(fresh, 0.0, u - self.u_last)
+        (b0, b1, b2), (_, a1, a2) = self._b, self._a
+        if fresh.any():
+            # at rest at the first command: its output 0
+            self._s1 = np.where(fresh, -b0 * u, self._s1)
+            self._s2 = np.where(fresh, b2 * u, self._s2)
+        hf = b0 * u + self._s1
+        self._s1 = b1 * u - a1 * hf + self._s2
+        self._s2 = b2 * u - a2 * hf
         self.n_u += 1.0
         self.sum_u += u
         self.sq_u += u * u
         self.sq_du += du * du
+        self.sq_hf += hf * hf
         self.n_sat += np.abs(u) >= 1.0
         self.u_last = u.copy()
 
@@ -251,17 +283,21 @@ class DecisionWindow:
         """(N,) RMS of the command's first difference over the decision (0 before any command)."""
         return np.sqrt(self.sq_du / np.maximum(self.n_u, 1.0))
 
-    def features(self, e0: float, du0: float) -> list[np.ndarray]:
-        """e_mean, e_rms, e_max, u_mean, u_rms, du_rms, saturated (module docstring), each (N,)."""
+    def hf_rms(self) -> np.ndarray:
+        """(N,) RMS of the command's high-pass part u_hf over the decision (0 before any command)."""
+        return np.sqrt(self.sq_hf / np.maximum(self.n_u, 1.0))
+
+    def features(self, e0: float, du0: float, hf0: float) -> list[np.ndarray]:
+        """e_mean, e_rms, e_max, u_mean, u_rms, du_rms, hf_rms, saturated (module docstring), each (N,)."""
         ne, nu = np.maximum(self.n_e, 1.0), np.maximum(self.n_u, 1.0)
         return [np.log10(1.0 + self.abs_e / ne / e0), np.log10(1.0 + np.sqrt(self.sq_e / ne) / e0),
                 np.log10(1.0 + self.max_e / e0), self.sum_u / nu, np.sqrt(self.sq_u / nu),
-                np.log10(1.0 + self.du_rms() / du0), self.n_sat / nu]
+                np.log10(1.0 + self.du_rms() / du0), np.log10(1.0 + self.hf_rms() / hf0), self.n_sat / nu]
 
     def new_decision(self, mask: np.ndarray) -> None:
         """Start a new decision for the envs in `mask` (the last command is kept for the first difference)."""
         for arr in (self.n_e, self.abs_e, self.sq_e, self.max_e, self.n_u, self.sum_u, self.sq_u, self.sq_du,
-                    self.n_sat):
+                    self.sq_hf, self.n_sat):
             arr[mask] = 0.0
 
     def new_episode(self, mask: np.ndarray) -> None:
@@ -277,11 +313,12 @@ class GainObservation(PlantObservation):
 
     def __init__(self, plant: Any, base: EsoArise, config: GainScheduleConfig) -> None:
         super().__init__(plant, base, config.e0)
-        self.du0 = config.du0
+        self.du0, self.hf0 = config.du0, config.hf0
         names, bounds = self._plant_names()
         internal, internal_bounds = self._internal_names()
-        names += ["u", *internal, "e_mean", "e_rms", "e_max", "u_mean", "u_rms", "du_rms", "saturated", "a_w", "a_k"]
-        bounds += [1.0, *internal_bounds] + [10.0] * 3 + [1.0] * 2 + [10.0] + [1.0] * 3
+        names += ["u", *internal, "e_mean", "e_rms", "e_max", "u_mean", "u_rms", "du_rms", "hf_rms", "saturated",
+                  "a_w", "a_k"]
+        bounds += [1.0, *internal_bounds] + [10.0] * 3 + [1.0] * 2 + [10.0] * 2 + [1.0] * 3
         self._finish(names, bounds)
 
     def build(self, raw: np.ndarray, u: np.ndarray, window: DecisionWindow, action: np.ndarray) -> np.ndarray:
@@ -289,7 +326,7 @@ class GainObservation(PlantObservation):
         decision's statistics and the actions in force (N, 2)."""
         raw = np.asarray(raw, dtype=np.float64)
         cols = self._plant_columns(raw) + [u] + self._internal_columns(raw)
-        cols += window.features(self.e0, self.du0) + [action[:, 0], action[:, 1]]
+        cols += window.features(self.e0, self.du0, self.hf0) + [action[:, 0], action[:, 1]]
         return self._clipped(cols)
 
 
@@ -299,8 +336,8 @@ class GainScheduleVectorEnv(VectorEnv):
     episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
 
     Info: the plant's step info after the decision's last plant step (arrays over envs), plus "multipliers"
-    ((N, 3): omega0, k3, kr multipliers the action set), "du_rms" (RMS of the command's first difference over
-    the decision) and "tracking" (the reward's tracking term).
+    ((N, 3): omega0, k3, kr multipliers the action set), "hf_rms" (RMS of the command's high-pass part u_hf
+    over the decision) and "tracking" (the reward's tracking term).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -312,7 +349,7 @@ class GainScheduleVectorEnv(VectorEnv):
         open_plant(self, num_envs, task, autoreset_mode, plant_kw, self.gains.decision_rate)
         self.base = make_base(self.gains, self.plant)
         self.observer = GainObservation(self.plant, self.base, self.gains)
-        self.window = DecisionWindow(self.num_envs)
+        self.window = DecisionWindow(self.num_envs, self.config.dt)
         self.single_observation_space = self.observer.space
         self.single_action_space = ACTION_SPACE
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -348,7 +385,7 @@ class GainScheduleVectorEnv(VectorEnv):
         truncated = np.zeros(n, dtype=bool)
         tracking = np.zeros(n)
         steps = np.zeros(n)
-        du_rms = np.zeros(n)
+        hf_rms = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
         u = self._u
@@ -368,7 +405,7 @@ class GainScheduleVectorEnv(VectorEnv):
             if ended.any():
                 terminated |= term & active
                 truncated |= trunc & active
-                du_rms = np.where(ended, self.window.du_rms(), du_rms)
+                hf_rms = np.where(ended, self.window.hf_rms(), hf_rms)
                 final = self.observer.build(last_raw, u, self.window, a)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = final[i]
@@ -378,8 +415,8 @@ class GainScheduleVectorEnv(VectorEnv):
                 self.window.new_episode(done)
             u = self._base_command(raw, done)
         self._raw, self._u = raw, u
-        du_rms = np.where(active, self.window.du_rms(), du_rms)
-        reward = (tracking / steps - c.c_hf * np.log10(1.0 + (du_rms / c.du0) ** 2)
+        hf_rms = np.where(active, self.window.hf_rms(), hf_rms)
+        reward = (tracking / steps - c.c_hf * np.log10(1.0 + (hf_rms / c.hf0) ** 2)
                   - c.c_change * np.sum((a - self._a) ** 2, axis=1))
         ended = terminated | truncated
         self._a = np.where(ended[:, None], 0.0, a)
@@ -387,7 +424,7 @@ class GainScheduleVectorEnv(VectorEnv):
         self.window.new_decision(np.ones(n, dtype=bool))
         info = step_info(info, ended, final_obs, final_info)
         info["multipliers"] = multipliers
-        info["du_rms"] = du_rms
+        info["hf_rms"] = hf_rms
         info["tracking"] = tracking / steps
         return obs, reward, terminated, truncated, info
 
@@ -396,7 +433,7 @@ class GainScheduleEnv(SingleEnv):
     """The gain-scheduling task (module docstring) as a single Gymnasium env: `GainScheduleVectorEnv` with one
     env. Info: as `GainScheduleVectorEnv`'s, with scalars instead of arrays of one."""
 
-    step_info_keys = ("multipliers", "du_rms", "tracking")
+    step_info_keys = ("multipliers", "hf_rms", "tracking")
 
     def __init__(self, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
                  **plant_kw: Any) -> None:
@@ -425,7 +462,7 @@ class GainSchedulePolicy:
         self.hold = config.hold(unwrapped.config.control_rate)
         self.base = make_base(config, env)
         self.observer = GainObservation(env, self.base, config)
-        self.window = DecisionWindow(self.num_envs)
+        self.window = DecisionWindow(self.num_envs, unwrapped.config.dt)
         self._error_col = unwrapped.obs_index["error"]
         n = self.num_envs
         self._phase = np.zeros(n, dtype=np.int64)

@@ -130,6 +130,28 @@ def test_env_checkers_spaces_and_seeds():
     assert not np.array_equal(runs[0][1], runs[0][2])
 
 
+def test_high_pass_is_scipys_butterworth_and_measures_chatter():
+    from scipy.signal import butter, sosfilt
+
+    from agents.gains import DecisionWindow, high_pass
+
+    b, a = high_pass(10.0, 1e-3)
+    sos = butter(2, 10.0, "highpass", fs=1000.0, output="sos")[0]
+    np.testing.assert_allclose(np.r_[b, a], sos, rtol=1e-12)
+    t = np.arange(1000) * 1e-3
+    u = np.stack([0.3 + 0.2 * np.sin(2 * np.pi * 1.0 * t), 0.3 + 0.05 * np.sin(2 * np.pi * 40.0 * t)], axis=1)
+    window = DecisionWindow(2, 1e-3)
+    for k in range(1000):
+        window.add_command(u[k])
+        if k == 499:
+            window.new_decision(np.ones(2, dtype=bool))
+    np.testing.assert_allclose(window.hf_rms()[1], 0.05 / np.sqrt(2), rtol=0.05)
+    # at rest at the first command, as scipy's filter with that initial state
+    y = sosfilt(sos[None], u[:, 0], zi=[[-b[0] * u[0, 0], b[2] * u[0, 0]]])[0]
+    np.testing.assert_allclose(window.hf_rms()[0], np.sqrt(np.mean(y[500:] ** 2)), rtol=1e-9)
+    assert window.hf_rms()[0] < 0.005
+
+
 def test_multipliers_map_the_action_ranges():
     c = GainScheduleConfig(omega0_range=(0.5, 8.0), k_range=(0.25, 4.0))
     m = c.multipliers(np.array([[0.0, 0.0], [1.0, -1.0], [-1.0, 0.5]]))
@@ -137,7 +159,7 @@ def test_multipliers_map_the_action_ranges():
 
 
 def test_reward_penalises_chatter():
-    """The same episode with and without the penalty: the rewards differ by c_hf log10(1 + (du_rms/du0)^2),
+    """The same episode with and without the penalty: the rewards differ by c_hf log10(1 + (hf_rms/hf0)^2),
     which for gains that make the loop chatter costs more than the tracking they could buy."""
     rewards = {}
     for c_hf in (0.0, 1.0):
@@ -145,11 +167,11 @@ def test_reward_penalises_chatter():
         env.reset(seed=2)
         out = [env.step(np.array([[1.0, 1.0]])) for _ in range(10)]
         rewards[c_hf] = np.array([o[1][0] for o in out])
-        du = np.array([o[4]["du_rms"][0] for o in out])
+        hf = np.array([o[4]["hf_rms"][0] for o in out])
         tracking = np.array([o[4]["tracking"][0] for o in out])
-    np.testing.assert_allclose(rewards[1.0], rewards[0.0] - np.log10(1.0 + (du / env.gains.du0) ** 2), rtol=1e-12)
+    np.testing.assert_allclose(rewards[1.0], rewards[0.0] - np.log10(1.0 + (hf / env.gains.hf0) ** 2), rtol=1e-12)
     np.testing.assert_array_equal(rewards[0.0], tracking)
-    assert du[-1] > 10 * env.gains.du0 and rewards[1.0][-1] < rewards[0.0][-1] - 2.0
+    assert hf[-1] > 10 * env.gains.hf0 and rewards[1.0][-1] < rewards[0.0][-1] - 2.0
 
 
 def test_submission_policy_reproduces_the_env_commands(tmp_path):
