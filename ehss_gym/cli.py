@@ -79,6 +79,29 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    for module in ("stable_baselines3", "torch", "yaml", "tqdm", "tensorboard"):
+        require(module, "rl", "ehss-gym sweep")
+    from agents.aggregate import report
+    from agents.sweep import evaluate_all, load_sweep, train_all
+
+    try:
+        sweep = load_sweep(args.file)
+        if args.stage in ("train", "all"):
+            train_all(sweep, args.workers, args.backend, args.ray_address, progress=not args.quiet)
+        if args.stage in ("evaluate", "all"):
+            evaluate_all(sweep, args.eval_workers, progress=not args.quiet)
+        if args.stage in ("report", "all"):
+            report(sweep)
+            print(f"wrote {sweep.out}/tables.md, summary.json and learning_curves.png")
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _tune(args: argparse.Namespace) -> int:
     from .extras import require
 
@@ -214,6 +237,19 @@ def build_parser() -> argparse.ArgumentParser:
                        help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
+    sw = sub.add_parser("sweep", help="train seeds x configurations of a sweep file, evaluate them on the suites "
+                                      "and aggregate across seeds (resumable)")
+    sw.add_argument("file", help="sweep file (YAML, see agents/sweep.py), e.g. agents/sweeps/main.yml")
+    sw.add_argument("--stage", choices=["train", "evaluate", "report", "all"], default="all",
+                    help="run one stage, or all three in order (default)")
+    sw.add_argument("--workers", type=_positive_int, default=1, help="training runs at once (default 1)")
+    sw.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local processes (default) or Ray tasks for the training runs")
+    sw.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start one)")
+    sw.add_argument("--eval-workers", type=_positive_int, default=1,
+                    help="processes per evaluation (default 1: in this process)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bars")
+    sw.set_defaults(func=_sweep)
     tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
                                        "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
     tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")

@@ -1,0 +1,130 @@
+"""The sweep: its file is checked, runs train once and resume, the report aggregates seeds the rliable way."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+import yaml
+
+import ehss_gym
+from agents import aggregate as A
+from agents import sweep as S
+from agents import train as T
+from ehss_gym.cli import main
+
+
+@pytest.fixture
+def tiny_hp(tmp_path):
+    hp = T.load_hyperparams("ppo")
+    hp.update(n_envs=2, n_steps=32, batch_size=32, n_epochs=1, env_kwargs={"duration": 0.6})
+    hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=64)
+    hp["ehss_gym"]["residual"]["decision_rate"] = 100
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({ehss_gym.RESIDUAL_ENV_ID: hp}))
+    return path
+
+
+def _sweep_file(tmp_path, hp, **extra):
+    spec = {"out": str(tmp_path / "out"), "seeds": [0, 1], "suites": [],
+            "groups": {"tiny": {"algo": "ppo", "env": "ehss_gym/EHSS-Robust-v0", "base": "eso-arise",
+                                "hyperparams": str(hp), "timesteps": 64}}}
+    spec.update(extra)
+    path = tmp_path / "sweep.yml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"groups": {"g": {"algo": "dqn", "env": "x", "base": "eso-arise"}}}, "algo must be one of"),
+    ({"groups": {"g": {"algo": "ppo", "env": "x", "base": "lqr"}}}, "base must be one of"),
+    ({"groups": {"g": {"algo": "ppo", "env": "x", "base": "none", "hyperparams": "nope.yml"}}}, "does not exist"),
+    ({"groups": {"g": {"algo": "ppo", "env": "x", "base": "none", "lr": 1}}}, "unknown key(s) ['lr']"),
+    ({"seeds": [0, 0]}, "seeds must be distinct"),
+    ({"suites": ["nominal", "moon"]}, "suites must be a list of"),
+])
+def test_bad_sweep_files_are_refused_with_the_bad_value(tmp_path, tiny_hp, change, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        S.load_sweep(_sweep_file(tmp_path, tiny_hp, **change))
+
+
+def test_sweep_trains_each_run_once_and_restarts_a_run_that_died_before_its_checkpoint(tmp_path, tiny_hp):
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp))
+    said = []
+    records = S.train_all(sweep, progress=False, say=said.append)
+    assert sorted(r["run"] for r in records) == [str(tmp_path / "out/runs/tiny/s0"), str(tmp_path / "out/runs/tiny/s1")]
+    assert all(S.run_state(g.run_dir(sweep.out, s)) == "done" for g, s in sweep.runs())
+    config = json.loads((tmp_path / "out/runs/tiny/s1/config.json").read_text())
+    assert (config["seed"], config["n_timesteps"], config["algo"]) == (1, 64, "ppo")
+    zip0 = (tmp_path / "out/runs/tiny/s0/model.zip").read_bytes()
+    # a finished run is never retrained; a folder without a checkpoint is started afresh
+    (tmp_path / "out/runs/tiny/s1/model.zip").unlink()
+    for path in (tmp_path / "out/runs/tiny/s1/checkpoint").iterdir():
+        path.unlink()
+    records = S.train_all(sweep, progress=False, say=said.append)
+    assert [(r["run"], r["from"]) for r in records] == [(str(tmp_path / "out/runs/tiny/s1"), "new")]
+    assert (tmp_path / "out/runs/tiny/s0/model.zip").read_bytes() == zip0
+    assert said[0].endswith("0 of 2 runs done, 2 to train on 1 local worker(s)")
+
+
+def test_references_are_the_bases_and_the_rivals_of_groups_and_suites(tmp_path, tiny_hp):
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["realistic"]))
+    assert S.references(sweep) == {"eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned",
+                                   "eso-arise-tuned-realistic": "baselines.tuned:eso_arise_tuned_realistic"}
+
+
+def test_stratified_iqm_resamples_seeds_within_scenarios():
+    rng = np.random.default_rng(0)
+    x = rng.lognormal(size=(5, 40))
+    res = A.stratified_iqm(x)
+    assert res["value"] == pytest.approx(A.iqm(x.reshape(-1)))
+    assert res["ci95"][0] < res["value"] < res["ci95"][1]
+    # identical seeds: nothing to resample, the interval collapses
+    same = A.stratified_iqm(np.tile(x[:1], (5, 1)))
+    assert same["ci95"] == pytest.approx([same["value"]] * 2)
+
+
+def test_probability_of_improvement_counts_wins_and_half_ties():
+    y = np.array([1.0, 1.0, 1.0, 1.0])
+    x = np.array([[0.5, 2.0, 1.0, 0.1], [0.5, 0.5, 3.0, 1.0]])
+    assert A.probability_of_improvement(x, y)["value"] == pytest.approx((1 + 0 + 0.5 + 1 + 1 + 1 + 0 + 0.5) / 8)
+    with pytest.raises(ValueError, match="the group has 4 scenarios, the reference 3"):
+        A.probability_of_improvement(x, y[:3])
+
+
+def test_paired_ratio_is_the_geometric_mean_over_seeds_and_scenarios():
+    y = np.array([1.0, 2.0, 4.0])
+    x = np.array([[0.5, 1.0, 2.0], [2.0, 4.0, 8.0]])
+    res = A.paired_ratio(x, y)
+    assert res["ratio"] == pytest.approx(1.0)
+    assert res["ci95"][0] < 1.0 < res["ci95"][1]
+    half = A.paired_ratio(x[:1], y)
+    assert half["ratio"] == pytest.approx(0.5) and half["ci95"] == pytest.approx([0.5, 0.5])
+
+
+def _episodes(mu_mm, limit_cycle=False, hf=0.001):
+    return [{"index": i, "mu_mm": m, "failure": "", "limit_cycle": limit_cycle, "u_hf_rms": hf, "u_tv_per_s": 1.0}
+            for i, m in enumerate(mu_mm)]
+
+
+def test_goals_flag_chatter_and_harm_against_the_base(tmp_path, tiny_hp):
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp))
+    base = _episodes([0.01, 0.02, 0.03, 0.04])
+    smooth, chattering = _episodes([0.005, 0.01, 0.02, 0.02]), _episodes([0.05, 0.06, 0.07, 0.08], True, 0.2)
+    tables = {"nominal": {"references": {"eso-arise": A.group_stats([base], {})},
+                          "groups": {"tiny": A.group_stats([smooth, chattering], {"eso-arise": base})}}}
+    checks = {c["goal"]: c for c in A.goals(sweep, tables)}
+    assert checks["no chatter: limit cycles"]["value"] == 0.5 and not checks["no chatter: limit cycles"]["ok"]
+    assert checks["no chatter: median u_hf_rms"]["ok"] is False
+    harm = checks["no harm vs base"]
+    assert harm["bound"] == pytest.approx(1.05 * A.iqm(A.scored_error(base))) and not harm["ok"]
+    tables["nominal"]["groups"]["tiny"] = A.group_stats([smooth, smooth], {"eso-arise": base})
+    assert all(c["ok"] for c in A.goals(sweep, tables))
+
+
+def test_cli_sweep_refuses_a_bad_file_in_one_line(tmp_path, capsys):
+    path = tmp_path / "bad.yml"
+    path.write_text("groups: []\n")
+    assert main(["sweep", str(path), "--quiet"]) == 1
+    expected = f"error: {path}: a sweep file is a mapping with a non-empty 'groups' mapping"
+    assert capsys.readouterr().err.strip() == expected
