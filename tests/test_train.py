@@ -131,3 +131,26 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert main(["train", "--base", "lqr", "--out", str(tmp_path / "bad"), "--quiet"]) == 1
     assert not (tmp_path / "bad").exists()
     assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1
+
+
+def test_gain_schedule_run_from_its_hyperparams_file(tmp_path):
+    """A hyperparams file with the gain-schedule entry trains a gain scheduler (PPO, the base's gains at the
+    start) and exports a zip with wrapper "gains" that scores as the run's last evaluation."""
+    hp = yaml.safe_load((T.HYPERPARAMS_DIR / "gains-ppo-50hz.yml").read_text())[ehss_gym.GAIN_SCHEDULE_ENV_ID]
+    hp.update(n_envs=2, n_steps=16, batch_size=32, n_epochs=1, env_kwargs={"duration": 1.2})
+    hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=32)
+    path = tmp_path / "gains.yml"
+    path.write_text(yaml.safe_dump({ehss_gym.GAIN_SCHEDULE_ENV_ID: hp}))
+    out = tmp_path / "run"
+    config = T.resolve_config("ppo", TASK, "eso-arise-tuned", 0, 64, path)
+    assert config["task_id"] == ehss_gym.GAIN_SCHEDULE_ENV_ID and config["gains"]["base"] == "eso-arise-tuned"
+    zipped = T.train("ppo", TASK, "eso-arise-tuned", 64, 0, out, progress=False, hyperparams=path)
+    curve = json.loads((out / "evaluations.json").read_text())
+    env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
+    policy = load_policy(str(zipped), env)
+    assert type(policy).__name__ == "GainSchedulePolicy"
+    assert T.evaluate(policy.actor, config)["mean_abs_error"] == curve["results"][-1]["mean_abs_error"]
+    with pytest.raises(ValueError, match="exactly one of"):
+        both = tmp_path / "both.yml"
+        both.write_text(yaml.safe_dump({ehss_gym.GAIN_SCHEDULE_ENV_ID: hp, ehss_gym.RESIDUAL_ENV_ID: hp}))
+        T.load_hyperparams("ppo", both)
