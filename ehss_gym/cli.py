@@ -223,10 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "check: exit 1 if a committed file differs from its rebuild")
     suites.add_argument("--out", default=None, help="folder for `build` (default: the package's suites/)")
     suites.set_defaults(func=_suites)
-    train = sub.add_parser("train", help="train a residual (or, with --base none, pure) RL agent with SB3")
+    train = sub.add_parser("train", help="train a residual (or, with --base none, pure) RL agent or a gain "
+                                            "scheduler (the task its --hyperparams file names) with SB3")
     train.add_argument("--algo", choices=["sac", "td3", "ppo"], default="sac", help="algorithm (default sac)")
     train.add_argument("--base", default="eso-arise",
-                       help="base controller under the residual (a baseline name), or 'none' for pure RL")
+                       help="base controller under the residual (a baseline name), or 'none' for pure RL; "
+                            "the ESO-ARISE whose gains a gain scheduler sets")
     train.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="plant task (training distribution) id")
     train.add_argument("--timesteps", type=_positive_int, default=None,
                        help="agent decisions over all envs (default: the yaml's n_timesteps)")

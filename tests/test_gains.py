@@ -213,3 +213,16 @@ def test_submission_policy_reproduces_the_env_commands(tmp_path):
         policy_from_submission(policy.actor, gym.make_vec(TASK, num_envs=n, vectorization_mode="vector_entry_point",
                                                           sensors="position"),
                                {"wrapper_kwargs": config.to_dict()})
+
+
+def test_study_draws_fresh_scenarios_never_a_suite():
+    from agents.gains_study import fresh_scenarios, suite_for
+    from ehss_gym.suite import load_suite
+
+    assert suite_for("ehss_gym/EHSS-v0") == "wide" and suite_for(TASK) == "realistic"
+    with pytest.raises(ValueError, match="benchmark suite"):
+        fresh_scenarios(TASK, load_suite("realistic").seed)
+    fresh = fresh_scenarios(TASK, 777001)
+    suite = load_suite("realistic")
+    assert fresh.env_kwargs == suite.env_kwargs and len(fresh) == len(suite)
+    assert not {str(e["scenario"]) for e in fresh.entries} & {str(e["scenario"]) for e in suite.entries}
