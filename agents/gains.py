@@ -93,7 +93,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from baselines import EsoArise, make_policy
-from baselines.tuned import RIVALS
+from baselines.tuned import RIVALS, tuned_gains
 
 from .residual import (
     DEFAULT_TASK,
@@ -201,8 +201,12 @@ class GainScheduleConfig:
         return config_from_dict(cls, d)
 
     def resolved(self, task: str) -> GainScheduleConfig:
-        """This config with `base` filled in for the plant task `task`."""
-        return self if self.base is not None else dataclasses.replace(self, base=default_base(task))
+        """This config with `base` filled in for the plant task `task` and, for a tuned rival, its gains written
+        into `base_kwargs` (explicit ones kept), so that a trained scheduler keeps the base it was trained on
+        when `baselines/tuned_gains.json` is retuned."""
+        base = default_base(task) if self.base is None else self.base
+        kwargs = {**tuned_gains(RIVALS[base].distribution), **self.base_kwargs} if base in RIVALS else self.base_kwargs
+        return dataclasses.replace(self, base=base, base_kwargs=kwargs)
 
     def hold(self, control_rate: float) -> int:
         """Plant steps per decision at the plant's `control_rate` [Hz]."""

@@ -117,7 +117,8 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
     ours = dict(hp.pop(_OURS, {}))
     if task_id == ehss_gym.GAIN_SCHEDULE_ENV_ID:
         task = {"task_id": task_id,
-                "gains": gains.GainScheduleConfig.from_dict(dict(ours.pop("gains", {}), base=base)).to_dict()}
+                "gains": gains.GainScheduleConfig.from_dict(dict(ours.pop("gains", {}), base=base)
+                                                            ).resolved(env_id).to_dict()}
     else:
         residual_kw = dict(ours.pop("residual", {}), base=base)
         if base == "none":

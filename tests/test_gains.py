@@ -17,6 +17,7 @@ from agents.gains import (
     policy_from_submission,
 )
 from baselines import make_policy
+from baselines.tuned import tuned_gains
 
 TASK = "ehss_gym/EHSS-Realistic-v0"
 
@@ -117,6 +118,8 @@ def test_env_checkers_spaces_and_seeds():
         sb3_check_env(env.unwrapped)
     g = env.unwrapped
     assert isinstance(g, GainScheduleEnv) and g.gains.base == "eso-arise-tuned-realistic" and g.hold == 10
+    # the rival's gains are pinned in the config (a retune of baselines/tuned_gains.json leaves it as trained)
+    assert g.gains.base_kwargs == tuned_gains(TASK) and g.vector.base.k3 == tuned_gains(TASK)["k3"]
     assert g.action_space == ACTION_SPACE
     names = g.vector.observer.names
     assert g.observation_space.shape == (len(names),) and names[-2:] == ["a_w", "a_k"] and "P_L" in names
