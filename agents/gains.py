@@ -58,7 +58,10 @@ Per decision, over its plant steps k (e the true tracking error, u the command):
     r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_hf log10(1 + (RMS_k(u_hf,k) / hf0)^2)
         - c_change |a - a_prev|^2
 
-The tracking term is the residual task's (`agents.residual.tracking_reward`: one point per decade of error). The
+The tracking term is the residual task's (`agents.residual.tracking_reward`: one point per decade of error,
+`tracking="mean_log"`), or with `tracking="log_mean"` the same of the decision's mean abs(e),
+max(0, log10(e_max / sqrt(mean_k(abs(e_k))^2 + eps^2))): one point per decade of the error the benchmark scores
+(an episode's mean abs(e)), where the mean of logarithms also pays for time spent near zero error. The
 penalty is on the command's energy above 10 Hz, what the evaluator flags a limit cycle by (RMS over 0.02): with
 the default hf0 = 0.01 it costs 0.3 points at hf0, 0.7 at the limit-cycle threshold 0.02, 2 at 0.1 and about
 4 at a saturated bang-bang cycle, i.e. as much as 2 to 4 decades of error, so a gain set that buys a little
@@ -113,6 +116,9 @@ from .residual import (
 #: (a_w, a_k)
 ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
+#: the tracking terms of the reward (`GainScheduleConfig.tracking`)
+TRACKING = ("mean_log", "log_mean")
+
 #: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]
 HF_CUTOFF = 10.0
 
@@ -152,6 +158,8 @@ class GainScheduleConfig:
         e_max: error at which the tracking reward reaches 0 [m].
         c_hf: weight of log10(1 + (RMS of the command above 10 Hz / hf0)^2).
         c_change: weight of |a - a_prev|^2.
+        tracking: "mean_log" (the mean over the decision's steps of the per-step tracking reward) or
+            "log_mean" (the tracking reward of the decision's mean abs(e)).
     """
 
     base: str | None = None
@@ -167,6 +175,7 @@ class GainScheduleConfig:
     e_max: float = 1e-2
     c_hf: float = 1.0
     c_change: float = 0.0
+    tracking: str = "mean_log"
 
     def __post_init__(self) -> None:
         if self.base is not None and self.base not in ["eso-arise", *RIVALS]:
@@ -174,6 +183,8 @@ class GainScheduleConfig:
                              f"got {self.base!r}")
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
+        if self.tracking not in TRACKING:
+            raise ValueError(f"GainScheduleConfig.tracking must be one of {TRACKING}, got {self.tracking!r}")
         for name in ("decision_rate", "e0", "du0", "hf0", "eps", "e_max"):
             check_number(self, name, positive=True)
         for name in ("c_hf", "c_change"):
@@ -388,6 +399,7 @@ class GainScheduleVectorEnv(VectorEnv):
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         tracking = np.zeros(n)
+        per_step = c.tracking == "mean_log"
         steps = np.zeros(n)
         hf_rms = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
@@ -397,7 +409,8 @@ class GainScheduleVectorEnv(VectorEnv):
             self.window.add_command(u)
             # float32, as a policy's action reaching the plant env would be
             raw, _, term, trunc, info = self.plant.step(u.astype(np.float32).reshape(n, 1))
-            tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
+            err = info["error"]
+            tracking += np.where(active, tracking_reward(err, c) if per_step else np.abs(err), 0.0)
             steps += active
             done = term | trunc
             last_raw = raw
@@ -420,7 +433,8 @@ class GainScheduleVectorEnv(VectorEnv):
             u = self._base_command(raw, done)
         self._raw, self._u = raw, u
         hf_rms = np.where(active, self.window.hf_rms(), hf_rms)
-        reward = (tracking / steps - c.c_hf * np.log10(1.0 + (hf_rms / c.hf0) ** 2)
+        tracking = tracking / steps if per_step else tracking_reward(tracking / steps, c)
+        reward = (tracking - c.c_hf * np.log10(1.0 + (hf_rms / c.hf0) ** 2)
                   - c.c_change * np.sum((a - self._a) ** 2, axis=1))
         ended = terminated | truncated
         self._a = np.where(ended[:, None], 0.0, a)
@@ -429,7 +443,7 @@ class GainScheduleVectorEnv(VectorEnv):
         info = step_info(info, ended, final_obs, final_info)
         info["multipliers"] = multipliers
         info["hf_rms"] = hf_rms
-        info["tracking"] = tracking / steps
+        info["tracking"] = tracking
         return obs, reward, terminated, truncated, info
 
 

@@ -92,7 +92,7 @@ def study(runs: Sequence[str | Path], seed: int, scenarios: int) -> dict[str, An
                 stats = group_stats([eps], {rival: rival_eps})
                 rows.append({"run": str(run), "seed": config["seed"], "decision_rate": config["gains"]["decision_rate"],
                              "decisions": evals["timesteps"][-1], "train_wall_s": evals["results"][-1]["wall_s"],
-                             "iqm_mm": stats["iqm_mm"]["value"], "ratio": stats["vs"][rival]["ratio"],
+                             "iqm_mm": stats["iqm_mm"]["value"], "ratio": stats["vs"][rival]["ratio"]["ratio"],
                              "limit_cycle_rate": stats["limit_cycle_rate"],
                              "median_u_hf_rms": stats["median_u_hf_rms"],
                              "median_u_tv_per_s": stats["median_u_tv_per_s"], "failure_rate": stats["failure_rate"],

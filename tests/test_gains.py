@@ -229,3 +229,20 @@ def test_study_draws_fresh_scenarios_never_a_suite():
     suite = load_suite("realistic")
     assert fresh.env_kwargs == suite.env_kwargs and len(fresh) == len(suite)
     assert not {str(e["scenario"]) for e in fresh.entries} & {str(e["scenario"]) for e in suite.entries}
+
+
+def test_log_mean_tracking_scores_the_decisions_mean_error():
+    from agents.residual import tracking_reward
+
+    env = GainScheduleVectorEnv(2, task=TASK, gains={"tracking": "log_mean", "decision_rate": 100}, duration=0.5)
+    errors = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (lambda out: (errors.append(np.abs(out[4]["error"])), out)[1])(plant_step(u))
+    env.reset(seed=1)
+    for _ in range(3):
+        errors.clear()
+        info = env.step(np.array([[0.2, -0.3], [0.0, 0.0]]))[4]
+        assert len(errors) == env.hold
+        np.testing.assert_array_equal(info["tracking"], tracking_reward(np.sum(errors, axis=0) / env.hold, env.gains))
+    with pytest.raises(ValueError, match="tracking"):
+        GainScheduleConfig(tracking="median")

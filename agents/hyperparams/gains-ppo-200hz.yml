@@ -15,7 +15,7 @@ ehss_gym/EHSS-GainSchedule-v0:
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -2.0
   ehss_gym:
     gains: {decision_rate: 200}
     eval_envs: 32

@@ -1,0 +1,23 @@
+# PPO on the gain-scheduling task at 50 decisions/s with a wider initial exploration (log_std_init -1: the
+# exploration ablation of agents/gains_study.py; the rate study uses -2), in
+# rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; the budget is 10M
+# plant steps (`n_timesteps` decisions of 1000/50 plant steps); gamma gives a 1 s horizon.
+ehss_gym/EHSS-GainSchedule-v0:
+  n_timesteps: 500000
+  n_envs: 256
+  policy: MlpPolicy
+  n_steps: 32
+  batch_size: 2048
+  n_epochs: 5
+  learning_rate: 3.0e-4
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -1.0
+  ehss_gym:
+    gains: {decision_rate: 50}
+    eval_envs: 32
+    checkpoint_freq: 125000
