@@ -1,7 +1,8 @@
 """Episodes of a policy on freshly drawn scenarios of a plant task, in one vector env batch, scored as the
 benchmark scores them: per scenario the mean abs(e) after a 1 s transient (the references ramp in), a failed
-episode counted as the half stroke (`ehss_gym.scoring.FAIL_MM`), and over scenarios the interquartile mean, the
-median, the mean log10 error (the benchmark's log-error score is built on it) and the share of failures."""
+episode counted as the half stroke (`ehss_gym.benchmark.scoring.FAIL_MM`), and over scenarios the interquartile
+mean, the median, the mean log10 error (the benchmark's log-error score is built on it) and the share of
+failures."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.scoring import FAIL_MM, FLOOR_MM
+from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM
 
 TRANSIENT = 1.0
 #: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m]: the

@@ -5,7 +5,7 @@ Reads `RUNS/<name>/{config,evaluations}.json` and `model.zip` (from `ehss-gym tr
 `ehss-gym evaluate --out EVAL` (`EVAL/<suite>/<policy key>.json`); writes `OUT/tables.md`, `OUT/summary.json`
 and `OUT/learning_curves.png`. Runs are grouped by their base controller; across seeds a group reports the
 mean and the range of the per-seed statistics, each seed's statistic carrying its bootstrap interval over
-scenarios (`ehss_gym.scoring`).
+scenarios (`ehss_gym.benchmark.scoring`).
 
     python -m agents.report [--runs results/residual/runs] [--eval results/residual/eval] [--out results/residual]
 """
@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from baselines.tuned import RIVALS
-from ehss_gym.evaluate import policy_key
+from ehss_gym.benchmark.evaluate import policy_key
+from ehss_gym.benchmark.scoring import iqm, paired_ratio, scored_error
 from ehss_gym.io import write_atomic, write_json
-from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
 #: the tuned rival of each training distribution: (name, policy spec of `ehss-gym evaluate`)

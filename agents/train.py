@@ -10,7 +10,7 @@
    that already knows the base controller;
 5. `model.learn` with a progress bar, TensorBoard logs, and every `checkpoint_freq` steps an evaluation and
    a checkpoint;
-6. the final model exported with `ehss_gym.submissions.export_sb3_model` (wrapper "residual"), which the
+6. the final model exported with `ehss_gym.benchmark.submissions.export_sb3_model` (wrapper "residual"), which the
    benchmark's safe loader accepts.
 
 ## Hyperparameter files
@@ -41,7 +41,7 @@ seed and the step count), so the steps since the last checkpoint are redone.
 
 ## Evaluation scenarios
 `EVAL_SEED` seeds the evaluation envs (env i gets `EVAL_SEED + i`); training envs get `seed + i`. The
-benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.suite`), which no `reset(seed=n)`
+benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.benchmark.suite`), which no `reset(seed=n)`
 reproduces, so evaluation scenarios are disjoint from every suite.
 """
 
@@ -64,8 +64,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from tqdm import tqdm
 
 import ehss_gym
+from ehss_gym.benchmark.submissions import export_sb3_model
 from ehss_gym.io import write_atomic, write_json
-from ehss_gym.submissions import export_sb3_model
 
 from .episodes import run_scenarios
 from .residual import ResidualConfig, ResidualPolicy, make_base

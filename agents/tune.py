@@ -3,7 +3,7 @@
 A grid over the observer bandwidth omega0 and a common scale of the feedback gains k3 and kr (the gains the
 plant's stiff oil and delays make or break; k1, k2, k3r, beta and the adaptation keep the article's values),
 each gain set run on the same `TUNE_SCENARIOS` scenarios of the training env (seed `TUNE_SEED`, so disjoint
-from the benchmark suites, which no `reset(seed=n)` reproduces: see `ehss_gym.suite`). The objective is the
+from the benchmark suites, which no `reset(seed=n)` reproduces: see `ehss_gym.benchmark.suite`). The objective is the
 mean over scenarios of log10 of the scored mean abs(e) (`agents.episodes`), the quantity the benchmark's
 normalised score is built on: every decade counts the same, and a failure or a limit cycle costs its decades.
 """

@@ -9,8 +9,8 @@ from collections.abc import Callable
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import format_markdown, run_bench
     from .io import write_atomic, write_json
+    from .throughput import format_markdown, run_bench
 
     sizes = tuple(args.sizes)
     result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
@@ -23,7 +23,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .benchmark.reproduce import reproduce
 
     reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
     if not args.quiet:
@@ -32,7 +32,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _suites(args: argparse.Namespace) -> int:
-    from .suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+    from .benchmark.suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
 
     if args.action == "build":
         for name, digest in build_all(args.out or SUITE_DIR).items():
@@ -93,7 +93,7 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
@@ -111,9 +111,9 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
+    from .benchmark.leaderboard import leaderboard
+    from .benchmark.suite import list_suites
     from .extras import require
-    from .leaderboard import leaderboard
-    from .suite import list_suites
 
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
@@ -132,7 +132,7 @@ def _leaderboard(args: argparse.Namespace) -> int:
 
 
 def boards_line(board: dict) -> list[str]:
-    from .evaluate import format_number
+    from .benchmark.evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]
@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
-    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/suites/)")
+    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/benchmark/suites/)")
     suites.add_argument("action", choices=["list", "build", "check"], nargs="?", default="list",
                         help="list (default); build: redraw every suite from its seed and rewrite the files; "
                              "check: exit 1 if a committed file differs from its rebuild")

@@ -1,6 +1,6 @@
 """The registered training distributions of the benchmark suites, as env kwargs (plain data).
 
-Each suite of `ehss_gym.suite` is drawn from one of these (or, for `held-out`, from outside all of them), so a
+Each suite of `ehss_gym.benchmark.suite` is drawn from one of these (or, for `held-out`, from outside all of them), so a
 policy trained on `ehss_gym/EHSS-Robust-v0` is evaluated on the `robust` suite, and so on. The ids are
 registered by `ehss_gym/__init__.py`; `EHSS-v0` (the `wide` distribution) is the package's default task.
 
@@ -42,7 +42,7 @@ ROBUST_RANGES: dict[str, tuple[float, float, str]] = {
 }
 
 #: EHSS-v0's plant ranges plus the non-idealities the article leaves out, with the values of standard
-#: hydraulics references (sources in the `realistic` suite's description, `ehss_gym.suite`):
+#: hydraulics references (sources in the `realistic` suite's description, `ehss_gym.benchmark.suite`):
 #: second-order spool dynamics at 80-200 Hz with damping 0.5-0.9, Stribeck friction (Coulomb 5-20 N, static
 #: 20-35 N, Stribeck velocity 5-20 mm/s), a valve dead zone of up to 1 % of the 10 V input, position noise
 #: 0.1-1 um and pressure noise 0.1-0.5 % of a 10 MPa transducer.

@@ -13,9 +13,9 @@ import baselines
 import ehss_gym
 from baselines.eso import ExtendedStateObserver
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
-from ehss_gym.evaluation import rollout
+from ehss_gym.benchmark.reproduce import INDICES, run_one
 from ehss_gym.metrics import last_periods_indices, tracking_indices
-from ehss_gym.reproduce import INDICES, run_one
+from ehss_gym.rollout import rollout
 from ehss_gym.signals import MultiSine
 from ehss_gym.trajectories import TRAJECTORY_CLASSES
 

@@ -6,13 +6,13 @@ import json
 import numpy as np
 import pytest
 
-import ehss_gym.backends as backends
-from ehss_gym.benchmark import LIMIT_CYCLE_RMS, METRIC_KEYS, episode_metrics, run_episodes
+import ehss_gym.benchmark.backends as backends
+from ehss_gym.benchmark.evaluate import evaluate
+from ehss_gym.benchmark.leaderboard import leaderboard
+from ehss_gym.benchmark.runner import LIMIT_CYCLE_RMS, METRIC_KEYS, episode_metrics, run_episodes
+from ehss_gym.benchmark.scoring import FAIL_MM
+from ehss_gym.benchmark.suite import content_hash, load_suite, suite_from_dict, suite_text
 from ehss_gym.cli import main
-from ehss_gym.evaluate import evaluate
-from ehss_gym.leaderboard import leaderboard
-from ehss_gym.scoring import FAIL_MM
-from ehss_gym.suite import content_hash, load_suite, suite_from_dict, suite_text
 
 DT = 1e-3
 
@@ -160,7 +160,7 @@ def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_
     import gymnasium as gym
     from stable_baselines3 import PPO
 
-    from ehss_gym.submissions import export_sb3_model
+    from ehss_gym.benchmark.submissions import export_sb3_model
 
     suite = tiny_suite(n=3, t1=0.2)
     model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
@@ -186,7 +186,7 @@ def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
     import gymnasium as gym
     from stable_baselines3 import SAC
 
-    from ehss_gym.submissions import export_sb3_model
+    from ehss_gym.benchmark.submissions import export_sb3_model
 
     suite = tiny_suite(n=6, t1=0.5)
     model = SAC("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [64, 64]}, seed=0,
@@ -201,7 +201,7 @@ def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
 
 def test_network_policies_are_scored_on_one_torch_thread_and_the_count_restored():
     torch = pytest.importorskip("torch")
-    from ehss_gym.benchmark import one_torch_thread
+    from ehss_gym.benchmark.runner import one_torch_thread
 
     torch.set_num_threads(2)
     with one_torch_thread():

@@ -10,10 +10,10 @@ import gymnasium as gym
 import pytest
 from test_benchmark import tiny_suite
 
-import ehss_gym.evaluate
+import ehss_gym.benchmark.evaluate
+from ehss_gym.benchmark.submissions import load_policy
+from ehss_gym.benchmark.suite import build_suite, load_suite, suite_text
 from ehss_gym.cli import main
-from ehss_gym.submissions import load_policy
-from ehss_gym.suite import build_suite, load_suite, suite_text
 
 POLICIES = """\
 from baselines import make_policy
@@ -110,7 +110,7 @@ def test_an_interrupted_evaluation_says_how_to_resume(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ehss_gym.evaluate, "evaluate", interrupted)
+    monkeypatch.setattr(ehss_gym.benchmark.evaluate, "evaluate", interrupted)
     code, err = _evaluate(capsys, "--policy", "pi", "--suite", "paper")
     assert (code, err) == (130, "interrupted (rerun the same command to resume from the episodes saved)")
 
@@ -136,14 +136,14 @@ def test_results_are_readable_as_any_file_the_user_writes(workdir, capsys):
 def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsys):
     import shutil
 
-    import ehss_gym.suite
+    import ehss_gym.benchmark.suite
 
     folder = tmp_path / "suites"
-    shutil.copytree(ehss_gym.suite.SUITE_DIR, folder)
+    shutil.copytree(ehss_gym.benchmark.suite.SUITE_DIR, folder)
     content = json.loads((folder / "paper.json").read_text())
     content["scenarios"][0]["window"][0] = 1.0
     (folder / "paper.json").write_text(suite_text(content))
-    monkeypatch.setattr(ehss_gym.suite, "SUITE_DIR", folder)
+    monkeypatch.setattr(ehss_gym.benchmark.suite, "SUITE_DIR", folder)
     capsys.readouterr()
     assert main(["suites", "check"]) == 1
     out = capsys.readouterr().out.strip()
@@ -157,7 +157,7 @@ def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsy
 
 def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
     """`load_policy` reads any existing file as a zip, so its results must be keyed by content like a .zip's."""
-    from ehss_gym.evaluate import policy_key
+    from ehss_gym.benchmark.evaluate import policy_key
 
     (workdir / "model").write_bytes(b"first")
     first = policy_key("model")
@@ -170,7 +170,7 @@ def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
 def test_provenance_names_the_network_packages_when_installed():
     from importlib import metadata
 
-    from ehss_gym.evaluate import provenance
+    from ehss_gym.benchmark.evaluate import provenance
 
     versions = provenance()["versions"]
     assert versions["torch"] == metadata.version("torch")
@@ -196,9 +196,9 @@ def test_resample_of_a_suite_file_that_is_not_built_in_says_so(workdir, capsys):
 
 def test_the_summary_never_prints_minus_zero(workdir, capsys):
     """BP-PID's score interval on nominal starts just below 0: the summary shows 0.0 there, not -0.0."""
-    from ehss_gym.evaluate import format_summary
+    from ehss_gym.benchmark.evaluate import format_summary
 
-    result = ehss_gym.evaluate.evaluate(tiny_suite(n=2, t1=0.3), "pi", out="out", progress=False)
+    result = ehss_gym.benchmark.evaluate.evaluate(tiny_suite(n=2, t1=0.3), "pi", out="out", progress=False)
     result["summary"]["score"] = {"value": -0.04, "ci95": [-0.04, 0.1]}
     line = format_summary(result).splitlines()[3]
     assert line == "  score 0.0 [0.0, 0.1] (PI = 0, ESO-ARISE = 100)"

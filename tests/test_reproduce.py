@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from ehss_gym import cli
-from ehss_gym.reproduce import ARTICLE, CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce, run_one
+from ehss_gym.benchmark.reproduce import ARTICLE, CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce, run_one
 
 
 def test_reproduce_writes_valid_files(tmp_path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ehss_gym.scoring import FAIL_MM, FLOOR_MM, bootstrap_ci, iqm, paired_ratio, score, scored_error, wilson
+from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, bootstrap_ci, iqm, paired_ratio, score, scored_error, wilson
 
 
 def _episodes(mu, failure=None):

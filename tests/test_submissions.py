@@ -20,8 +20,8 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import ehss_gym  # noqa: F401  (registers the env ids)
-from ehss_gym import submissions
-from ehss_gym.submissions import SubmissionError, export_sb3_model, load_policy, normalization_metadata
+from ehss_gym.benchmark import submissions
+from ehss_gym.benchmark.submissions import SubmissionError, export_sb3_model, load_policy, normalization_metadata
 
 ENV_ID = "ehss_gym/EHSS-Paper-Normal-v0"
 OFF_POLICY = {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000}

@@ -11,10 +11,7 @@ import pytest
 import ehss_gym
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym import alpha
-from ehss_gym.distributions import REALISTIC_RANGES, ROBUST_RANGES, TRAINING_ENVS
-from ehss_gym.params import PlantParams
-from ehss_gym.scenario import DEFAULT_RANGES, Scenario
-from ehss_gym.suite import (
+from ehss_gym.benchmark.suite import (
     SUITE_DIR,
     build_suite,
     list_suites,
@@ -22,6 +19,9 @@ from ehss_gym.suite import (
     scenario_rng,
     suite_from_dict,
 )
+from ehss_gym.distributions import REALISTIC_RANGES, ROBUST_RANGES, TRAINING_ENVS
+from ehss_gym.params import PlantParams
+from ehss_gym.scenario import DEFAULT_RANGES, Scenario
 from ehss_gym.trajectories import PAPER_CASES, TRAJECTORY_RANGES
 
 

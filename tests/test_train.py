@@ -11,7 +11,7 @@ import yaml
 
 import ehss_gym
 from agents import train as T
-from ehss_gym.submissions import load_policy
+from ehss_gym.benchmark.submissions import load_policy
 
 TASK = "ehss_gym/EHSS-Robust-v0"
 

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from agents.report import report
-from ehss_gym.evaluate import policy_key
+from ehss_gym.benchmark.evaluate import policy_key
 
 
 def _episodes(mu_mm, cycles=()):

@@ -9,7 +9,7 @@ import pytest
 from agents import tune as U
 from baselines import list_rivals, make_policy
 from baselines.tuned import GAINS_FILE, tuned_gains
-from ehss_gym.submissions import load_policy
+from ehss_gym.benchmark.submissions import load_policy
 
 TASK = "ehss_gym/EHSS-Robust-v0"
 

@@ -68,8 +68,8 @@ from typing import Any
 
 import numpy as np
 
-from .extras import require
-from .io import write_atomic
+from ..extras import require
+from ..io import write_atomic
 
 #: policy_class.__module__ written by SB3 -> algorithm name (A2C and PPO share ActorCriticPolicy)
 _MODULES = {"stable_baselines3.sac.policies": "SAC", "stable_baselines3.td3.policies": "TD3",

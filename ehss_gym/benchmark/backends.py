@@ -1,6 +1,6 @@
 """Where the episodes run: in this process, in local worker processes, or on Ray.
 
-All three call `ehss_gym.benchmark.run_episodes` on chunks of scenario indices, and since that function is
+All three call `ehss_gym.benchmark.runner.run_episodes` on chunks of scenario indices, and since that function is
 per-env exact (see its module), every split gives per-episode results identical to one batch. Chunks are
 contiguous slices; with `chunk=None` there is one chunk per worker (one batch when `workers=1`).
 """
@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .benchmark import run_episodes
-from .extras import require
+from ..extras import require
+from .runner import run_episodes
 from .suite import Suite
 
 BACKENDS = ("local", "ray")

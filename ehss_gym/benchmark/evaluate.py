@@ -1,10 +1,10 @@
 """`ehss-gym evaluate`: one policy on one suite, written to DIR/<suite>/<policy>.json, resumable.
 
-The result file holds the per-episode metrics (`ehss_gym.benchmark`), the aggregates (`ehss_gym.scoring`,
-against the references PI and ESO-ARISE run on the same scenarios into the same folder) and the provenance
-(suite hash, git commit, package versions, seeds, wall time). It is rewritten atomically after every finished
-chunk of scenarios, so an interrupted run resumes from the episodes already done; episodes are only reused
-when the file's suite hash and policy key match.
+The result file holds the per-episode metrics (`ehss_gym.benchmark.runner`), the aggregates
+(`ehss_gym.benchmark.scoring`, against the references PI and ESO-ARISE run on the same scenarios into the same
+folder) and the provenance (suite hash, git commit, package versions, seeds, wall time). It is rewritten
+atomically after every finished chunk of scenarios, so an interrupted run resumes from the episodes already
+done; episodes are only reused when the file's suite hash and policy key match.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import __version__
+from .. import __version__
+from ..extras import require
+from ..io import write_json
 from .backends import run_chunks, split
-from .extras import require
-from .io import write_json
 from .suite import Suite, build_suite, content_hash, list_suites, load_suite, suite_from_dict
 
-#: the two policies that anchor the normalised score (`ehss_gym.scoring`)
+#: the two policies that anchor the normalised score (`ehss_gym.benchmark.scoring`)
 SCORE_REFERENCES = ("pi", "eso-arise")
 
 
@@ -146,7 +146,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/
         suite: a built-in suite name, a suite file, or a `Suite`.
         policy: a baseline name, "module:factory", or a path to an SB3 .zip.
         out: results folder; the file is out/<suite>/<policy key>.json, next to the references' files.
-        workers, backend, chunk, address: how the episodes run (`ehss_gym.backends.run_chunks`).
+        workers, backend, chunk, address: how the episodes run (`ehss_gym.benchmark.backends.run_chunks`).
         resample: draw a fresh set of scenarios of the suite's distribution with this seed.
         reference: the policy of the paired comparison (`vs_reference` in the summary).
     """

@@ -1,6 +1,6 @@
 """Benchmark suites: fixed, hashed lists of scenarios that every policy is scored on.
 
-A suite is committed data (`ehss_gym/suites/<name>.json`), never edited by hand: `build_suite(name)` draws it
+A suite is committed data (`ehss_gym/benchmark/suites/<name>.json`), never edited by hand: `build_suite(name)` draws it
 from documented seeds and `ehss-gym suites build` rewrites the files; tests/test_suite.py proves that a rebuild
 gives the same hashes. Each entry is a scenario (`Scenario.to_dict()`, noise seed included) with its metric
 window [t0, t1] in seconds: the episode is scored up to t1 (its length) over t0 <= t <= t1.
@@ -24,14 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from . import PAPER_TASKS
-from .distributions import DEFAULT_SENSOR_NOISE, TRAINING_ENVS
-from .disturbances import paper_force
-from .params import PlantParams
-from .scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
-from .signals import AtanSine, Constant, MultiSine, Signal, SmoothSteps, sine
-from .task import TaskConfig
-from .trajectories import PAPER_CASES, paper_trajectory
+from .. import PAPER_TASKS
+from ..distributions import DEFAULT_SENSOR_NOISE, TRAINING_ENVS
+from ..disturbances import paper_force
+from ..params import PlantParams
+from ..scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
+from ..signals import AtanSine, Constant, MultiSine, Signal, SmoothSteps, sine
+from ..task import TaskConfig
+from ..trajectories import PAPER_CASES, paper_trajectory
 
 SUITE_DIR = Path(__file__).parent / "suites"
 SUITE_VERSION = 1
@@ -253,7 +253,7 @@ def suite_text(content: dict[str, Any]) -> str:
 
 def build_all(out: str | Path = SUITE_DIR) -> dict[str, str]:
     """Rewrite every built-in suite file in `out`; returns name -> sha256."""
-    from .io import write_atomic
+    from ..io import write_atomic
 
     hashes = {}
     for name in SUITES:

@@ -1,6 +1,6 @@
 """`ehss-gym leaderboard`: the four baselines and the listed submissions on every suite, as tables and figures.
 
-For each suite, every policy is evaluated (`ehss_gym.evaluate`) and out/<suite>.json, .csv and .md are written
+For each suite, every policy is evaluated (`ehss_gym.benchmark.evaluate`) and out/<suite>.json, .csv and .md are written
 with the figures out/figures/<suite>-{bars,errors,profile}.png; out/README.md gathers one line per policy and
 suite. The per-episode results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes
 from (keyed by suite hash and policy); they are not committed, so that the command run on a fresh checkout
@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..extras import require
+from ..io import write_atomic, write_json
 from .evaluate import evaluate, provenance
 from .evaluate import format_ci as _ci
-from .extras import require
-from .io import write_atomic, write_json
 from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
 from .suite import list_suites, load_suite
 

@@ -4,7 +4,7 @@
 `indices`, drives it with the policy's SB3-style `predict` (deterministic) and returns one metrics dict per
 episode. Every env of the batch is independent (the kernel is bit-identical per column), so for a policy
 that is elementwise over the batch (the baselines) any split of the indices gives per-episode results
-identical to one batch; `ehss_gym.backends` splits over processes or Ray on that basis. A network's matrix
+identical to one batch; `ehss_gym.benchmark.backends` splits over processes or Ray on that basis. A network's matrix
 products depend on the batch size in their last float32 bits, so an SB3 policy split differently agrees to
 rounding only (measured relative differences of mean |e| up to 2e-6; tests/test_benchmark.py).
 
@@ -45,10 +45,10 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import tracking_indices
+from ..metrics import tracking_indices
+from ..vector_env import EHSSVectorEnv
 from .submissions import SubmissionError, load_policy
 from .suite import Suite
-from .vector_env import EHSSVectorEnv
 
 LIMIT_CYCLE_HZ = 10.0
 LIMIT_CYCLE_RMS = 0.02
@@ -124,8 +124,8 @@ def one_torch_thread() -> Iterator[None]:
 
 
 def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: Any = None) -> list[dict[str, Any]]:
-    """Run `policy` (a spec for `ehss_gym.submissions.load_policy`: a baseline name, "module:factory" or an SB3
-    .zip, loaded without unpickling) on the scenarios `indices` of `suite` in one vector env batch.
+    """Run `policy` (a spec for `ehss_gym.benchmark.submissions.load_policy`: a baseline name, "module:factory"
+    or an SB3 .zip, loaded without unpickling) on the scenarios `indices` of `suite` in one vector env batch.
 
     Returns one dict per index, in the order given: "index", "label" and the metrics of `episode_metrics`,
     plus "predict_us". `progress`, if given, is called with the number of steps done after every step.

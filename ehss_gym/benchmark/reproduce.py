@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .extras import require
-from .io import write_atomic, write_json
-from .trajectories import PAPER_CASES
+from ..extras import require
+from ..io import write_atomic, write_json
+from ..trajectories import PAPER_CASES
 
 SENSOR_SETTINGS = ("pressure", "full")
 CASES = ("normal", "low", "fast")
@@ -50,9 +50,9 @@ def run_one(sensors: str, case: str, policy: str, duration_scale: float = 1.0) -
 
     import baselines
 
-    from . import PAPER_TASKS
-    from .evaluation import rollout
-    from .metrics import last_periods_indices
+    from .. import PAPER_TASKS
+    from ..metrics import last_periods_indices
+    from ..rollout import rollout
 
     duration = round(PAPER_TASKS[case.capitalize()][1] * duration_scale, 3)
     env = gym.make(ENV_IDS[case], sensors=sensors, duration=duration)
@@ -195,7 +195,7 @@ def write_figures(results: dict[tuple[str, str, str], dict[str, Any]], out: Path
 def readme_markdown(metrics: dict[str, Any], results: dict[tuple[str, str, str], dict[str, Any]],
                     seconds: float, duration_scale: float, figures: list[str]) -> str:
     """Plain-words account of what reproduces and what does not, with every number read from this run."""
-    from .params import P_S_NOMINAL
+    from ..params import P_S_NOMINAL
 
     def ratio(sensors: str, case: str, policy: str, key: str) -> float:
         return metrics[sensors][case][policy][key] / ARTICLE[case][policy][INDICES.index(key)]
