@@ -13,8 +13,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 #: modules of the `ehss_gym` package that sit above every layer and so are no part of the core: the command
-#: line dispatches to the wing and to `agents`
-ABOVE_CORE = {"ehss_gym/cli.py": "the ehss-gym command"}
+#: line dispatches to the wing and to `agents`; `submissions` is the wing's module under its former path
+ABOVE_CORE = {"ehss_gym/cli.py": "the ehss-gym command", "ehss_gym/submissions.py": "the wing's module, former path"}
 
 
 def module_name(path: Path) -> str:
@@ -84,3 +84,12 @@ def test_core_imports_no_outer_layer(path):
 def test_baselines_import_neither_the_wing_nor_agents(path):
     assert reaches(imports_of(path), ("ehss_gym.benchmark", "agents")) == []
 
+
+
+def test_former_submissions_path_is_the_wing_module():
+    import ehss_gym.benchmark.submissions as current
+    import ehss_gym.submissions as former
+    from ehss_gym.submissions import export_sb3_model, load_policy
+
+    assert former is current
+    assert load_policy is current.load_policy and export_sb3_model is current.export_sb3_model
