@@ -1,8 +1,9 @@
-"""Episodes of a policy on freshly drawn scenarios of a plant task, in one vector env batch, scored as the
-benchmark scores them: per scenario the mean abs(e) after a 1 s transient (the references ramp in), a failed
-episode counted as the half stroke (`ehss_gym.benchmark.scoring.FAIL_MM`), and over scenarios the interquartile
-mean, the median, the mean log10 error (the benchmark's log-error score is built on it) and the share of
-failures."""
+"""Episodes of a policy on freshly drawn scenarios of a plant task, in one vector env batch, run by the
+evaluator's own loop (`ehss_gym.benchmark.runner.drive`) and scored with the benchmark's constants: per scenario
+the mean abs(e) after the suites' transient (`ehss_gym.benchmark.suite.TRANSIENT`: the references ramp in), a
+failed episode counted as the half stroke (`ehss_gym.benchmark.scoring.FAIL_MM`), and over scenarios the
+interquartile mean (`ehss_gym.benchmark.scoring.iqm`), the median, the mean log10 error (the benchmark's
+log-error score is built on it) and the share of failures."""
 
 from __future__ import annotations
 
@@ -11,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM
+from ehss_gym.benchmark.runner import drive
+from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, iqm
+from ehss_gym.benchmark.suite import TRANSIENT
 
-TRANSIENT = 1.0
 #: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m]: the
 #: benchmark's scoring constants in metres
 FAIL_ERROR = FAIL_MM * 1e-3
@@ -33,30 +35,17 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     from .residual import plant_kwargs
 
     plant = EHSSVectorEnv(n, **plant_kwargs(env_id, env_kwargs))
-    policy = make_policy(plant)
-    obs, _ = plant.reset(seed=seed)
-    start = np.ones(n, dtype=bool)
-    abs_sum, peak, count = np.zeros(n), np.zeros(n), 0
-    failed = np.zeros(n, dtype=bool)
-    for _ in range(plant.config.max_steps):
-        action, _ = policy.predict(obs, episode_start=start)
-        start[:] = False
-        obs, _, terminated, _, info = plant.step(action)
-        failed |= terminated
-        if info["t"][0] >= TRANSIENT - 1e-9:
-            err = np.abs(info["error"])
-            abs_sum += err
-            peak = np.maximum(peak, err)
-            count += 1
-    mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(count, 1))
+    trace = drive(plant, make_policy(plant), np.full(n, plant.config.max_steps * plant.config.dt), env_id,
+                  seed=seed)
+    failed = trace.failure != ""
+    t = np.arange(trace.error.shape[0]) * trace.dt
+    window = np.abs(trace.error[t >= TRANSIENT - 1e-9])
+    # summed in step order (a cumulative sum, never pairwise): the learning curves and tuned gains committed
+    # so far were computed so, and stay reproducible to the bit
+    abs_sum = np.cumsum(window, axis=0)[-1] if len(window) else np.zeros(n)
+    mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(len(window), 1))
+    peak = np.where(failed, FAIL_ERROR, window.max(axis=0, initial=0.0))
     scored = np.clip(mean_abs, FLOOR_ERROR, FAIL_ERROR)
-    return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": np.where(failed, FAIL_ERROR, peak).tolist(),
-            "failed": failed.tolist(), "iqm": iqm(scored), "median": float(np.median(scored)),
+    return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(),
+            "failed": failed.tolist(), "iqm": float(iqm(scored)), "median": float(np.median(scored)),
             "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean())}
-
-
-def iqm(values: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle half of the sorted values (25 % cut at each end)."""
-    x = np.sort(np.asarray(values, dtype=np.float64))
-    k = x.size // 4
-    return float(x[k:x.size - k].mean())

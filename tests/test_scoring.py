@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.stats import trim_mean
 
 from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, bootstrap_ci, iqm, paired_ratio, score, scored_error, wilson
 
@@ -20,6 +21,16 @@ def test_scored_error_counts_failures_at_the_stroke_and_clips():
 def test_iqm_is_the_mean_of_the_middle_half():
     assert iqm(np.arange(1.0, 9.0)) == pytest.approx(4.5)
     assert iqm(np.array([1.0, 2.0, 3.0, 1e6])) == pytest.approx(2.5)
+    x = 10.0 ** np.random.default_rng(0).uniform(-6, -1, (5, 37))
+    assert iqm(x[0]) == pytest.approx(trim_mean(x[0], 0.25), rel=1e-15)
+
+
+def test_iqm_gives_the_same_bits_along_any_axis():
+    # the bootstrap calls it on resamples (2-D, either layout), the agents on one 1-D vector: same values, same bits
+    x = 10.0 ** np.random.default_rng(1).uniform(-6, -1, (7, 64))
+    rows = [iqm(row) for row in x]
+    assert iqm(x, axis=-1).tolist() == rows and iqm(x.T, axis=0).tolist() == rows
+    assert iqm(np.asfortranarray(x), axis=1).tolist() == rows
 
 
 def test_wilson_interval_matches_the_closed_form():

@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -123,6 +124,66 @@ def one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+@dataclass(frozen=True)
+class BatchTrace:
+    """What `drive` recorded over the samples k = 0..steps (sample 0 the reset state) of every env of a batch."""
+
+    #: true position error [m], shape (steps + 1, N); NaN after the episode's last sample
+    error: np.ndarray
+    #: the policy's action that led to each sample [-] (NaN at sample 0 and after the last sample)
+    action: np.ndarray
+    #: index of each episode's last sample (its failure, or its end time)
+    length: np.ndarray
+    #: "" or the env's failure string ("stroke_end", "non_finite") per episode
+    failure: np.ndarray
+    #: wall time spent in `predict` [s] and the steps it was called for (the batch's, not per env)
+    predict_s: float
+    steps_run: int
+    #: control period [s]
+    dt: float
+
+
+def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: int | None = None,
+          options: dict[str, Any] | None = None, progress: Callable[[int], Any] | None = None) -> BatchTrace:
+    """Run `policy` (SB3's `predict`, deterministic) on every env of `env` from `env.reset(seed, options)` until
+    each episode fails or reaches its end time `t_end` [s] (shape (N,)): the one loop behind the evaluator and
+    the agents' scored runs. `name` names the policy in the one-line error a raising `predict` gives;
+    `progress`, if given, is called with 1 after every step."""
+    n = env.num_envs
+    dt = env.config.dt
+    steps = int(round(float(np.max(t_end)) / dt))
+    obs, info = env.reset(seed=seed, options=options)
+    err = np.full((steps + 1, n), np.nan)
+    act = np.full((steps + 1, n), np.nan)
+    err[0] = info["error"]
+    length = np.full(n, steps)
+    failure = np.full(n, "", dtype=object)
+    live = np.ones(n, dtype=bool)
+    start = np.ones(n, dtype=bool)
+    predict_s, k = 0.0, 0
+    for k in range(1, steps + 1):
+        tic = time.perf_counter()
+        try:
+            action, _ = policy.predict(obs, episode_start=start, deterministic=True)
+        except Exception as exc:  # a submitter's predict: any failure is a broken submission, on one line
+            raise SubmissionError(f"policy {name!r}: predict raised {type(exc).__name__}: {exc}") from exc
+        predict_s += time.perf_counter() - tic
+        start[:] = False
+        obs, _, terminated, _, info = env.step(action)
+        err[k, live] = info["error"][live]
+        act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
+        failed = live & terminated
+        failure[failed] = info["failure"][failed]
+        ended = failed | (live & (k * dt >= t_end - 1e-9))
+        length[ended] = k
+        live &= ~ended
+        if progress is not None:
+            progress(1)
+        if not live.any():
+            break
+    return BatchTrace(err, act, length, failure, predict_s, k, dt)
+
+
 def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: Any = None) -> list[dict[str, Any]]:
     """Run `policy` (a spec for `ehss_gym.benchmark.submissions.load_policy`: a baseline name, "module:factory"
     or an SB3 .zip, loaded without unpickling) on the scenarios `indices` of `suite` in one vector env batch.
@@ -140,44 +201,17 @@ def run_episodes(suite: Suite, policy: str, indices: Sequence[int], progress: An
     n = len(entries)
     env = EHSSVectorEnv(num_envs=n, **suite.env_kwargs)
     pol = load_policy(policy, env)
-    dt = env.config.dt
     t_end = np.array([entry["window"][1] for entry in entries])
-    steps = int(round(t_end.max() / dt))
-    obs, info = env.reset(options={"scenario": [entry["scenario"] for entry in entries]})
-    err = np.full((steps + 1, n), np.nan)
-    act = np.full((steps + 1, n), np.nan)
-    err[0] = info["error"]
-    length = np.full(n, steps)  # last sample of each episode
-    failure = np.full(n, "", dtype=object)
-    live = np.ones(n, dtype=bool)
-    start = np.ones(n, dtype=bool)
-    predict_s = 0.0
     with one_torch_thread():
-        for k in range(1, steps + 1):
-            tic = time.perf_counter()
-            try:
-                action, _ = pol.predict(obs, episode_start=start, deterministic=True)
-            except Exception as exc:  # a submitter's predict: any failure is a broken submission, on one line
-                raise SubmissionError(f"policy {policy!r}: predict raised {type(exc).__name__}: {exc}") from exc
-            predict_s += time.perf_counter() - tic
-            start[:] = False
-            obs, _, terminated, _, info = env.step(action)
-            err[k, live] = info["error"][live]
-            act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
-            failed = live & terminated
-            failure[failed] = info["failure"][failed]
-            ended = failed | (live & (k * dt >= t_end - 1e-9))
-            length[ended] = k
-            live &= ~ended
-            if progress is not None:
-                progress(1)
-            if not live.any():
-                break
+        tr = drive(env, pol, t_end, policy, options={"scenario": [entry["scenario"] for entry in entries]},
+                   progress=progress)
     env.close()
-    t = np.arange(steps + 1) * dt
+    t = np.arange(tr.error.shape[0]) * tr.dt
+    predict_us = tr.predict_s / tr.steps_run / n * 1e6
     out = []
     for j, (i, entry) in enumerate(zip(indices, entries, strict=True)):
-        m = length[j] + 1
-        metrics = episode_metrics(t[:m], err[:m, j], act[:m, j], str(failure[j]), entry["window"], dt)
-        out.append({"index": i, "label": entry["label"], **metrics, "predict_us": predict_s / k / n * 1e6})
+        m = tr.length[j] + 1
+        metrics = episode_metrics(t[:m], tr.error[:m, j], tr.action[:m, j], str(tr.failure[j]), entry["window"],
+                                  tr.dt)
+        out.append({"index": i, "label": entry["label"], **metrics, "predict_us": predict_us})
     return out

@@ -41,10 +41,13 @@ def scored_error(episodes: Sequence[dict[str, Any]]) -> np.ndarray:
 
 
 def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Interquartile mean: the mean of the middle 50 % (scipy.stats.trim_mean with 25 % cut at each end)."""
-    from scipy.stats import trim_mean
-
-    return trim_mean(x, 0.25, axis=axis)
+    """Interquartile mean along `axis`: the mean of the sorted values left after cutting n // 4 at each end (the
+    cut of scipy.stats.trim_mean(x, 0.25); summed in sorted order, so that every caller, the evaluator's and the
+    agents', gets the same bits for the same values)."""
+    x = np.sort(np.moveaxis(np.asarray(x, dtype=np.float64), axis, -1), axis=-1)
+    k = x.shape[-1] // 4
+    # each mean over contiguous memory: numpy's pairwise sum then adds in the same order whatever the shape
+    return np.ascontiguousarray(x[..., k:x.shape[-1] - k]).mean(axis=-1)
 
 
 def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray]) -> list[float]:
