@@ -47,8 +47,8 @@ gains off, never inject a high-frequency signal of its own.
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`, hf0 = `hf0`; v_hat, a_hat are
 the ESO's estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so
 that the scale does not move with the action). u_hf is the command through a causal 2nd-order Butterworth
-high-pass at `HF_CUTOFF` = 10 Hz (the evaluator's limit-cycle band, `ehss_gym.benchmark.LIMIT_CYCLE_HZ`, which
-filters the whole episode forwards and backwards), run over the episode from rest at its first command. The
+high-pass at `HF_CUTOFF` = 10 Hz (the evaluator's limit-cycle band, `ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`,
+which filters the whole episode forwards and backwards), run over the episode from rest at its first command. The
 statistics of an episode's first observation are 0 (no steps yet); the first difference of an episode's first
 command is 0.
 
@@ -524,8 +524,8 @@ class GainSchedulePolicy:
 
 
 def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) -> GainSchedulePolicy:
-    """The policy of a gain-schedule submission for the raw plant `env`, as `ehss_gym.submissions` calls its
-    wrapper "gains": `sb3_policy` (the trained actor, with SB3's `predict` and the network's `observation_space`,
+    """The policy of a gain-schedule submission for the raw plant `env`, as `ehss_gym.benchmark.submissions` calls
+    its wrapper "gains": `sb3_policy` (the trained actor, with SB3's `predict` and the network's `observation_space`,
     `action_space`) choosing the gains of the base controller of `metadata["wrapper_kwargs"]` (a
     `GainScheduleConfig` dict with its base resolved, as `agents.train` writes it)."""
     if not isinstance(metadata, dict) or not isinstance(metadata.get("wrapper_kwargs"), dict):

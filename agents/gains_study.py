@@ -1,14 +1,14 @@
 """The gain scheduler's studies on its training distribution, never on a benchmark suite: trained runs (e.g. the
 decision-rate study, or the seeds of a final group) and the rival they schedule on the same fresh scenarios.
 
-The scenarios are a fresh draw of the benchmark suite's distribution for the runs' training env (`ehss_gym.suite`
-`build_suite(name, resample=SEED)`: the suite's size, sensors and scoring window, scenario i from
-`SeedSequence(SEED, spawn_key=(i,))`), of which the first `--scenarios` are run; `SEED` must differ from every
-suite's documented seed, so that no benchmark scenario is among them. Every episode is scored by the evaluator's
-own code (`ehss_gym.benchmark.run_episodes`: mean |e| over the window, the limit-cycle flag, u_hf_rms,
-u_tv_per_s) and the runs are grouped by their parent folder and aggregated across seeds as the sweep report
-does (`agents.aggregate.group_stats`: IQM over seeds x scenarios with a stratified bootstrap, the paired ratio
-to the rival and the probability of improvement over it).
+The scenarios are a fresh draw of the benchmark suite's distribution for the runs' training env
+(`ehss_gym.benchmark.suite.build_suite(name, resample=SEED)`: the suite's size, sensors and scoring window,
+scenario i from `SeedSequence(SEED, spawn_key=(i,))`), of which the first `--scenarios` are run; `SEED` must
+differ from every suite's documented seed, so that no benchmark scenario is among them. Every episode is scored
+by the evaluator's own code (`ehss_gym.benchmark.runner.run_episodes`: mean |e| over the window, the
+limit-cycle flag, u_hf_rms, u_tv_per_s) and the runs are grouped by their parent folder and aggregated across
+seeds as the sweep report does (`agents.aggregate.group_stats`: IQM over seeds x scenarios with a stratified
+bootstrap, the paired ratio to the rival and the probability of improvement over it).
 
     python -m agents.gains_study --name gains --seed 777001 --scenarios 64 RUN_DIR [RUN_DIR ...]
 
@@ -34,7 +34,7 @@ OUT_DIR = Path("results/agents/ablations")
 
 def suite_for(env_id: str) -> str:
     """The benchmark suite drawn from the training distribution `env_id` (its scenarios' sensors and window)."""
-    from ehss_gym.suite import SUITES
+    from ehss_gym.benchmark.suite import SUITES
 
     names = [name for name, spec in SUITES.items() if spec[2] == env_id and spec[0] is not None
              and name != "held-out"]
@@ -46,7 +46,7 @@ def suite_for(env_id: str) -> str:
 
 def fresh_scenarios(env_id: str, seed: int) -> Any:
     """The `Suite` of a fresh draw (seed `seed`) of the distribution of `env_id`'s suite."""
-    from ehss_gym.suite import SUITES, build_suite, suite_from_dict
+    from ehss_gym.benchmark.suite import SUITES, build_suite, suite_from_dict
 
     documented = sorted(spec[0] for spec in SUITES.values() if spec[0] is not None)
     if seed in documented:
@@ -65,7 +65,7 @@ def _rival_spec(env_id: str) -> tuple[str, str]:
 def study(runs: Sequence[str | Path], seed: int, scenarios: int) -> dict[str, Any]:
     """Episodes and aggregates of `runs` (run folders with config.json and model.zip) and of each training
     distribution's rival, on `scenarios` fresh scenarios of that distribution (module docstring)."""
-    from ehss_gym.benchmark import run_episodes
+    from ehss_gym.benchmark.runner import run_episodes
 
     by_env: dict[str, dict[str, list[Path]]] = {}
     for run in map(Path, runs):

@@ -182,7 +182,7 @@ def test_submission_policy_reproduces_the_env_commands(tmp_path):
     the plant the env's commands bit for bit, on two scenarios of the randomised task."""
     from stable_baselines3 import PPO
 
-    from ehss_gym.submissions import export_sb3_model, load_policy
+    from ehss_gym.benchmark.submissions import export_sb3_model, load_policy
 
     n, decisions = 2, 12
     config = GainScheduleConfig(decision_rate=100).resolved(TASK)
@@ -220,7 +220,7 @@ def test_submission_policy_reproduces_the_env_commands(tmp_path):
 
 def test_study_draws_fresh_scenarios_never_a_suite():
     from agents.gains_study import fresh_scenarios, suite_for
-    from ehss_gym.suite import load_suite
+    from ehss_gym.benchmark.suite import load_suite
 
     assert suite_for("ehss_gym/EHSS-v0") == "wide" and suite_for(TASK) == "realistic"
     with pytest.raises(ValueError, match="benchmark suite"):
