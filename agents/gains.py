@@ -55,8 +55,8 @@ command is 0.
 ## Rewards
 Per decision, over its plant steps k (e the true tracking error, u the command):
 
-    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_hf log10(1 + (RMS_k(u_hf,k) / hf0)^2)
-        - c_change |a - a_prev|^2
+    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - (2 c_hf / p) log10(1 + (RMS_k(u_hf,k) / hf0)^p)
+        - c_change |a - a_prev|^2      (p = `hf_power`, 2 by default)
 
 The tracking term is the residual task's (`agents.residual.tracking_reward`: one point per decade of error,
 `tracking="mean_log"`), or with `tracking="log_mean"` the same of the decision's mean abs(e),
@@ -67,7 +67,8 @@ the default hf0 = 0.01 it costs 0.3 points at hf0, 0.7 at the limit-cycle thresh
 4 at a saturated bang-bang cycle, i.e. as much as 2 to 4 decades of error, so a gain set that buys a little
 error with chatter does not pay, while the noise-driven command of a smooth loop (RMS well below hf0) costs
 almost nothing. The logarithm keeps the penalty, like the tracking term, within a few points, which the value
-function can learn.
+function can learn. Above hf0 every power p costs 2 c_hf points per decade of u_hf; a larger p flattens it
+below hf0 (p = 4: 0.01 points at hf0 / 2), so that the noise floor of a smooth loop is not traded for error.
 
 ## Starting state
 That of the plant task (`reset(seed=...)` draws the scenario); the base's gains start at multipliers 1.
@@ -156,7 +157,8 @@ class GainScheduleConfig:
         hf0: scale of the command's RMS above 10 Hz in the observation and the penalty (action units).
         eps: error floor of the reward [m].
         e_max: error at which the tracking reward reaches 0 [m].
-        c_hf: weight of log10(1 + (RMS of the command above 10 Hz / hf0)^2).
+        c_hf: weight of (2 / hf_power) log10(1 + (RMS of the command above 10 Hz / hf0)^hf_power).
+        hf_power: the power p of that penalty (> 0).
         c_change: weight of |a - a_prev|^2.
         tracking: "mean_log" (the mean over the decision's steps of the per-step tracking reward) or
             "log_mean" (the tracking reward of the decision's mean abs(e)).
@@ -175,6 +177,7 @@ class GainScheduleConfig:
     e_max: float = 1e-2
     c_hf: float = 1.0
     c_change: float = 0.0
+    hf_power: float = 2.0
     tracking: str = "mean_log"
 
     def __post_init__(self) -> None:
@@ -185,7 +188,7 @@ class GainScheduleConfig:
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
         if self.tracking not in TRACKING:
             raise ValueError(f"GainScheduleConfig.tracking must be one of {TRACKING}, got {self.tracking!r}")
-        for name in ("decision_rate", "e0", "du0", "hf0", "eps", "e_max"):
+        for name in ("decision_rate", "e0", "du0", "hf0", "eps", "e_max", "hf_power"):
             check_number(self, name, positive=True)
         for name in ("c_hf", "c_change"):
             check_number(self, name, positive=False)
@@ -434,7 +437,7 @@ class GainScheduleVectorEnv(VectorEnv):
         self._raw, self._u = raw, u
         hf_rms = np.where(active, self.window.hf_rms(), hf_rms)
         tracking = tracking / steps if per_step else tracking_reward(tracking / steps, c)
-        reward = (tracking - c.c_hf * np.log10(1.0 + (hf_rms / c.hf0) ** 2)
+        reward = (tracking - (2.0 * c.c_hf / c.hf_power) * np.log10(1.0 + (hf_rms / c.hf0) ** c.hf_power)
                   - c.c_change * np.sum((a - self._a) ** 2, axis=1))
         ended = terminated | truncated
         self._a = np.where(ended[:, None], 0.0, a)
