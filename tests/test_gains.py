@@ -175,6 +175,11 @@ def test_reward_penalises_chatter():
     np.testing.assert_allclose(rewards[1.0], rewards[0.0] - np.log10(1.0 + (hf / env.gains.hf0) ** 2), rtol=1e-12)
     np.testing.assert_array_equal(rewards[0.0], tracking)
     assert hf[-1] > 10 * env.gains.hf0 and rewards[1.0][-1] < rewards[0.0][-1] - 2.0
+    # a flatter penalty below hf0 costs the same 2 points per decade above it
+    env = GainScheduleVectorEnv(1, task=TASK, gains={"hf_power": 4.0, "decision_rate": 20}, duration=1.0)
+    env.reset(seed=2)
+    flat = np.array([env.step(np.array([[1.0, 1.0]]))[1][0] for _ in range(10)])
+    np.testing.assert_allclose(flat, rewards[0.0] - 0.5 * np.log10(1.0 + (hf / env.gains.hf0) ** 4), rtol=1e-12)
 
 
 def test_submission_policy_reproduces_the_env_commands(tmp_path):
