@@ -31,6 +31,8 @@ is a YAML mapping (never a string to evaluate). The keys of this package are und
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
 | critic_burn_in  | gradient steps on the critic alone after the warm start                            |
 | eval_envs       | scenarios of each periodic evaluation                                              |
+| normalize       | observation normalisation: false (default), true, or `VecNormalize` kwargs; the    |
+|                 | statistics go into the zip's `obs_normalization` and the checkpoints (npz)         |
 | checkpoint_freq | steps between evaluations and checkpoints                                          |
 
 ## Run folder
@@ -64,11 +66,11 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from tqdm import tqdm
 
 import ehss_gym
-from ehss_gym.benchmark.submissions import export_sb3_model
+from ehss_gym.benchmark.submissions import SubmittedPolicy, export_sb3_model, normalization_metadata
 from ehss_gym.io import write_atomic, write_json
 
 from . import gains, residual
@@ -134,7 +136,19 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "initial_log_std": ours.pop("initial_log_std", None), "action_noise": ours.pop("action_noise", None),
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
+            "normalize": _normalize_kwargs(ours.pop("normalize", False)),
             **_no_leftovers(ours)}
+
+
+def _normalize_kwargs(value: Any) -> dict[str, Any] | None:
+    """`VecNormalize` kwargs of the `normalize` key (observations only unless it says otherwise), None for off."""
+    if value is False or value is None:
+        return None
+    if value is True:
+        value = {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{_OURS}.normalize must be true, false or a mapping of VecNormalize kwargs, got {value!r}")
+    return {"norm_obs": True, "norm_reward": False, **value}
 
 
 def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
@@ -148,7 +162,19 @@ def make_env(config: dict[str, Any], seed: int) -> VecEnv:
     key = _task(config)[0]
     venv = make_sb3_vec_env(config.get("task_id", ehss_gym.RESIDUAL_ENV_ID), config["n_envs"], seed=seed,
                             task=config["env_id"], **{key: config[key]}, **config["env_kwargs"])
-    return VecMonitor(venv)
+    monitored = VecMonitor(venv)
+    normalize = config.get("normalize")
+    if normalize is None:
+        return monitored
+    return VecNormalize(monitored, gamma=config["algo_kwargs"].get("gamma", 0.99), **normalize)
+
+
+def actor(model: Any) -> Any:
+    """The model's policy as the task sees it: behind its env's observation normalisation, if any."""
+    venv = model.get_env()
+    if not isinstance(venv, VecNormalize):
+        return model.policy
+    return SubmittedPolicy(type(model).__name__, model.policy, {"obs_normalization": normalization_metadata(venv)})
 
 
 def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None) -> Any:
@@ -292,7 +318,7 @@ class Run:
         return self.state.get("wall_s", 0.0) + time.perf_counter() - self.started
 
     def evaluate_and_checkpoint(self) -> dict[str, Any]:
-        result = evaluate(self.model.policy, self.config)
+        result = evaluate(actor(self.model), self.config)
         result["wall_s"] = self.elapsed()
         self.evaluations["timesteps"].append(int(self.model.num_timesteps))
         self.evaluations["results"].append(result)
@@ -312,6 +338,12 @@ class Run:
         write_atomic(self.checkpoints / f"params-{k}.pt", buf.getvalue())
         if isinstance(model, OffPolicyAlgorithm):
             write_atomic(self.checkpoints / f"replay-{k}.npz", _replay_npz(model))
+        venv = model.get_env()
+        if isinstance(venv, VecNormalize):
+            buf = io.BytesIO()
+            rms = venv.obs_rms
+            np.savez(buf, mean=rms.mean, var=rms.var, count=np.array(rms.count))
+            write_atomic(self.checkpoints / f"normalize-{k}.npz", buf.getvalue())
         self.state.update(checkpoint=k, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates),
                           episode_num=int(model._episode_num), wall_s=self.elapsed())
         self.started = time.perf_counter()
@@ -332,6 +364,11 @@ class Run:
                 getattr(model, name).copy_(value)
         if isinstance(model, OffPolicyAlgorithm):
             _load_replay(model, self.checkpoints / f"replay-{k}.npz")
+        venv = model.get_env()
+        if isinstance(venv, VecNormalize):
+            with np.load(self.checkpoints / f"normalize-{k}.npz", allow_pickle=False) as data:
+                venv.obs_rms.mean, venv.obs_rms.var = data["mean"].copy(), data["var"].copy()
+                venv.obs_rms.count = float(data["count"])
         model.num_timesteps = self.state["num_timesteps"]
         model._n_updates = self.state["n_updates"]
         model._episode_num = self.state["episode_num"]
@@ -409,4 +446,7 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
             "description": f"{config['algo'].upper()} {kind} on {config[key]['base']} "
                            f"({model.num_timesteps} steps, seed {config['seed']})",
             "info": {"config": config}}
+    venv = model.get_env()
+    if isinstance(venv, VecNormalize):
+        meta["obs_normalization"] = normalization_metadata(venv)
     return export_sb3_model(model, out / "model.zip", meta)

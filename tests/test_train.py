@@ -133,12 +133,14 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1
 
 
-def test_gain_schedule_run_from_its_hyperparams_file(tmp_path):
+@pytest.mark.parametrize("normalize", [False, True])
+def test_gain_schedule_run_from_its_hyperparams_file(tmp_path, normalize):
     """A hyperparams file with the gain-schedule entry trains a gain scheduler (PPO, the base's gains at the
-    start) and exports a zip with wrapper "gains" that scores as the run's last evaluation."""
+    start) and exports a zip with wrapper "gains" (and the observation statistics) that scores as the run's last
+    evaluation."""
     hp = yaml.safe_load((T.HYPERPARAMS_DIR / "gains-ppo-50hz.yml").read_text())[ehss_gym.GAIN_SCHEDULE_ENV_ID]
     hp.update(n_envs=2, n_steps=16, batch_size=32, n_epochs=1, env_kwargs={"duration": 1.2})
-    hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=32)
+    hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=32, normalize=normalize)
     path = tmp_path / "gains.yml"
     path.write_text(yaml.safe_dump({ehss_gym.GAIN_SCHEDULE_ENV_ID: hp}))
     out = tmp_path / "run"
@@ -149,6 +151,7 @@ def test_gain_schedule_run_from_its_hyperparams_file(tmp_path):
     env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
     policy = load_policy(str(zipped), env)
     assert type(policy).__name__ == "GainSchedulePolicy"
+    assert ("obs_normalization" in policy.actor.metadata) == normalize
     assert T.evaluate(policy.actor, config)["mean_abs_error"] == curve["results"][-1]["mean_abs_error"]
     with pytest.raises(ValueError, match="exactly one of"):
         both = tmp_path / "both.yml"

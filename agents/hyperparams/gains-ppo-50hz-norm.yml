@@ -1,0 +1,26 @@
+# PPO on the gain-scheduling task at 50 decisions/s rewarded per decade of each decision's mean abs(e)
+# (tracking: log_mean), a chatter penalty flat below hf0 (hf_power 4), learning faster (learning rate 1e-3,
+# 10 epochs of batches of 1024) and normalised observations (normalize: the observation ablation
+# ablations of agents/gains_study.py), in
+# rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; the budget is 10M
+# plant steps (`n_timesteps` decisions of 1000/50 plant steps); gamma gives a 1 s horizon.
+ehss_gym/EHSS-GainSchedule-v0:
+  n_timesteps: 500000
+  n_envs: 256
+  policy: MlpPolicy
+  n_steps: 32
+  batch_size: 1024
+  n_epochs: 10
+  learning_rate: 1.0e-3
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+  ehss_gym:
+    gains: {decision_rate: 50, tracking: log_mean, hf_power: 4}
+    normalize: true
+    eval_envs: 32
+    checkpoint_freq: 125000
