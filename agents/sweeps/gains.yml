@@ -18,3 +18,9 @@ groups:
     base: eso-arise-tuned-wide
     hyperparams: agents/hyperparams/gains-ppo.yml
     label: gain-scheduling PPO on eso-arise-tuned-wide
+  gains-ppo-robust:
+    algo: ppo
+    env: ehss_gym/EHSS-Robust-v0
+    base: eso-arise-tuned
+    hyperparams: agents/hyperparams/gains-ppo.yml
+    label: gain-scheduling PPO on eso-arise-tuned
