@@ -12,7 +12,8 @@ bootstrap, the paired ratio to the rival and the probability of improvement over
 
     python -m agents.gains_study --name gains --seed 777001 --scenarios 64 RUN_DIR [RUN_DIR ...]
 
-writes `results/agents/ablations/<name>.json` (every number, per episode) and `<name>.md` (the table).
+writes `results/agents/ablations/<name>.json` (the aggregates and, per episode, `EPISODE_KEYS`) and `<name>.md`
+(the tables).
 """
 
 from __future__ import annotations
@@ -30,6 +31,12 @@ from .aggregate import group_stats
 from .gains import default_base
 
 OUT_DIR = Path("results/agents/ablations")
+#: the per-episode entries kept in the JSON (the aggregates are computed from the full episodes)
+EPISODE_KEYS = ("index", "label", "mu_mm", "Me_mm", "failure", "limit_cycle", "u_hf_rms", "u_tv_per_s")
+
+
+def _compact(episodes: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [{key: ep[key] for key in EPISODE_KEYS} for ep in episodes]
 
 
 def suite_for(env_id: str) -> str:
@@ -79,7 +86,7 @@ def study(runs: Sequence[str | Path], seed: int, scenarios: int) -> dict[str, An
         indices = range(min(scenarios, len(suite)))
         rival, spec = _rival_spec(env_id)
         rival_eps = run_episodes(suite, spec, indices)
-        dist: dict[str, Any] = {"suite_distribution": suite.name, "rival": rival, "rival_episodes": rival_eps,
+        dist: dict[str, Any] = {"suite_distribution": suite.name, "rival": rival, "rival_episodes": _compact(rival_eps),
                                 "rival_iqm_mm": group_stats([rival_eps], {})["iqm_mm"], "groups": {}}
         dist["rival_limit_cycle_rate"] = group_stats([rival_eps], {})["limit_cycle_rate"]
         for group, folders in sorted(groups.items()):
@@ -96,7 +103,7 @@ def study(runs: Sequence[str | Path], seed: int, scenarios: int) -> dict[str, An
                              "limit_cycle_rate": stats["limit_cycle_rate"],
                              "median_u_hf_rms": stats["median_u_hf_rms"],
                              "median_u_tv_per_s": stats["median_u_tv_per_s"], "failure_rate": stats["failure_rate"],
-                             "episodes": eps})
+                             "episodes": _compact(eps)})
             dist["groups"][group] = {"runs": rows, "stats": group_stats(per_seed, {rival: rival_eps})}
         out["distributions"][env_id] = dist
     return out
