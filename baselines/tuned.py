@@ -22,6 +22,8 @@ from typing import Any
 from .eso_arise import EsoArise
 
 GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
+#: the gains of the TPE rivals (`ehss-gym tune --method tpe`, `agents.rival`)
+TPE_GAINS_FILE = Path(__file__).with_name("tpe_gains.json")
 
 
 @cache

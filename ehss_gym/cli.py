@@ -83,12 +83,51 @@ def _tune(args: argparse.Namespace) -> int:
     from .extras import require
 
     require("tqdm", "tools", "ehss-gym tune")
+    if args.method == "tpe":
+        return _tune_tpe(args)
     from agents.tune import tune, write_tuned
 
-    result = tune(args.env, n=args.scenarios, progress=not args.quiet)
+    result = tune(args.env, n=args.scenarios or 64, progress=not args.quiet)
     path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
     print(f"{args.env}: {result['gains']} mean log10 error {result['mean_log10']:.3f} (article gains "
           f"{result['article_mean_log10']:.3f}), IQM {result['iqm'] * 1e6:.3g} um; wrote {path}")
+    return 0
+
+
+def _tune_tpe(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("optuna", "tune", "ehss-gym tune --method tpe")
+    require("matplotlib", "plot", "ehss-gym tune --method tpe")
+    from agents.rival import TRIAL_SCENARIOS, default_out, report, run_study
+    from baselines.tuned import TPE_GAINS_FILE
+
+    out = args.out or default_out(args.env)
+    rows = run_study(args.env, out, trials=args.trials, scenarios=args.scenarios or TRIAL_SCENARIOS,
+                     seed=args.seed, progress=not args.quiet)
+    summary = report(args.env, out, rows, gains_file=args.gains_file or TPE_GAINS_FILE)
+    held = summary["holdout"]
+    print(f"{args.env}: TPE trial {summary['winner']['number']} of {len(rows)}; held-back IQM "
+          f"{held['tpe']['iqm'] * 1e6:.3g} um, {100 * held['tpe']['limit_cycles']:.1f} % limit cycles (grid "
+          f"winner {held['grid']['iqm'] * 1e6:.3g} um, {100 * held['grid']['limit_cycles']:.1f} %); "
+          + (f"rival {summary['rival']}" if summary["tpe_better"] else "not better than the grid: no rival")
+          + f"; wrote {out}/summary.md")
+    return 0
+
+
+def _oracle(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("tqdm", "tools", "ehss-gym oracle")
+    require("scipy", "tools", "ehss-gym oracle")
+    from agents.oracle import SUITES, oracle, write
+
+    for name in SUITES if args.suite == "all" else [args.suite]:
+        result = oracle(name, progress=not args.quiet)
+        path = write(result, args.out)
+        o = result["oracle"]
+        print(f"{name}: ORACLE IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
+              f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
     return 0
 
 
@@ -214,13 +253,30 @@ def build_parser() -> argparse.ArgumentParser:
                        help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
-    tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
-                                       "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
+    tune = sub.add_parser("tune", help="tune ESO-ARISE on a training distribution: the 60-point grid over "
+                                       "omega0, k3, kr (baselines/tuned_gains.json, the eso-arise-tuned rivals) "
+                                       "or optuna's TPE over all its gains (the eso-arise-tpe rivals)")
     tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
-    tune.add_argument("--scenarios", type=_positive_int, default=64, help="scenarios per gain set")
-    tune.add_argument("--out", default=None, help="gains file (default: the package's baselines/tuned_gains.json)")
+    tune.add_argument("--method", choices=["grid", "tpe"], default="grid",
+                      help="grid (default) or tpe (needs the 'tune' extra; resumable)")
+    tune.add_argument("--scenarios", type=_positive_int, default=None,
+                      help="scenarios per gain set (default: grid 64, tpe 32)")
+    tune.add_argument("--trials", type=_positive_int, default=300, help="TPE trials (default 300)")
+    tune.add_argument("--seed", type=int, default=0, help="TPE sampler seed (trial t uses seed + t)")
+    tune.add_argument("--out", default=None,
+                      help="grid: the gains file (default: the package's baselines/tuned_gains.json); tpe: the run "
+                           "folder (default: results/agents/rivals/<robust|wide|realistic>)")
+    tune.add_argument("--gains-file", default=None,
+                      help="tpe: where a winning TPE rival's gains go (default: baselines/tpe_gains.json)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=_tune)
+    orc = sub.add_parser("oracle", help="ORACLE reference (a bound, not a policy): per scenario of a suite the best "
+                                        "of the tune grid's 60 gain sets (results/agents/oracle)")
+    orc.add_argument("--suite", choices=["robust", "wide", "realistic", "all"], default="all",
+                     help="suite (default all three)")
+    orc.add_argument("--out", default="results/agents/oracle", help="output folder")
+    orc.add_argument("--quiet", action="store_true", help="no progress bar")
+    orc.set_defaults(func=_oracle)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")

@@ -1,0 +1,114 @@
+"""The TPE rival and the oracle reference: batched gain sets score exactly as the evaluator, the TPE study is
+reproducible and resumes to the same trials, limit cycles cost the objective, the oracle keeps each scenario's
+minimum."""
+
+import dataclasses
+import json
+import sys
+
+import pytest
+
+from agents import gainsets as G
+from agents import oracle as O
+from agents import rival as R
+from ehss_gym import cli
+from ehss_gym.benchmark import METRIC_KEYS, run_episodes
+from ehss_gym.suite import load_suite
+
+TASK = "ehss_gym/EHSS-Robust-v0"
+
+
+def _short_suite(name: str, indices: list[int], t1: float):
+    """Scenarios of a committed suite with their windows cut to [1 s, t1] (a fast stand-in, same plants)."""
+    suite = load_suite(name)
+    entries = tuple({**suite.entries[i], "window": [1.0, t1]} for i in indices)
+    return dataclasses.replace(suite, entries=entries, env_kwargs={**suite.env_kwargs, "duration": t1})
+
+
+def test_gain_sets_in_one_batch_score_as_the_evaluator():
+    """Each block of the batch is the episode `ehss_gym.benchmark.run_episodes` gives for that gain set alone
+    (the oracle's numbers are the leaderboard's); the second block checks the block placement."""
+    suite = _short_suite("realistic", [0, 5, 9], 1.6)
+    alone = run_episodes(suite, "eso-arise", range(3))
+    batched = G.run_gain_sets(suite.env_kwargs, suite.entries, [{"omega0": 30.0, "k3": 0.01}, {}])
+    assert batched[0] != batched[1]
+    for ours, theirs in zip(batched[1], alone, strict=True):
+        assert {k: ours[k] for k in METRIC_KEYS} == {k: theirs[k] for k in METRIC_KEYS}
+
+
+def _episode(mu_mm, failure="", limit_cycle=False):
+    return {"mu_mm": mu_mm, "failure": failure, "limit_cycle": limit_cycle, "u_hf_rms": 0.0}
+
+
+def test_the_objective_penalises_limit_cycles():
+    smooth = [_episode(1e-3), _episode(2e-3), _episode(4e-3), _episode(8e-3)]
+    chatter = [_episode(1e-3, limit_cycle=True), *smooth[1:]]
+    a, b = G.aggregate(smooth), G.aggregate(chatter)
+    assert a["mean_log10"] == b["mean_log10"] and a["objective"] == a["mean_log10"]
+    assert b["limit_cycles"] == 0.25
+    assert b["objective"] == pytest.approx(a["objective"] + G.LIMIT_CYCLE_DECADES * 0.25)
+    failed = G.aggregate([_episode(1e-3, failure="stroke_end"), *smooth[1:]])
+    assert failed["failures"] == 0.25 and failed["mean_log10"] > a["mean_log10"]
+
+
+def test_gains_and_search_points_round_trip():
+    point = {"k1": 100.0, "k2": 90.0, "k3": 0.02, "kr": 0.003, "beta": 0.1, "omega0": 50.0, "gamma_scale": 3.0}
+    gains = R.gains_of(point)
+    assert gains["gamma"] == [3.0 * g for g in R.GAMMA]
+    assert R.params_of(gains) == point
+    assert R.params_of({}) == {key: article for key, (article, _, _) in R.SPACE.items()}
+    with pytest.raises(ValueError, match="unknown search parameters"):
+        R.gains_of({"omega": 1.0})
+    with pytest.raises(ValueError, match="not a common scale"):
+        R.params_of({"gamma": [1e-15, 1.0, 1e-3, 5e-10]})
+
+
+def _study(out, trials):
+    return R.run_study(TASK, out, trials=trials, scenarios=2, seed=7, duration=1.2, progress=False)
+
+
+def test_tpe_study_is_reproducible_and_resumes_to_the_same_trials(tmp_path):
+    whole = _study(tmp_path / "a", 4)
+    assert [row["params"] for row in whole[:2]] == [R.params_of(R.grid_gains(TASK)), R.params_of({})]
+    assert len({json.dumps(row["params"], sort_keys=True) for row in whole}) == 4
+    assert [row["params"] for row in _study(tmp_path / "b", 4)] == [row["params"] for row in whole]
+    _study(tmp_path / "c", 3)
+    resumed = _study(tmp_path / "c", 4)
+    key = ("number", "params", "scores")
+    assert [{k: row[k] for k in key} for row in resumed] == [{k: row[k] for k in key} for row in whole]
+    assert len(json.loads((tmp_path / "c" / "study.json").read_text())["trials"]) == 4
+    with pytest.raises(ValueError, match="use another --out folder"):
+        R.run_study(TASK, tmp_path / "c", trials=4, scenarios=3, seed=7, duration=1.2, progress=False)
+
+
+def test_tune_tpe_without_optuna_names_the_extra(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna now raises ImportError
+    assert cli.main(["tune", "--method", "tpe", "--out", str(tmp_path), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == ("error: ehss-gym tune --method tpe needs optuna, which is not "
+                                               "installed: pip install 'ehss-gym[tune]'")
+    assert not any(tmp_path.iterdir())
+
+
+def test_oracle_picks_each_scenarios_minimum():
+    per_set = [[_episode(3.0), _episode(1.0), _episode(2.0)],
+               [_episode(1.0), _episode(0.5, failure="stroke_end"), _episode(2.0)],
+               [_episode(2.0), _episode(4.0), _episode(1.5)]]
+    # a failure counts as 50 mm whatever its mean |e|; a tie keeps the earlier gain set
+    assert O.pick(per_set) == [1, 0, 2]
+
+
+def test_oracle_on_a_suite(monkeypatch):
+    suite = _short_suite("robust", [0, 1, 2, 3], 1.5)
+    sets = [{"omega0": 560.0, "k3": 0.08, "kr": 0.012}, {"omega0": 25.0, "k3": 0.01, "kr": 0.0015}]
+    monkeypatch.setattr(O, "grid", lambda: sets)
+    monkeypatch.setattr("ehss_gym.suite.load_suite", lambda name: suite)
+    monkeypatch.setattr("baselines.tuned.tuned_gains", lambda env_id: sets[0])
+    result = O.oracle("robust", chunk=1, progress=False)
+    each = G.run_gain_sets(suite.env_kwargs, suite.entries, sets)
+    for i, row in enumerate(result["scenarios"]):
+        assert row["mu_mm"] == min(each[0][i]["mu_mm"], each[1][i]["mu_mm"])
+        assert row["gains"] == sets[row["grid_index"]]
+    assert result["rival"]["gains"] == sets[0]
+    assert result["oracle"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
+    assert result["rival"]["oracle_vs_rival"]["ratio"] <= 1.0
+    assert "ORACLE" in result["label"] and "bound" in O.table([result])
