@@ -19,14 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from baselines.tuned import RIVALS
+from baselines.tuned import GRID_RIVALS, strongest
 from ehss_gym.evaluate import policy_key
 from ehss_gym.io import write_atomic, write_json
 from ehss_gym.scoring import iqm, paired_ratio, scored_error
 
 SUITES = ("paper", "robust", "wide", "realistic", "held-out")
-#: the tuned rival of each training distribution: (name, policy spec of `ehss-gym evaluate`)
-TUNED = {cls.distribution: (cls.name, cls.entry_point) for cls in RIVALS.values()}
+#: the strongest tuned rival of each training distribution (`baselines.tuned.strongest`: TPE's where it beat the
+#: grid): (name, policy spec of `ehss-gym evaluate`)
+TUNED = {cls.distribution: (strongest(cls.distribution).name, strongest(cls.distribution).entry_point)
+         for cls in GRID_RIVALS}
 LABELS = {"eso-arise": "residual SAC on eso-arise", "eso-arise-tuned": "residual SAC on eso-arise-tuned",
           "none": "pure SAC"}
 

@@ -27,10 +27,11 @@ Trial 0 is the grid's winner (`baselines/tuned_gains.json`) and trial 1 the arti
 what the grid found. The sampler of trial t is `TPESampler(seed=seed + t, multivariate=True)`: trial t is a
 function of the seed and trials 0..t-1 alone, so a study resumed from its journal (`study.json`, rewritten
 atomically after every trial) is the same as one run without a break. The winner: the `RERANK` best trials
-re-scored on all `TUNE_SCENARIOS` tuning scenarios with full 5 s episodes, the lowest objective there. Then the winner and the grid's
-winner are compared on `HOLDOUT_SCENARIOS` held-back training scenarios (seed `HOLDOUT_SEED`: neither the tuning
-seeds, nor agents.train's EVAL_SEED, nor any suite). The TPE winner is installed as a rival
-(`baselines/tpe_gains.json`) only where it is better there: a lower objective and no more limit cycles.
+re-scored on all `TUNE_SCENARIOS` tuning scenarios with full 5 s episodes, the lowest objective there. Then the
+winner and the grid's winner are compared on `HOLDOUT_SCENARIOS` held-back training scenarios (seed
+`HOLDOUT_SEED`: neither the tuning seeds, nor agents.train's EVAL_SEED, nor any suite). The TPE winner is
+installed as a rival (`baselines/tpe_gains.json`) only where it is better there: a lower objective and no more
+limit cycles.
 """
 
 from __future__ import annotations
@@ -290,8 +291,33 @@ def report(env_id: str, out: str | Path, rows: list[dict[str, Any]], grid_file: 
         "", f"Regenerate: `ehss-gym tune --method tpe --env {env_id} --out {out}` (resumes the study in "
         f"{out}/study.json; objective over trials: objective.png).", ""]
     write_atomic(out / "summary.md", "\n".join(lines))
+    write_atomic(out.parent / "tables.md", overview(out.parent))
     _install(env_id, summary if wins else None, out, gains_file)
     return summary
+
+
+def overview(folder: str | Path) -> str:
+    """The markdown table of every study summary in `folder`'s subfolders: grid winner against TPE winner on the
+    held-back training scenarios."""
+    lines = ["# TPE rivals against the grid's, on held-back training scenarios", "",
+             f"Each distribution: {HOLDOUT_SCENARIOS} scenarios of `reset(seed={HOLDOUT_SEED})` (neither the tuning "
+             "seeds nor a suite), 5 s episodes scored after 1 s. Objective = mean log10 of the scored mean |e| [m] "
+             f"+ {LIMIT_CYCLE_DECADES:g} x the limit-cycle share (lower is better). Written by "
+             "`ehss-gym tune --method tpe --env ID` (one folder per distribution: summary.md, objective.png).", "",
+             "| distribution, gains | objective | mean log10 | IQM [um] | median [um] | limit cycles | failures "
+             "| median u_hf_rms |", "|---|---|---|---|---|---|---|---|"]
+    for env_id, (short, _) in DISTRIBUTIONS.items():
+        path = Path(folder) / short / "summary.json"
+        if not path.is_file():
+            continue
+        summary = json.loads(path.read_text())
+        held = summary["holdout"]
+        verdict = f"rival `{summary['rival']}`" if summary["tpe_better"] else "not better: no rival"
+        lines += [_row(f"{env_id}: TPE (trial {summary['winner']['number']} of {summary['trials']}; {verdict})",
+                       held["tpe"]),
+                  _row(f"{env_id}: grid {summary['grid_gains']}", held["grid"]),
+                  _row(f"{env_id}: article", held["article"])]
+    return "\n".join(lines) + "\n"
 
 
 def _install(env_id: str, summary: dict[str, Any] | None, out: Path, gains_file: str | Path) -> None:

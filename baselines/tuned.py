@@ -1,15 +1,25 @@
-"""ESO-ARISE with one gain set tuned per training distribution: the honest classical rival of learned agents.
+"""ESO-ARISE with one gain set tuned per training distribution: the honest classical rivals of learned agents.
 
-The gains live in `tuned_gains.json` next to this file, written by `ehss-gym tune --env ID` (`agents.tune`:
-a grid over the observer bandwidth omega0 and the feedback gains k3, kr on the training env's scenarios only,
-never on a benchmark suite). Each name uses the gains of one distribution; `baselines.make_policy` takes the
-names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
+Two tunings, both on the training env's scenarios only, never on a benchmark suite:
+
+- the grid (`ehss-gym tune --env ID`, `agents.tune`): observer bandwidth omega0 and a common scale of k3, kr;
+  gains in `tuned_gains.json` next to this file; the rivals eso-arise-tuned(-realistic, -wide);
+- optuna's TPE over all the gains (`ehss-gym tune --method tpe --env ID`, `agents.rival`): k1, k2, k3, kr, beta,
+  omega0 and a scale of the adaptation rates, objective penalising limit cycles; gains in `tpe_gains.json`,
+  written only for the distributions where the TPE winner beats the grid's on held-back training scenarios;
+  the rivals eso-arise-tpe(-realistic, -wide), registered only where `tpe_gains.json` has their gains.
+
+`strongest(distribution)` is the rival the project's goals refer to: the TPE one where it exists, else the
+grid's. `baselines.make_policy` takes the names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
 
 | name                       | entry point                                 | tuned on                      |
 |----------------------------|---------------------------------------------|-------------------------------|
 | eso-arise-tuned            | baselines.tuned:eso_arise_tuned             | ehss_gym/EHSS-Robust-v0       |
 | eso-arise-tuned-realistic  | baselines.tuned:eso_arise_tuned_realistic   | ehss_gym/EHSS-Realistic-v0    |
 | eso-arise-tuned-wide       | baselines.tuned:eso_arise_tuned_wide        | ehss_gym/EHSS-v0              |
+| eso-arise-tpe              | baselines.tuned:eso_arise_tpe               | ehss_gym/EHSS-Robust-v0       |
+| eso-arise-tpe-realistic    | baselines.tuned:eso_arise_tpe_realistic     | ehss_gym/EHSS-Realistic-v0    |
+| eso-arise-tpe-wide         | baselines.tuned:eso_arise_tpe_wide          | ehss_gym/EHSS-v0              |
 """
 
 from __future__ import annotations
@@ -27,11 +37,17 @@ TPE_GAINS_FILE = Path(__file__).with_name("tpe_gains.json")
 
 
 @cache
-def tuned_gains(env_id: str) -> dict[str, float]:
-    """The gains tuned on `env_id` (`EsoArise` keyword arguments), from `GAINS_FILE`."""
-    table = json.loads(GAINS_FILE.read_text()) if GAINS_FILE.is_file() else {}
+def _table(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def tuned_gains(env_id: str, path: Path = GAINS_FILE) -> dict[str, Any]:
+    """The gains tuned on `env_id` (`EsoArise` keyword arguments), from `path` (`GAINS_FILE` or
+    `TPE_GAINS_FILE`)."""
+    table = _table(Path(path))
     if env_id not in table:
-        raise ValueError(f"no tuned ESO-ARISE gains for {env_id!r} in {GAINS_FILE}; run `ehss-gym tune --env "
+        method = " --method tpe" if Path(path).name == TPE_GAINS_FILE.name else ""
+        raise ValueError(f"no tuned ESO-ARISE gains for {env_id!r} in {path}; run `ehss-gym tune{method} --env "
                          f"{env_id}`")
     return dict(table[env_id]["gains"])
 
@@ -43,10 +59,12 @@ class EsoAriseTuned(EsoArise):
     distribution = "ehss_gym/EHSS-Robust-v0"
     #: the `module:factory` spec under which `ehss-gym evaluate` reaches it (defined below)
     entry_point = "baselines.tuned:eso_arise_tuned"
+    gains_file = GAINS_FILE
 
     def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1,
                  **gains: Any) -> None:
-        super().__init__(obs_index, sensors, dt, u_max, num_envs, **{**tuned_gains(self.distribution), **gains})
+        tuned = tuned_gains(self.distribution, self.gains_file)
+        super().__init__(obs_index, sensors, dt, u_max, num_envs, **{**tuned, **gains})
 
 
 class EsoAriseTunedRealistic(EsoAriseTuned):
@@ -61,27 +79,71 @@ class EsoAriseTunedWide(EsoAriseTuned):
     entry_point = "baselines.tuned:eso_arise_tuned_wide"
 
 
+class EsoAriseTpe(EsoAriseTuned):
+    name = "eso-arise-tpe"
+    entry_point = "baselines.tuned:eso_arise_tpe"
+    gains_file = TPE_GAINS_FILE
+
+
+class EsoAriseTpeRealistic(EsoAriseTpe):
+    name = "eso-arise-tpe-realistic"
+    distribution = "ehss_gym/EHSS-Realistic-v0"
+    entry_point = "baselines.tuned:eso_arise_tpe_realistic"
+
+
+class EsoAriseTpeWide(EsoAriseTpe):
+    name = "eso-arise-tpe-wide"
+    distribution = "ehss_gym/EHSS-v0"
+    entry_point = "baselines.tuned:eso_arise_tpe_wide"
+
+
+GRID_RIVALS = (EsoAriseTuned, EsoAriseTunedRealistic, EsoAriseTunedWide)
+#: the TPE rivals whose gains `TPE_GAINS_FILE` holds (the distributions where TPE beat the grid)
+TPE_RIVALS = tuple(cls for cls in (EsoAriseTpe, EsoAriseTpeRealistic, EsoAriseTpeWide)
+                   if cls.distribution in _table(TPE_GAINS_FILE))
 #: name -> class, the registry entries of the rivals
-RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in (EsoAriseTuned, EsoAriseTunedRealistic,
-                                                                    EsoAriseTunedWide)}
+RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in GRID_RIVALS + TPE_RIVALS}
+
+
+def strongest(distribution: str) -> type[EsoAriseTuned]:
+    """The rival of `distribution` that the goals refer to: the TPE one where it exists, else the grid's."""
+    for cls in TPE_RIVALS + GRID_RIVALS:
+        if cls.distribution == distribution:
+            return cls
+    raise ValueError(f"no tuned rival for {distribution!r}; valid: {sorted({c.distribution for c in GRID_RIVALS})}")
+
+
+def _make(cls: type[EsoAriseTuned], env: Any) -> EsoAriseTuned:
+    from . import make_policy
+
+    return make_policy(cls.name, env)
 
 
 def eso_arise_tuned(env: Any) -> EsoAriseTuned:
     """Entry point of "eso-arise-tuned" for `env` (single or vector)."""
-    from . import make_policy
-
-    return make_policy(EsoAriseTuned.name, env)
+    return _make(EsoAriseTuned, env)
 
 
 def eso_arise_tuned_realistic(env: Any) -> EsoAriseTuned:
     """Entry point of "eso-arise-tuned-realistic" for `env` (single or vector)."""
-    from . import make_policy
-
-    return make_policy(EsoAriseTunedRealistic.name, env)
+    return _make(EsoAriseTunedRealistic, env)
 
 
 def eso_arise_tuned_wide(env: Any) -> EsoAriseTuned:
     """Entry point of "eso-arise-tuned-wide" for `env` (single or vector)."""
-    from . import make_policy
+    return _make(EsoAriseTunedWide, env)
 
-    return make_policy(EsoAriseTunedWide.name, env)
+
+def eso_arise_tpe(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tpe" for `env` (single or vector)."""
+    return _make(EsoAriseTpe, env)
+
+
+def eso_arise_tpe_realistic(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tpe-realistic" for `env` (single or vector)."""
+    return _make(EsoAriseTpeRealistic, env)
+
+
+def eso_arise_tpe_wide(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-tpe-wide" for `env` (single or vector)."""
+    return _make(EsoAriseTpeWide, env)

@@ -4,6 +4,7 @@ minimum."""
 
 import dataclasses
 import json
+import shutil
 import sys
 
 import pytest
@@ -112,3 +113,38 @@ def test_oracle_on_a_suite(monkeypatch):
     assert result["oracle"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
     assert result["rival"]["oracle_vs_rival"]["ratio"] <= 1.0
     assert "ORACLE" in result["label"] and "bound" in O.table([result])
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """A finished 3-trial study's folder."""
+    out = tmp_path_factory.mktemp("study")
+    _study(out, 3)
+    return out
+
+
+def _scores(objective, cycles):
+    return {"objective": objective, "mean_log10": objective, "iqm": 1e-6, "median": 1e-6, "failures": 0.0,
+            "limit_cycles": cycles, "median_u_hf_rms": 0.001}
+
+
+@pytest.mark.parametrize(("tpe", "installed"), [(_scores(-6.2, 0.0), True), (_scores(-6.2, 0.1), False),
+                                                (_scores(-5.9, 0.0), False)])
+def test_report_installs_the_tpe_rival_only_where_it_beats_the_grid(monkeypatch, tmp_path, tpe, installed, study):
+    out = tmp_path / "robust"
+    shutil.copytree(study, out)
+    rows = _study(out, 3)  # resumed: nothing left to run
+    winner = {"number": 2, "gains": rows[2]["gains"], "params": rows[2]["params"], "scores": rows[2]["scores"]}
+    monkeypatch.setattr(R, "select", lambda env_id, rows: winner)
+    monkeypatch.setattr(R, "compare", lambda env_id, candidates: {"tpe": tpe, "grid": _scores(-6.0, 0.05),
+                                                                  "article": _scores(-4.0, 0.3)})
+    gains_file = tmp_path / "tpe_gains.json"
+    gains_file.write_text(json.dumps({TASK: {"gains": {"omega0": 1.0}}, "other": {"gains": {}}}))
+    summary = R.report(TASK, out, rows, gains_file=gains_file)
+    table = json.loads(gains_file.read_text())
+    assert summary["tpe_better"] is installed and (summary["rival"] == "eso-arise-tpe") is installed
+    assert "other" in table and (TASK in table) is installed
+    if installed:
+        assert table[TASK]["gains"] == rows[2]["gains"] and table[TASK]["study"] == str(out / "study.json")
+    assert (out / "objective.png").stat().st_size > 0
+    assert "| ehss_gym/EHSS-Robust-v0: TPE (trial 2 of 3;" in (tmp_path / "tables.md").read_text()

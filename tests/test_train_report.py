@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from agents.report import report
+from agents.report import TUNED, report
 from ehss_gym.evaluate import policy_key
 
 
@@ -13,6 +13,8 @@ def _episodes(mu_mm, cycles=()):
 
 
 def test_report_pairs_seeds_with_the_references(tmp_path):
+    """The tuned reference is the distribution's strongest rival (TPE's where it beat the grid)."""
+    rival, rival_spec = TUNED["ehss_gym/EHSS-Robust-v0"]
     runs, ev = tmp_path / "runs", tmp_path / "eval"
     n = 8
     for seed, factor in ((0, 0.5), (1, 0.25)):
@@ -28,7 +30,7 @@ def test_report_pairs_seeds_with_the_references(tmp_path):
         (ev / "robust").mkdir(parents=True, exist_ok=True)
         (ev / "robust" / f"{policy_key(str(run / 'model.zip'))}.json").write_text(
             json.dumps({"complete": True, "episodes": episodes}))
-    for spec, factor in (("eso-arise", 1.0), ("baselines.tuned:eso_arise_tuned", 0.5)):
+    for spec, factor in (("eso-arise", 1.0), (rival_spec, 0.5)):
         (ev / "robust" / f"{policy_key(spec)}.json").write_text(
             json.dumps({"complete": True, "episodes": _episodes([0.01 * factor * (1 + i) for i in range(n)])}))
     summary = report(runs, ev, tmp_path)
@@ -36,12 +38,12 @@ def test_report_pairs_seeds_with_the_references(tmp_path):
     agent = rows["residual SAC on eso-arise"]
     assert agent["seeds"] == 2 and agent["limit_cycles"] == [1 / n, 1 / n]
     assert [r["ratio"] for r in agent["vs"]["eso-arise"]] == pytest.approx([0.5, 0.25])
-    assert [r["ratio"] for r in agent["vs"]["eso-arise-tuned"]] == pytest.approx([1.0, 0.5])
+    assert [r["ratio"] for r in agent["vs"][rival]] == pytest.approx([1.0, 0.5])
     assert agent["iqm_mm"][0] == pytest.approx(0.5 * rows["eso-arise"]["iqm_mm"][0])
     assert summary["suites"]["paper"] == []
     assert "| residual SAC on eso-arise | 2 |" in (tmp_path / "tables.md").read_text()
     assert (tmp_path / "learning_curves.png").stat().st_size > 0
-    assert summary["references"]["eso-arise-tuned"] == "baselines.tuned:eso_arise_tuned"
+    assert summary["references"][rival] == rival_spec
 
 
 def test_report_refuses_runs_of_two_training_distributions(tmp_path):
