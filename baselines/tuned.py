@@ -105,12 +105,10 @@ TPE_RIVALS = tuple(cls for cls in (EsoAriseTpe, EsoAriseTpeRealistic, EsoAriseTp
 RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in GRID_RIVALS + TPE_RIVALS}
 
 
-def strongest(distribution: str) -> type[EsoAriseTuned]:
-    """The rival of `distribution` that the goals refer to: the TPE one where it exists, else the grid's."""
-    for cls in TPE_RIVALS + GRID_RIVALS:
-        if cls.distribution == distribution:
-            return cls
-    raise ValueError(f"no tuned rival for {distribution!r}; valid: {sorted({c.distribution for c in GRID_RIVALS})}")
+def strongest(distribution: str) -> type[EsoAriseTuned] | None:
+    """The rival of `distribution` that the goals refer to: the TPE one where it exists, else the grid's (None
+    for a distribution without a tuned rival)."""
+    return next((cls for cls in TPE_RIVALS + GRID_RIVALS if cls.distribution == distribution), None)
 
 
 def _make(cls: type[EsoAriseTuned], env: Any) -> EsoAriseTuned:
