@@ -7,13 +7,18 @@ import json
 import shutil
 import sys
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 from agents import gainsets as G
 from agents import oracle as O
 from agents import rival as R
+from baselines import list_rivals, make_policy
+from baselines import tuned as T
 from ehss_gym import cli
 from ehss_gym.benchmark import METRIC_KEYS, run_episodes
+from ehss_gym.submissions import load_policy
 from ehss_gym.suite import load_suite
 
 TASK = "ehss_gym/EHSS-Robust-v0"
@@ -148,3 +153,33 @@ def test_report_installs_the_tpe_rival_only_where_it_beats_the_grid(monkeypatch,
         assert table[TASK]["gains"] == rows[2]["gains"] and table[TASK]["study"] == str(out / "study.json")
     assert (out / "objective.png").stat().st_size > 0
     assert "| ehss_gym/EHSS-Robust-v0: TPE (trial 2 of 3;" in (tmp_path / "tables.md").read_text()
+
+
+def test_tpe_rivals_are_the_distributions_where_tpe_won():
+    table = json.loads(T.TPE_GAINS_FILE.read_text())
+    assert sorted(cls.distribution for cls in T.TPE_RIVALS) == sorted(table)
+    assert set(table) <= set(R.DISTRIBUTIONS)
+    for env_id, (_, name) in R.DISTRIBUTIONS.items():
+        # the goals' rival: TPE's where it won, else the grid's
+        grid = next(cls.name for cls in T.GRID_RIVALS if cls.distribution == env_id)
+        assert T.strongest(env_id).name == (name if env_id in table else grid)
+    assert T.strongest("ehss_gym/EHSS-Nominal-v0") is None
+
+
+@pytest.mark.parametrize("cls", T.TPE_RIVALS, ids=lambda cls: cls.name)
+def test_tpe_rivals_load_and_act(cls):
+    gains = json.loads(T.TPE_GAINS_FILE.read_text())[cls.distribution]["gains"]
+    assert cls.name in list_rivals()
+    env = gym.make(cls.distribution)
+    policy = make_policy(cls.name, env)
+    assert (policy.k1, policy.k2, policy.k3, policy.kr, policy.beta, policy.eso.omega0) == tuple(
+        gains[key] for key in ("k1", "k2", "k3", "kr", "beta", "omega0"))
+    assert policy.gamma.tolist() == gains["gamma"]
+    vec = gym.make_vec(cls.distribution, num_envs=3, vectorization_mode="vector_entry_point")
+    loaded = load_policy(cls.entry_point, vec)
+    assert type(loaded) is cls and loaded.num_envs == 3
+    obs, _ = vec.reset(seed=5)
+    for _ in range(50):
+        action, _ = loaded.predict(obs)
+        obs, *_ = vec.step(action)
+    assert action.shape == (3, 1) and np.isfinite(action).all() and np.any(action != 0)
