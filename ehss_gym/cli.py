@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -113,8 +114,17 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _leaderboard(args: argparse.Namespace) -> int:
     from .extras import require
     from .leaderboard import leaderboard
+    from .site import build_site, site_page
     from .suite import list_suites
 
+    if args.site_only:
+        try:
+            page = build_site(args.out)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {page}")
+        return _screenshot(page, args.screenshot, args.suite)
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
 
@@ -127,7 +137,16 @@ def _leaderboard(args: argparse.Namespace) -> int:
         return 1
     for board in boards:
         print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
-    print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json, figures/ and site/index.html")
+    return _screenshot(site_page(args.out), args.screenshot, args.suite)
+
+
+def _screenshot(page: Path, png: str | None, suite: str) -> int:
+    if png is not None:
+        from .site import take_screenshot
+
+        take_screenshot(page, png, None if suite == "all" else suite)
+        print(f"wrote {png}")
     return 0
 
 
@@ -233,10 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
     lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
-    lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
+    lb.add_argument("--suite", default="all", help="a suite name, or all (default); with --screenshot, the suite shown")
     _add_run_options(lb, default_out="results/leaderboard")
     lb.add_argument("--submissions", default=None,
                     help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
+    lb.add_argument("--site-only", action="store_true",
+                    help="only rebuild OUT/site/index.html from the OUT/<suite>.json files (evaluates nothing)")
+    lb.add_argument("--screenshot", metavar="PNG", default=None,
+                    help="also save a screenshot of the page (headless Chromium; the 'test' extra)")
     lb.set_defaults(func=_leaderboard)
     return parser
 

@@ -2,9 +2,10 @@
 
 For each suite, every policy is evaluated (`ehss_gym.evaluate`) and out/<suite>.json, .csv and .md are written
 with the figures out/figures/<suite>-{bars,errors,profile}.png; out/README.md gathers one line per policy and
-suite. The per-episode results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes
-from (keyed by suite hash and policy); they are not committed, so that the command run on a fresh checkout
-recomputes every number. Delete them to recompute after changing the code.
+suite, and out/site/index.html shows them all as one page to browse (`ehss_gym.site`). The per-episode
+results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes from (keyed by suite
+hash and policy); they are not committed, so that the command run on a fresh checkout recomputes every number.
+Delete them to recompute after changing the code.
 
 Submissions are listed in a committed JSON file (default results/leaderboard/submissions.json):
 {"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}.
@@ -24,6 +25,7 @@ from .evaluate import format_ci as _ci
 from .extras import require
 from .io import write_atomic, write_json
 from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
+from .site import build_site, scenario_table
 from .suite import list_suites, load_suite
 
 DEFAULT_OUT = "results/leaderboard"
@@ -81,7 +83,8 @@ def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: i
             "seeds": {"suite": suite.seed, "bootstrap": BOOTSTRAP_SEED},
             "wall_s": sum(row["wall_s"] for row in rows.values()),
             "wall_s_this_run": time.perf_counter() - tic,
-            "policies": dict(sorted(rows.items(), key=lambda kv: kv[1]["mu_mm"]["iqm"]["value"]))}, episodes
+            "policies": dict(sorted(rows.items(), key=lambda kv: kv[1]["mu_mm"]["iqm"]["value"])),
+            "scenarios": scenario_table(suite, episodes)}, episodes
 
 
 CSV_FIELDS = ("policy", "iqm_mm", "iqm_lo", "iqm_hi", "median_mm", "median_lo", "median_hi", "mean_mm", "mean_lo",
@@ -143,55 +146,77 @@ def to_markdown(board: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _styles(n: int) -> list[dict[str, Any]]:
+    """n distinct (colour, line style) pairs: 10 colours against 4 styles, whose cycles meet again only at 20."""
+    styles = ("-", "--", ":", "-.")
+    return [{"color": f"C{i % 10}", "linestyle": styles[i % len(styles)]} for i in range(n)]
+
+
 def figures(board: dict[str, Any], episodes: dict[str, list[dict[str, Any]]], folder: Path) -> None:
-    """Bars of IQM and score with their CIs, per-scenario errors on a log scale, performance profiles."""
+    """Bars of IQM and score with their CIs, per-scenario errors on a log scale, performance profiles; one row
+    per policy (best IQM on top), names on the y axis, so that 13-19 policies stay readable."""
     mpl = require("matplotlib", "tools", "ehss-gym leaderboard (figures)")
     mpl.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.patches import Patch
+
+    from .site import FAMILIES, family
 
     name, rows = board["suite"], board["policies"]
     labels = list(rows)
-    x = np.arange(len(labels))
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for ax, key, title, log in ((axes[0], "iqm", "IQM of mean |e| [mm]", True), (axes[1], None, "score", False)):
+    y = np.arange(len(labels))
+    height = 1.3 + 0.28 * len(labels)
+    families = [family(rows[p]["policy"]) for p in labels]
+    family_colour = {key: f"C{i}" for i, key in enumerate(FAMILIES)}
+    present = [key for key in FAMILIES if key in families]
+    handles = [Patch(color=family_colour[k], label=FAMILIES[k]) for k in present]
+    fig, axes = plt.subplots(1, 2, figsize=(10, height + 0.4), sharey=True, layout="constrained")
+    for ax, key, xlabel in ((axes[0], "iqm", "IQM of mean |e| [mm] (log scale)"),
+                            (axes[1], None, "score (PI = 0, ESO-ARISE = 100)")):
         d = [rows[p]["mu_mm"]["iqm"] if key else rows[p]["score"] for p in labels]
         v = np.array([e["value"] for e in d])
         err = np.array([[e["value"] - e["ci95"][0], e["ci95"][1] - e["value"]] for e in d]).T
-        ax.bar(x, v, yerr=err, capsize=4, color="C0")
-        ax.set_xticks(x, labels, rotation=20)
-        ax.set_title(title)
-        if log:
-            ax.set_yscale("log")
-    fig.suptitle(f"suite {name}: 95 % CIs")
-    fig.tight_layout()
+        ax.barh(y, v, xerr=err, capsize=3, color=[family_colour[f] for f in families])
+        ax.set_xlabel(xlabel)
+        ax.grid(axis="x", alpha=0.3)
+        if key:
+            ax.set_xscale("log")
+    axes[0].set_yticks(y, labels)
+    axes[0].invert_yaxis()
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
+    fig.suptitle(f"suite {name}: IQM and score with 95 % CIs")
     write_atomic(folder / f"{name}-bars.png", _png(fig, plt))
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = plt.subplots(figsize=(8, height + 0.4), layout="constrained")
     rng = np.random.default_rng(0)
     for j, p in enumerate(labels):
         e = scored_error(episodes[p])
-        ax.scatter(j + rng.uniform(-0.25, 0.25, e.size), e, s=6, alpha=0.6)
-        ax.boxplot(e, positions=[j], widths=0.6, showfliers=False)
-    ax.set_yscale("log")
-    ax.set_ylim(FLOOR_MM * 0.5 if ax.get_ylim()[0] < FLOOR_MM else None, FAIL_MM * 2)
-    ax.set_xticks(x, labels)
-    ax.set_ylabel("mean |e| per scenario [mm]")
-    ax.set_title(f"suite {name}: per-scenario error (failures at {FAIL_MM:g} mm)")
-    fig.tight_layout()
+        ax.scatter(e, j + rng.uniform(-0.25, 0.25, e.size), s=6, alpha=0.6, color=family_colour[families[j]])
+        ax.boxplot(e, positions=[j], widths=0.6, showfliers=False, vert=False)
+    ax.set_xscale("log")
+    ax.set_xlim(FLOOR_MM * 0.5 if ax.get_xlim()[0] < FLOOR_MM else None, FAIL_MM * 2)
+    ax.axvline(FAIL_MM, color="0.5", linestyle="--", linewidth=1)
+    ax.set_yticks(y, labels)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"mean |e| per scenario [mm] (log scale; failures at {FAIL_MM:g} mm, dashed)")
+    ax.grid(axis="x", alpha=0.3)
+    ax.set_title(f"suite {name}: per-scenario error")
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
     write_atomic(folder / f"{name}-errors.png", _png(fig, plt))
 
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for p in labels:
+    fig, ax = plt.subplots(figsize=(10, max(4.0, 0.9 + 0.22 * len(labels))))
+    for p, style in zip(labels, _styles(len(labels)), strict=True):
         # the exact empirical profile of the scenarios (the JSON holds it on a fixed grid of tau)
         e = np.sort(scored_error(episodes[p]))
         ax.step(np.concatenate(([FLOOR_MM], e, [FAIL_MM * 2])), np.concatenate(([0.0], np.arange(1, e.size + 1)
-                / e.size, [1.0])), where="post", label=p)
+                / e.size, [1.0])), where="post", label=p, **style)
     ax.set_xscale("log")
-    ax.set_xlabel("tau [mm]")
+    ax.set_xlabel("tau [mm] (log scale)")
     ax.set_ylabel("share of scenarios with mean |e| < tau")
+    ax.grid(alpha=0.3)
     ax.set_title(f"suite {name}: performance profile")
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
     fig.tight_layout()
     write_atomic(folder / f"{name}-profile.png", _png(fig, plt))
 
@@ -238,4 +263,5 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
         boards.append(board)
     if set(suites) == set(list_suites()):
         write_atomic(out / "README.md", index_markdown(boards))
+    build_site(out)
     return boards

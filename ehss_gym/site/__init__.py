@@ -1,0 +1,177 @@
+"""The leaderboard as one static web page: OUT/site/index.html, written by `ehss-gym leaderboard`.
+
+The page is built from the leaderboard's JSON files (OUT/<suite>.json) alone, so `ehss-gym leaderboard
+--site-only` rebuilds it without evaluating anything. Everything it shows is embedded in index.html (the data as a
+JSON <script>, since a page opened from file:// may not fetch; the stylesheet and the script of this folder,
+written for it, inlined), and the suite figures are copied next to it (OUT/site/figures/, relative links): it
+opens from the file system or any static server and fetches nothing from the network.
+
+Per-scenario results (the drill-down) come from the "scenarios" entry that `scenario_table` adds to each suite's
+JSON; a JSON written before that entry existed still builds, and its drill-down says how to get them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..io import write_atomic
+from ..scoring import FAIL_MM, scored_error
+
+ASSETS = Path(__file__).parent
+#: policy families, as the page's filter names them
+FAMILIES = {"article": "article baselines", "rival": "tuned rivals", "learned": "learned agents",
+            "other": "other submissions"}
+FIGURE_KINDS = ("bars", "errors", "profile")
+#: Debian's Chromium, which `take_screenshot` and the browser tests drive (playwright's own browser download is
+#: not used), and its flags for a headless run that contacts nothing by itself
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run")
+
+
+def family(spec: str) -> str:
+    """The family of a leaderboard row's policy spec: one of `FAMILIES`."""
+    import baselines
+    from baselines.tuned import RIVALS
+
+    if spec in baselines.list_policies():
+        return "article"
+    if spec in RIVALS or spec in {cls.entry_point for cls in RIVALS.values()}:
+        return "rival"
+    # a model file (load_policy reads SB3 zips); an entry point has a ':' and no file suffix
+    if spec.endswith(".zip"):
+        return "learned"
+    return "other"
+
+
+def _number(value: Any) -> Any:
+    """A parameter value the page's JSON can carry: JSON has no infinity (e.g. u_sat = inf, no saturation)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+def scenario_table(suite: Any, episodes: dict[str, Sequence[dict[str, Any]]]) -> dict[str, Any]:
+    """The per-scenario results of every policy on `suite` (a `Suite`), for the page's drill-down.
+
+    Returns columns over the suite's scenarios, in index order: "label", the reference and force classes, the
+    plant parameters that vary over the suite (SI units; the ones that do not vary say nothing about why one
+    scenario is harder than another) and, per policy, the scored mean |e| [mm] (failures count as FAIL_MM),
+    the failure ("" if none), the limit-cycle flag and u_hf_rms [-].
+    """
+    entries = suite.entries
+    for name, eps in episodes.items():
+        if [ep["index"] for ep in eps] != list(range(len(entries))):
+            raise ValueError(f"episodes of {name!r} do not cover the {len(entries)} scenarios of suite "
+                             f"{suite.name!r} in order")
+    params = [e["scenario"]["params"] for e in entries]
+    varying = [key for key in params[0] if len({json.dumps(p[key]) for p in params}) > 1]
+    return {
+        "label": [e["label"] for e in entries],
+        "reference": [e["scenario"]["trajectory"]["kind"] for e in entries],
+        "force": [e["scenario"]["force"]["kind"] for e in entries],
+        "params": {key: [_number(p[key]) for p in params] for key in varying},
+        "results": {name: {"mu_mm": scored_error(eps).tolist(), "failure": [ep["failure"] for ep in eps],
+                           "limit_cycle": [ep["limit_cycle"] for ep in eps],
+                           "u_hf_rms": [ep["u_hf_rms"] for ep in eps]}
+                    for name, eps in episodes.items()},
+    }
+
+
+def read_boards(out: str | Path) -> list[dict[str, Any]]:
+    """The leaderboard JSON files in `out` (every OUT/*.json with a suite hash), built-in suites first in their
+    order, then the others by name."""
+    from ..suite import list_suites
+
+    boards = []
+    for path in sorted(Path(out).glob("*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+        if isinstance(data, dict) and "suite_hash" in data:
+            if not isinstance(data.get("policies"), dict) or "suite" not in data:
+                raise ValueError(f"{path}: a leaderboard file needs 'suite' and 'policies'; rewrite it with "
+                                 "`ehss-gym leaderboard`")
+            boards.append(data)
+    order = {name: i for i, name in enumerate(list_suites())}
+    return sorted(boards, key=lambda b: (order.get(b["suite"], len(order)), b["suite"]))
+
+
+def site_data(boards: Sequence[dict[str, Any]], figures: dict[str, list[str]]) -> dict[str, Any]:
+    """What the page shows: each board as written (less the profile grids, which the figures show), each policy
+    with its family, and the figure files of each suite (relative to the page)."""
+    suites = []
+    for board in boards:
+        policies = {name: {**{k: v for k, v in row.items() if k != "profile"}, "family": family(row["policy"])}
+                    for name, row in board["policies"].items()}
+        suites.append({**board, "policies": policies, "figures": figures.get(board["suite"], []),
+                       "scenarios": board.get("scenarios")})
+    return {"suites": suites, "families": FAMILIES, "fail_mm": FAIL_MM}
+
+
+def _inline_json(obj: Any) -> str:
+    # inside <script> only "</" can end the element early; JSON allows "<\/" for it
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def site_page(out: str | Path) -> Path:
+    """Where `build_site` writes the page for the leaderboard folder `out`."""
+    return Path(out) / "site" / "index.html"
+
+
+def build_site(out: str | Path) -> Path:
+    """Write OUT/site/index.html (and copy the figures to OUT/site/figures/) from the leaderboard files in `out`;
+    returns the page's path. Raises `ValueError` if `out` holds no leaderboard file."""
+    out = Path(out)
+    boards = read_boards(out)
+    if not boards:
+        raise ValueError(f"no leaderboard files (<suite>.json) in {str(out)!r}: run `ehss-gym leaderboard` first")
+    site = site_page(out).parent
+    figures: dict[str, list[str]] = {}
+    for board in boards:
+        for kind in FIGURE_KINDS:
+            source = out / "figures" / f"{board['suite']}-{kind}.png"
+            if source.is_file():
+                (site / "figures").mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(source, site / "figures" / source.name)
+                figures.setdefault(board["suite"], []).append(f"figures/{source.name}")
+    page = (ASSETS / "page.html").read_text()
+    for marker, text in (("/*STYLE*/", (ASSETS / "style.css").read_text()),
+                         ("/*SCRIPT*/", (ASSETS / "app.js").read_text()),
+                         ("/*DATA*/", _inline_json(site_data(boards, figures)))):
+        page = page.replace(marker, text, 1)
+    return write_atomic(site_page(out), page)
+
+
+def launch_chromium(playwright: Any) -> Any:
+    """A headless Debian Chromium (`CHROMIUM`) under a started playwright; a missing browser raises
+    `FileNotFoundError` saying how to install it."""
+    if not Path(CHROMIUM).is_file():
+        raise FileNotFoundError(f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium)")
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=list(CHROMIUM_ARGS))
+
+
+def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1400) -> Path:
+    """Save a screenshot of the top of `page` (the view of `suite`, default the first: its table and the start of
+    the best policy's drill-down) to `png`, `width` CSS pixels wide."""
+    from ..extras import require
+
+    sync_api = require("playwright.sync_api", "test", "a screenshot of the leaderboard page")
+    page = Path(page).resolve()
+    with sync_api.sync_playwright() as pw:
+        browser = launch_chromium(pw)
+        try:
+            view = browser.new_page(viewport={"width": width, "height": 1200})
+            view.goto(page.as_uri() + (f"#suite={suite}" if suite else ""))
+            view.locator("#board tbody tr").first.click()
+            view.evaluate("window.scrollTo(0, 0)")
+            image = view.screenshot()
+        finally:
+            browser.close()
+    return write_atomic(png, image)
