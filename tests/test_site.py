@@ -1,0 +1,234 @@
+"""The leaderboard page in a real browser (Debian's headless Chromium driven by playwright): every suite and policy
+row of the JSON with its numbers, sorting, the family filter, the per-scenario drill-down, no console errors and
+no request that leaves the page's own origin; from the file system and from a static server."""
+
+import functools
+import http.server
+import json
+import re
+import shutil
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_benchmark import tiny_suite
+
+from ehss_gym.cli import main
+from ehss_gym.leaderboard import leaderboard
+from ehss_gym.site import build_site, launch_chromium, read_boards
+from ehss_gym.suite import suite_text
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need the 'test' extra")
+
+COMMITTED = Path(__file__).parents[1] / "results" / "leaderboard"
+NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[+-]?\d+)?")
+
+
+def full_open(env):
+    """An entry point whose policy opens the valve fully: every episode fails at the stroke end."""
+
+    class FullOpen:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.ones((len(obs), 1), dtype=np.float32), state
+
+    return FullOpen()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_api.sync_playwright() as pw:
+        browser = launch_chromium(pw)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def page(browser):
+    """A fresh page that records console errors, page errors and every requested URL; the test fails if the page
+    logged an error."""
+    view = browser.new_page(viewport={"width": 1400, "height": 900})
+    view.errors, view.requests = [], []
+    view.on("console", lambda msg: view.errors.append(msg.text) if msg.type == "error" else None)
+    view.on("pageerror", lambda exc: view.errors.append(str(exc)))
+    view.on("request", lambda request: view.requests.append(request.url))
+    yield view
+    view.close()
+    assert view.errors == []
+
+
+@pytest.fixture(scope="module")
+def committed_site(tmp_path_factory):
+    """The page built from copies of the committed leaderboard files."""
+    out = tmp_path_factory.mktemp("committed")
+    for path in COMMITTED.glob("*.json"):
+        shutil.copy(path, out)
+    shutil.copytree(COMMITTED / "figures", out / "figures")
+    return build_site(out)
+
+
+@pytest.fixture(scope="module")
+def tiny_site(tmp_path_factory):
+    """A real leaderboard on 3 short scenarios: the baselines, a tuned rival and a policy that always fails."""
+    tmp = tmp_path_factory.mktemp("tiny")
+    suite_file = tmp / "tiny.json"
+    suite_file.write_text(suite_text(tiny_suite(n=3, t1=0.3).to_dict()))
+    subs = tmp / "subs.json"
+    subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open"},
+                                                {"name": "tuned", "policy": "baselines.tuned:eso_arise_tuned"}]}))
+    leaderboard([str(suite_file)], out=tmp / "lb", submissions=subs, progress=False)
+    return tmp / "lb" / "site" / "index.html"
+
+
+def open_page(view, site, fragment=""):
+    view.goto(site.as_uri() + fragment)
+    view.wait_for_selector("#board tbody tr")
+
+
+def board_cells(view):
+    """{policy: {column key: (text, data-value)}} of the table as shown."""
+    return view.evaluate("""() => Object.fromEntries([...document.querySelectorAll('#board tbody tr')].map(tr =>
+        [tr.dataset.policy, Object.fromEntries([...tr.cells].map(td =>
+            [td.dataset.key, [td.textContent, td.dataset.value ?? null]]))]))""")
+
+
+def close(shown, expected, percent=False):
+    """Whether the numbers in a cell's text are `expected` as the page rounds them (3 significant digits, or
+    percentages to 0.1)."""
+    numbers = [float(x) for x in NUMBER.findall(shown)]
+    if len(numbers) != len(expected):
+        return False
+    if percent:
+        return all(abs(a - 100 * b) <= 0.05 + 1e-9 for a, b in zip(numbers, expected, strict=True))
+    return all(abs(a - b) <= 5e-3 * abs(b) + 1e-12 for a, b in zip(numbers, expected, strict=True))
+
+
+def expected_cells(row):
+    """column key -> (numbers shown, whether as percentages, the exact sort value) from a JSON row."""
+    mu, vs, means = row["mu_mm"], row["vs_reference"], row["metric_means"]
+    with_ci = {"iqm": (mu["iqm"], False), "median": (mu["median"], False), "score": (row["score"], False),
+               "failure": (row["failure_rate"], True), "limit_cycle": (row["limit_cycle_rate"], True),
+               "ratio": ({"value": vs["ratio"], "ci95": vs["ci95"]}, False)}
+    cells = {key: ([d["value"], *d["ci95"]], pct, d["value"]) for key, (d, pct) in with_ci.items()}
+    for key in ("u_tv_per_s", "u_hf_rms"):
+        if key in means:
+            cells[key] = ([means[key]], False, means[key])
+    cells["predict_us"] = ([row["predict_us"]], False, row["predict_us"])
+    return cells
+
+
+def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_its_numbers(page, committed_site):
+    boards = read_boards(committed_site.parents[1])
+    assert [b["suite"] for b in boards] == ["paper", "paper-oracle", "nominal", "robust", "wide", "realistic",
+                                            "held-out"]
+    open_page(page, committed_site)
+    assert page.locator("#suites button").all_text_contents() == [f"{b['suite']} ({b['n_scenarios']})"
+                                                                  for b in boards]
+    for board in boards:
+        page.locator(f"#suites button[data-suite='{board['suite']}']").click()
+        page.wait_for_function(f"document.getElementById('suite-name').textContent === 'suite {board['suite']}'")
+        facts = page.locator("#suite-facts").inner_text()
+        assert board["suite_hash"] in facts and board["training_env"]["id"] in facts
+        assert page.locator("#suite-description").inner_text() == board["description"]
+        assert board["git_commit"] in page.locator("#provenance-facts").inner_text()
+        cells = board_cells(page)
+        assert list(cells) == list(board["policies"])
+        for name, row in board["policies"].items():
+            for key, (numbers, percent, value) in expected_cells(row).items():
+                text, shown_value = cells[name][key]
+                assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
+                assert float(shown_value) == value, (board["suite"], name, key)
+            if "u_hf_rms" not in row["metric_means"]:
+                assert cells[name]["u_hf_rms"] == ["\u2013", None]
+        srcs = page.locator("#figures img").evaluate_all("imgs => imgs.map(i => i.getAttribute('src'))")
+        assert srcs == [f"figures/{board['suite']}-{kind}.png" for kind in ("bars", "errors", "profile")]
+        assert all((committed_site.parent / src).is_file() for src in srcs)
+    # the figures are files next to the page; nothing else is requested
+    assert page.requests and all(url.startswith("file://") for url in page.requests)
+
+
+def column_values(view, table, key):
+    return view.locator(f"#{table} tbody td[data-key='{key}']").evaluate_all(
+        "tds => tds.map(td => td.dataset.value === undefined ? null : Number(td.dataset.value))")
+
+
+def test_sorting_a_column_orders_the_rows_both_ways(page, committed_site):
+    open_page(page, committed_site, "#suite=robust")
+    board = next(b for b in read_boards(committed_site.parents[1]) if b["suite"] == "robust")
+    by_score = sorted(board["policies"], key=lambda name: board["policies"][name]["score"]["value"])
+    page.locator("#board th[data-key='score']").click()
+    assert list(board_cells(page)) == by_score
+    assert page.locator("#board th[data-key='score']").get_attribute("aria-sort") == "ascending"
+    page.locator("#board th[data-key='score']").click()
+    scores = column_values(page, "board", "score")
+    assert scores == sorted(scores, reverse=True) and len(set(scores)) > 1
+    page.locator("#board th[data-key='policy']").click()
+    assert list(board_cells(page)) == sorted(board["policies"])
+
+
+def test_the_family_filter_hides_and_shows_a_family(page, committed_site):
+    open_page(page, committed_site, "#suite=nominal")
+    page.locator("#families input[value='article']").uncheck()
+    visible = page.locator("#board tbody tr:visible").evaluate_all("trs => trs.map(tr => tr.dataset.policy)")
+    assert visible and not {"pi", "bp-pid", "arise", "eso-arise"} & set(visible)
+    assert "eso-arise-tuned" in visible
+    page.locator("#families input[value='article']").check()
+    assert page.locator("#board tbody tr:visible").count() == page.locator("#board tbody tr").count()
+
+
+def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
+    board = read_boards(tiny_site.parents[1])[0]
+    scenarios = board["scenarios"]
+    open_page(page, tiny_site)
+    assert set(board_cells(page)) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned"}
+    assert page.locator("#board tr[data-policy='tuned'] td[data-key='family']").inner_text() == "tuned rivals"
+    page.locator("#board tr[data-policy='opener']").click()
+    page.wait_for_selector("#scenarios tbody tr")
+    assert page.locator("#drill-title").inner_text() == "Per-scenario results: opener on tiny"
+    labels = page.locator("#scenarios tbody td[data-key='label']").all_text_contents()
+    assert labels == scenarios["label"] == ["wide-000", "wide-001", "wide-002"]
+    failures = page.locator("#scenarios tbody td[data-key='failure']").all_text_contents()
+    assert failures == scenarios["results"]["opener"]["failure"] and all(failures)
+    assert column_values(page, "scenarios", "mu_mm") == scenarios["results"]["opener"]["mu_mm"]
+    # the parameters that vary over the suite are columns, with each scenario's value
+    assert scenarios["params"] and column_values(page, "scenarios", "param-P_s") == scenarios["params"]["P_s"]
+
+    page.locator("#board tr[data-policy='pi']").click()
+    page.wait_for_function("document.getElementById('drill-title').textContent.includes('pi on tiny')")
+    errors = scenarios["results"]["pi"]["mu_mm"]
+    assert column_values(page, "scenarios", "mu_mm") == errors
+    page.locator("#scenarios th[data-key='mu_mm']").click()
+    page.locator("#scenarios th[data-key='mu_mm']").click()
+    assert column_values(page, "scenarios", "mu_mm") == sorted(errors, reverse=True)
+    order = page.locator("#scenarios tbody td[data-key='label']").all_text_contents()
+    assert order == [scenarios["label"][i] for i in np.argsort(errors)[::-1]]
+    assert all(url.startswith("file://") for url in page.requests)
+
+
+def test_the_page_works_from_a_static_server_and_requests_only_its_own_files(page, tiny_site):
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tiny_site.parent))
+    handler.log_message = lambda *args: None
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        origin = f"http://127.0.0.1:{server.server_address[1]}/"
+        page.goto(origin + "index.html#suite=tiny&policy=opener")
+        page.wait_for_selector("#scenarios tbody tr")
+        page.locator("#figures img").last.scroll_into_view_if_needed()
+        page.wait_for_function("[...document.querySelectorAll('#figures img')].every(i => i.naturalWidth > 0)")
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert page.locator("#figures img").count() == 3
+    assert page.requests and all(url.startswith(origin) for url in page.requests)
+
+
+def test_site_only_rebuilds_the_page_and_says_when_there_is_nothing_to_build(tmp_path, capsys):
+    shutil.copy(COMMITTED / "nominal.json", tmp_path)
+    assert main(["leaderboard", "--site-only", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "site" / "index.html").read_text()
+    data = json.loads(re.search(r'<script type="application/json" id="data">(.*?)</script>', text, re.S).group(1))
+    assert [s["suite"] for s in data["suites"]] == ["nominal"]
+    capsys.readouterr()
+    assert main(["leaderboard", "--site-only", "--out", str(tmp_path / "empty")]) == 1
+    assert "no leaderboard files" in capsys.readouterr().err
