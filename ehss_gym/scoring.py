@@ -108,7 +108,7 @@ def summarize(episodes: Sequence[dict[str, Any]], references: dict[str, Sequence
     failures = sum(1 for ep in episodes if ep["failure"])
     cycles = sum(1 for ep in episodes if ep["limit_cycle"])
     means = {key: float(np.mean([ep[key] for ep in episodes]))
-             for key in ("Me_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "saturation")}
+             for key in ("Me_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "u_hf_rms", "saturation")}
     return {
         "n": n,
         "mu_mm": mu,

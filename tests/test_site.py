@@ -117,6 +117,19 @@ def expected_cells(row):
     return cells
 
 
+def assert_rows_match(view, board):
+    """The table shows every policy of `board` in its order, each cell with the JSON's numbers."""
+    cells = board_cells(view)
+    assert list(cells) == list(board["policies"])
+    for name, row in board["policies"].items():
+        for key, (numbers, percent, value) in expected_cells(row).items():
+            text, shown_value = cells[name][key]
+            assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
+            assert float(shown_value) == value, (board["suite"], name, key)
+        if "u_hf_rms" not in row["metric_means"]:  # files written before the leaderboard recorded it
+            assert cells[name]["u_hf_rms"] == ["\u2013", None]
+
+
 def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_its_numbers(page, committed_site):
     boards = read_boards(committed_site.parents[1])
     assert [b["suite"] for b in boards] == ["paper", "paper-oracle", "nominal", "robust", "wide", "realistic",
@@ -131,15 +144,7 @@ def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_it
         assert board["suite_hash"] in facts and board["training_env"]["id"] in facts
         assert page.locator("#suite-description").inner_text() == board["description"]
         assert board["git_commit"] in page.locator("#provenance-facts").inner_text()
-        cells = board_cells(page)
-        assert list(cells) == list(board["policies"])
-        for name, row in board["policies"].items():
-            for key, (numbers, percent, value) in expected_cells(row).items():
-                text, shown_value = cells[name][key]
-                assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
-                assert float(shown_value) == value, (board["suite"], name, key)
-            if "u_hf_rms" not in row["metric_means"]:
-                assert cells[name]["u_hf_rms"] == ["\u2013", None]
+        assert_rows_match(page, board)
         srcs = page.locator("#figures img").evaluate_all("imgs => imgs.map(i => i.getAttribute('src'))")
         assert srcs == [f"figures/{board['suite']}-{kind}.png" for kind in ("bars", "errors", "profile")]
         assert all((committed_site.parent / src).is_file() for src in srcs)
@@ -180,7 +185,9 @@ def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
     board = read_boards(tiny_site.parents[1])[0]
     scenarios = board["scenarios"]
     open_page(page, tiny_site)
-    assert set(board_cells(page)) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned"}
+    assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned"}
+    assert all("u_hf_rms" in row["metric_means"] for row in board["policies"].values())
+    assert_rows_match(page, board)
     assert page.locator("#board tr[data-policy='tuned'] td[data-key='family']").inner_text() == "tuned rivals"
     page.locator("#board tr[data-policy='opener']").click()
     page.wait_for_selector("#scenarios tbody tr")

@@ -157,7 +157,7 @@ def launch_chromium(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=list(CHROMIUM_ARGS))
 
 
-def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1400) -> Path:
+def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1600) -> Path:
     """Save a screenshot of the top of `page` (the view of `suite`, default the first: its table and the start of
     the best policy's drill-down) to `png`, `width` CSS pixels wide."""
     from ..extras import require

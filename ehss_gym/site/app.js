@@ -182,7 +182,7 @@ function renderDrill() {
   const sc = s.scenarios, res = sc?.results?.[name];
   if (!res) {
     note.textContent = `${s.suite}.json holds no per-scenario results of ${name}: rerun \`ehss-gym leaderboard\` ` +
-      "(it resumes from the episodes it saved) to write them.";
+      "to write them (it reuses the episodes saved in its runs/ folder, where there are any).";
     return;
   }
   const fails = res.failure.filter((f) => f).length, cycles = res.limit_cycle.filter((c) => c).length;
