@@ -231,7 +231,8 @@ def _png(fig: Any, plt: Any) -> bytes:
 def index_markdown(boards: list[dict[str, Any]]) -> str:
     lines = ["# Leaderboards", "", "Written by `ehss-gym leaderboard`; one file per suite with its description, "
              "figures and the full table. IQM of the per-scenario mean abs(e) [mm] with its 95 % CI; failure and "
-             "limit-cycle rates; score (PI = 0, ESO-ARISE = 100). See docs/benchmark.md.", "",
+             "limit-cycle rates; score (PI = 0, ESO-ARISE = 100). See docs/benchmark.md. To sort, filter and see each "
+             "policy's per-scenario results, open [site/index.html](site/index.html) in a browser.", "",
              "| suite | scenarios | policy | IQM mean abs(e) [mm] | failures | limit cycles | score | wall [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for board in boards:

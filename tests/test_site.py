@@ -169,6 +169,9 @@ def test_sorting_a_column_orders_the_rows_both_ways(page, committed_site):
     assert scores == sorted(scores, reverse=True) and len(set(scores)) > 1
     page.locator("#board th[data-key='policy']").click()
     assert list(board_cells(page)) == sorted(board["policies"])
+    page.locator("#board th[data-key='median']").press("Enter")  # from the keyboard too
+    medians = column_values(page, "board", "median")
+    assert medians == sorted(medians)
 
 
 def test_the_family_filter_hides_and_shows_a_family(page, committed_site):

@@ -133,6 +133,8 @@ def build_site(out: str | Path) -> Path:
     if not boards:
         raise ValueError(f"no leaderboard files (<suite>.json) in {str(out)!r}: run `ehss-gym leaderboard` first")
     site = site_page(out).parent
+    # the folder holds only the figures of the boards shown (a suite's JSON may have been removed since)
+    shutil.rmtree(site / "figures", ignore_errors=True)
     figures: dict[str, list[str]] = {}
     for board in boards:
         for kind in FIGURE_KINDS:

@@ -21,6 +21,14 @@ function el(tag, attrs = {}, text) {
   return node;
 }
 
+// a click, or Enter or Space on the focused element
+function onActivate(node, action) {
+  node.addEventListener("click", action);
+  node.addEventListener("keydown", (event) => {
+    if (event.key === "Enter" || event.key === " ") { event.preventDefault(); action(); }
+  });
+}
+
 // A column: its header, whether it sorts as text, the sort value and the shown text of a row.
 function column(key, label, value, show, text = false) {
   return { key, label, value, show, text };
@@ -49,7 +57,8 @@ function fillTable(table, columns, rows, onRow) {
   const head = el("tr");
   for (const c of columns) {
     const th = el("th", { "data-key": c.key, scope: "col", class: c.text ? "text" : "num" }, c.label);
-    th.addEventListener("click", () => sortTable(table, c.key));
+    th.tabIndex = 0;
+    onActivate(th, () => sortTable(table, c.key));
     head.appendChild(th);
   }
   table.tHead.replaceChildren(head);
@@ -164,7 +173,8 @@ function renderBoard() {
     tr.dataset.policy = row.name;
     tr.dataset.family = row.family;
     tr.classList.toggle("selected", row.name === state.policy);
-    tr.addEventListener("click", () => go(state.suite.suite, row.name));
+    tr.tabIndex = 0;
+    onActivate(tr, () => go(state.suite.suite, row.name));
   });
   applyFilter();
   renderDrill();
