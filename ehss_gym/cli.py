@@ -168,7 +168,11 @@ def _screenshot(page: Path, png: str | None, suite: str) -> int:
     if png is not None:
         from .site import take_screenshot
 
-        take_screenshot(page, png, None if suite == "all" else suite)
+        try:
+            take_screenshot(page, png, None if suite == "all" else suite)
+        except OSError as exc:  # no browser, or the PNG cannot be written
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
         print(f"wrote {png}")
     return 0
 
