@@ -7,6 +7,7 @@ import http.server
 import json
 import re
 import shutil
+import struct
 import threading
 from pathlib import Path
 
@@ -239,6 +240,9 @@ def test_site_only_rebuilds_the_page_and_says_when_there_is_nothing_to_build(tmp
     text = (tmp_path / "site" / "index.html").read_text()
     data = json.loads(re.search(r'<script type="application/json" id="data">(.*?)</script>', text, re.S).group(1))
     assert [s["suite"] for s in data["suites"]] == ["nominal"]
+    assert main(["leaderboard", "--site-only", "--out", str(tmp_path), "--screenshot", str(tmp_path / "shot.png")]) == 0
+    png = (tmp_path / "shot.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and struct.unpack(">II", png[16:24]) == (1600, 1200)  # IHDR width, height
     capsys.readouterr()
     assert main(["leaderboard", "--site-only", "--out", str(tmp_path / "empty")]) == 1
     assert "no leaderboard files" in capsys.readouterr().err
