@@ -17,7 +17,7 @@ from test_benchmark import tiny_suite
 
 from ehss_gym.cli import main
 from ehss_gym.leaderboard import leaderboard
-from ehss_gym.site import build_site, launch_chromium, read_boards
+from ehss_gym.site import FAMILIES, build_site, family, launch_chromium, read_boards
 from ehss_gym.suite import suite_text
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need the 'test' extra")
@@ -127,6 +127,7 @@ def assert_rows_match(view, board):
             text, shown_value = cells[name][key]
             assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
             assert float(shown_value) == value, (board["suite"], name, key)
+        assert cells[name]["family"][0] == FAMILIES[family(row["policy"])]
         if "u_hf_rms" not in row["metric_means"]:  # files written before the leaderboard recorded it
             assert cells[name]["u_hf_rms"] == ["\u2013", None]
 
@@ -173,6 +174,12 @@ def test_sorting_a_column_orders_the_rows_both_ways(page, committed_site):
     page.locator("#board th[data-key='median']").press("Enter")  # from the keyboard too
     medians = column_values(page, "board", "median")
     assert medians == sorted(medians)
+
+
+def test_policy_families():
+    assert [family(spec) for spec in ("pi", "eso-arise", "baselines.tuned:eso_arise_tuned_wide", "eso-arise-tuned",
+                                      "results/agents/x/model.zip", "my_module:make")] == [
+        "article", "article", "rival", "rival", "learned", "other"]
 
 
 def test_the_family_filter_hides_and_shows_a_family(page, committed_site):
