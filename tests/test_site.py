@@ -7,7 +7,6 @@ import http.server
 import json
 import re
 import shutil
-import struct
 import threading
 from pathlib import Path
 
@@ -15,7 +14,6 @@ import numpy as np
 import pytest
 from test_benchmark import tiny_suite
 
-from ehss_gym.cli import main
 from ehss_gym.leaderboard import leaderboard
 from ehss_gym.site import FAMILIES, build_site, family, launch_chromium, read_boards
 from ehss_gym.suite import suite_text
@@ -38,6 +36,8 @@ def full_open(env):
 
 @pytest.fixture(scope="module")
 def browser():
+    # a started playwright holds this thread's event loop until the module ends: the CLI's screenshot, which
+    # starts its own, is tested in test_site_cli.py
     with sync_api.sync_playwright() as pw:
         browser = launch_chromium(pw)
         yield browser
@@ -239,17 +239,3 @@ def test_the_page_works_from_a_static_server_and_requests_only_its_own_files(pag
         server.server_close()
     assert page.locator("#figures img").count() == 3
     assert page.requests and all(url.startswith(origin) for url in page.requests)
-
-
-def test_site_only_rebuilds_the_page_and_says_when_there_is_nothing_to_build(tmp_path, capsys):
-    shutil.copy(COMMITTED / "nominal.json", tmp_path)
-    assert main(["leaderboard", "--site-only", "--out", str(tmp_path)]) == 0
-    text = (tmp_path / "site" / "index.html").read_text()
-    data = json.loads(re.search(r'<script type="application/json" id="data">(.*?)</script>', text, re.S).group(1))
-    assert [s["suite"] for s in data["suites"]] == ["nominal"]
-    assert main(["leaderboard", "--site-only", "--out", str(tmp_path), "--screenshot", str(tmp_path / "shot.png")]) == 0
-    png = (tmp_path / "shot.png").read_bytes()
-    assert png.startswith(b"\x89PNG") and struct.unpack(">II", png[16:24]) == (1600, 1200)  # IHDR width, height
-    capsys.readouterr()
-    assert main(["leaderboard", "--site-only", "--out", str(tmp_path / "empty")]) == 1
-    assert "no leaderboard files" in capsys.readouterr().err
