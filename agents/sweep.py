@@ -90,7 +90,7 @@ def _seeds(value: Any, where: str) -> tuple[int, ...]:
 def load_sweep(path: str | Path) -> Sweep:
     """Parse and check a sweep file; every error names the file, the group and the bad value."""
     from baselines import list_policies, list_rivals
-    from ehss_gym.suite import list_suites
+    from ehss_gym.benchmark.suite import list_suites
 
     from .train import ALGOS
 
@@ -236,7 +236,7 @@ def rival_of(env_id: str) -> tuple[str, str] | None:
 
 def suite_rival(suite: str) -> tuple[str, str] | None:
     """The tuned rival of the training distribution of the benchmark suite `suite`."""
-    from ehss_gym.suite import load_suite
+    from ehss_gym.benchmark.suite import load_suite
 
     return rival_of(load_suite(suite).training_env["id"])
 
@@ -259,7 +259,7 @@ def references(sweep: Sweep) -> dict[str, str]:
 def evaluate_all(sweep: Sweep, workers: int = 1, progress: bool = True, say: Callable[[str], None] = print) -> int:
     """Every finished model and every reference on every suite of `sweep` into OUT/eval; returns how many
     evaluations ran (finished ones are read back from their files)."""
-    from ehss_gym.evaluate import evaluate
+    from ehss_gym.benchmark.evaluate import evaluate
 
     models = [str(g.run_dir(sweep.out, s) / "model.zip") for g, s in sweep.runs()
               if run_state(g.run_dir(sweep.out, s)) == "done"]

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from test_benchmark import tiny_suite
 
-from ehss_gym.leaderboard import leaderboard
-from ehss_gym.site import FAMILIES, build_site, family, launch_chromium, read_boards
-from ehss_gym.suite import suite_text
+from ehss_gym.benchmark.leaderboard import leaderboard
+from ehss_gym.benchmark.site import FAMILIES, build_site, family, launch_chromium, read_boards
+from ehss_gym.benchmark.suite import suite_text
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need the 'test' extra")
 

@@ -1,11 +1,11 @@
 """`ehss-gym leaderboard`: the four baselines and the listed submissions on every suite, as tables and figures.
 
-For each suite, every policy is evaluated (`ehss_gym.evaluate`) and out/<suite>.json, .csv and .md are written
-with the figures out/figures/<suite>-{bars,errors,profile}.png; out/README.md gathers one line per policy and
-suite, and out/site/index.html shows them all as one page to browse (`ehss_gym.site`). The per-episode
-results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes from (keyed by suite
-hash and policy); they are not committed, so that the command run on a fresh checkout recomputes every number.
-Delete them to recompute after changing the code.
+For each suite, every policy is evaluated (`ehss_gym.benchmark.evaluate`) and out/<suite>.json, .csv and .md
+are written with the figures out/figures/<suite>-{bars,errors,profile}.png; out/README.md gathers one line per
+policy and suite, and out/site/index.html shows them all as one page to browse (`ehss_gym.benchmark.site`). The
+per-episode results go to out/runs/<suite>/<policy>.json, the checkpoints an interrupted run resumes from (keyed
+by suite hash and policy); they are not committed, so that the command run on a fresh checkout recomputes every
+number. Delete them to recompute after changing the code.
 
 Submissions are listed in a committed JSON file (default results/leaderboard/submissions.json):
 {"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}.
@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..extras import require
+from ..io import write_atomic, write_json
 from .evaluate import evaluate, provenance
 from .evaluate import format_ci as _ci
-from .extras import require
-from .io import write_atomic, write_json
 from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
 from .site import build_site, scenario_table
 from .suite import list_suites, load_suite

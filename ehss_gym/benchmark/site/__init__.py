@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..io import write_atomic
+from ...io import write_atomic
 from ..scoring import FAIL_MM, scored_error
 
 ASSETS = Path(__file__).parent
@@ -162,7 +162,7 @@ def launch_chromium(playwright: Any) -> Any:
 def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1600) -> Path:
     """Save a screenshot of the top of `page` (the view of `suite`, default the first: its table and the start of
     the best policy's drill-down) to `png`, `width` CSS pixels wide."""
-    from ..extras import require
+    from ...extras import require
 
     sync_api = require("playwright.sync_api", "test", "a screenshot of the leaderboard page")
     page = Path(page).resolve()
