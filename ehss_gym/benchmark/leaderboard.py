@@ -193,7 +193,8 @@ def figures(board: dict[str, Any], episodes: dict[str, list[dict[str, Any]]], fo
     for j, p in enumerate(labels):
         e = scored_error(episodes[p])
         ax.scatter(e, j + rng.uniform(-0.25, 0.25, e.size), s=6, alpha=0.6, color=family_colour[families[j]])
-        ax.boxplot(e, positions=[j], widths=0.6, showfliers=False, orientation="horizontal")
+        # black medians: the default orange is the tuned rivals' colour
+        ax.boxplot(e, positions=[j], widths=0.6, showfliers=False, orientation="horizontal", medianprops={"color": "k"})
     ax.set_xscale("log")
     ax.set_xlim(FLOOR_MM * 0.5 if ax.get_xlim()[0] < FLOOR_MM else None, FAIL_MM * 2)
     ax.axvline(FAIL_MM, color="0.5", linestyle="--", linewidth=1)
