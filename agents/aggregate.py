@@ -131,7 +131,7 @@ def load_curves(sweep: Sweep) -> dict[str, list[dict[str, Any]]]:
 
 def suite_table(sweep: Sweep, suite: str) -> dict[str, Any]:
     """The references' and the groups' aggregates on one suite (groups with no evaluated seed left out)."""
-    eval_dir = sweep.out / "eval"
+    eval_dir, suite = sweep.out / "eval", sweep.eval_name(suite)
     refs = {name: episodes_file(eval_dir, suite, spec) for name, spec in references(sweep).items()}
     refs = {name: eps for name, eps in refs.items() if eps is not None}
     rows = {name: group_stats([eps], {}) for name, eps in refs.items()}

@@ -6,6 +6,7 @@ aggregate the groups across seeds (`agents.aggregate`); resumable at every stage
     out: results/agents              # where runs/, eval/ and the report go (relative to the working directory)
     seeds: [0, 1, 2, 3, 4]           # every group's seeds, unless the group names its own
     suites: [nominal, paper, robust, wide, realistic, held-out]
+    resample: 777001                 # optional: fresh draws of those suites' distributions instead (below)
     groups:
       residual-ppo-realistic:        # the run folders are OUT/runs/<group>/s<seed>/
         algo: ppo                    # sac, td3 or ppo (`agents.train.ALGOS`)
@@ -27,6 +28,11 @@ Every option of a run lives in its hyperparameters file (`agents.train`), so a g
   its training distribution (`baselines.tuned.RIVALS`) and the article's ESO-ARISE, into `OUT/eval/`.
 - **report**: `agents.aggregate.report` writes `OUT/tables.md`, `OUT/summary.json` and the learning curves.
 
+With `resample: SEED` every suite is replaced by a fresh draw of the same size from its distribution
+(`ehss-gym evaluate --resample SEED`; the article's deterministic `paper` suites cannot be redrawn): a sweep
+that selects hyperparameters or compares variants (an ablation) does so on these, never on a benchmark suite's
+scenarios. SEED must differ from every suite's own seed.
+
 `--stage train|evaluate|report|all` (default all) runs one stage or all three in this order.
 """
 
@@ -45,7 +51,7 @@ import yaml
 
 STAGES = ("train", "evaluate", "report", "all")
 _GROUP_KEYS = {"algo", "env", "base", "hyperparams", "timesteps", "seeds", "label"}
-_FILE_KEYS = {"out", "seeds", "suites", "groups"}
+_FILE_KEYS = {"out", "seeds", "suites", "resample", "groups"}
 
 
 @dataclass(frozen=True)
@@ -73,6 +79,11 @@ class Sweep:
     out: Path
     suites: tuple[str, ...]
     groups: tuple[Group, ...] = field(default_factory=tuple)
+    resample: int | None = None
+
+    def eval_name(self, suite: str) -> str:
+        """The folder of `suite`'s result files under OUT/eval (the evaluator names a fresh draw this way)."""
+        return suite if self.resample is None else f"{suite}-resample{self.resample}"
 
     def runs(self) -> list[tuple[Group, int]]:
         return [(group, seed) for group in self.groups for seed in group.seeds]
@@ -107,6 +118,18 @@ def load_sweep(path: str | Path) -> Sweep:
     suites = data.get("suites", [])
     if not isinstance(suites, list) or any(s not in list_suites() for s in suites):
         raise ValueError(f"{path}: suites must be a list of {list_suites()}, got {suites!r}")
+    resample = data.get("resample")
+    if resample is not None:
+        from ehss_gym.benchmark.suite import SUITES
+
+        own = sorted(spec[0] for spec in SUITES.values() if spec[0] is not None)
+        if isinstance(resample, bool) or not isinstance(resample, int) or resample < 0 or resample in own:
+            raise ValueError(f"{path}: resample must be an integer seed >= 0 other than the suites' own {own}, "
+                             f"got {resample!r}")
+        fixed = [s for s in suites if SUITES[s][0] is None]
+        if fixed:
+            raise ValueError(f"{path}: the suites {fixed} are the article's fixed cases and cannot be redrawn "
+                             "(resample)")
     default_seeds = _seeds(data["seeds"], str(path)) if "seeds" in data else None
     bases = ["none", *list_policies(), *list_rivals()]
     groups = []
@@ -138,7 +161,7 @@ def load_sweep(path: str | Path) -> Sweep:
             seeds = default_seeds
         groups.append(Group(name, spec["algo"], spec["env"], spec["base"], hyperparams, seeds, timesteps,
                             spec.get("label")))
-    return Sweep(path, Path(data.get("out", "results/agents")), tuple(suites), tuple(groups))
+    return Sweep(path, Path(data.get("out", "results/agents")), tuple(suites), tuple(groups), resample)
 
 
 def run_state(run_dir: Path) -> str:
@@ -272,7 +295,8 @@ def evaluate_all(sweep: Sweep, workers: int = 1, progress: bool = True, say: Cal
     for suite in sweep.suites:
         for policy in policies:
             count += 1
-            result = evaluate(suite, policy, out=sweep.out / "eval", workers=workers, progress=progress)
+            result = evaluate(suite, policy, out=sweep.out / "eval", workers=workers, resample=sweep.resample,
+                              progress=progress)
             s = result["summary"]
             say(f"  [{count}/{total}] {suite}: {policy}: IQM {s['mu_mm']['iqm']['value']:.4g} mm, limit cycles "
                 f"{s['limit_cycle_rate']['value']:.0%}")

@@ -128,3 +128,12 @@ def test_cli_sweep_refuses_a_bad_file_in_one_line(tmp_path, capsys):
     assert main(["sweep", str(path), "--quiet"]) == 1
     expected = f"error: {path}: a sweep file is a mapping with a non-empty 'groups' mapping"
     assert capsys.readouterr().err.strip() == expected
+
+
+def test_a_resampled_sweep_never_reads_a_suites_own_scenarios(tmp_path, tiny_hp):
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["robust"], resample=777001))
+    assert sweep.eval_name("robust") == "robust-resample777001"
+    with pytest.raises(ValueError, match=re.escape("resample must be an integer seed >= 0 other than the suites' own")):
+        S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["robust"], resample=20262))
+    with pytest.raises(ValueError, match=re.escape("the suites ['paper'] are the article's fixed cases")):
+        S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["paper"], resample=5))
