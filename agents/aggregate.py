@@ -3,7 +3,7 @@ reinforcement learning at the edge of the statistical precipice"), with the benc
 tasks; written from the files `ehss-gym sweep` leaves behind (`agents.sweep`).
 
 For a group with R seeds on a suite of T scenarios, X[r, t] is seed r's scored error on scenario t
-(`ehss_gym.scoring.scored_error`: mean |e| [mm], failures counted as 50 mm); a reference (a scripted
+(`ehss_gym.benchmark.scoring.scored_error`: mean |e| [mm], failures counted as 50 mm); a reference (a scripted
 controller, deterministic) has one row.
 
 - **IQM** of all R x T values (`scoring.iqm`), with a 95 % **stratified bootstrap** interval: each resample
@@ -16,7 +16,7 @@ controller, deterministic) has one row.
   group is better), with a bootstrap that resamples scenarios (paired with the reference) and, within each, seeds:
   here the scenarios are a sample of a distribution as well, so both levels count.
 - **Limit-cycle and failure rates** over all R x T episodes, **median u_hf_rms and u_tv_per_s** (the command's
-  high-frequency RMS and its travel per second, `ehss_gym.benchmark`).
+  high-frequency RMS and its travel per second, `ehss_gym.benchmark.runner`).
 
 Resamples: `N_RESAMPLES` from `scoring.BOOTSTRAP_SEED`, as the leaderboard's intervals.
 """
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.evaluate import policy_key
+from ehss_gym.benchmark.evaluate import policy_key
+from ehss_gym.benchmark.scoring import BOOTSTRAP_SEED, N_RESAMPLES, iqm, scored_error
 from ehss_gym.io import write_atomic, write_json
-from ehss_gym.scoring import BOOTSTRAP_SEED, N_RESAMPLES, iqm, scored_error
 
 from .sweep import Sweep, references, run_state
 
@@ -131,7 +131,7 @@ def load_curves(sweep: Sweep) -> dict[str, list[dict[str, Any]]]:
 
 def suite_table(sweep: Sweep, suite: str) -> dict[str, Any]:
     """The references' and the groups' aggregates on one suite (groups with no evaluated seed left out)."""
-    eval_dir = sweep.out / "eval"
+    eval_dir, suite = sweep.out / "eval", sweep.eval_name(suite)
     refs = {name: episodes_file(eval_dir, suite, spec) for name, spec in references(sweep).items()}
     refs = {name: eps for name, eps in refs.items() if eps is not None}
     rows = {name: group_stats([eps], {}) for name, eps in refs.items()}

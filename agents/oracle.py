@@ -7,11 +7,12 @@ headroom of a gain scheduler that picks ESO-ARISE's gains from what it observes:
 fixed gain set is below the rival's one gain set per distribution.
 
 Every gain set runs on every scenario of the suite (`agents.gainsets.run_gain_sets`, batched); per scenario the
-oracle keeps the episode with the lowest scored mean |e| (`ehss_gym.scoring.scored_error`: failures count as the
-half stroke; ties go to the earlier gain set of the grid). Its IQM (with the bootstrap interval), failure and
-limit-cycle rates are computed by the functions the leaderboard uses (`ehss_gym.scoring`), and so are those of
-the suite's grid rival (the winner of `ehss-gym tune` on the suite's training distribution, a point of the grid)
-and of the best single gain set in hindsight (the grid point with the lowest IQM on the suite: also an oracle).
+oracle keeps the episode with the lowest scored mean |e| (`ehss_gym.benchmark.scoring.scored_error`: failures
+count as the half stroke; ties go to the earlier gain set of the grid). Its IQM (with the bootstrap interval),
+failure and limit-cycle rates are computed by the functions the leaderboard uses (`ehss_gym.benchmark.scoring`),
+and so are those of the suite's grid rival (the winner of `ehss-gym tune` on the suite's training distribution,
+a point of the grid) and of the best single gain set in hindsight (the grid point with the lowest IQM on the
+suite: also an oracle).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.scoring import bootstrap_ci, iqm, paired_ratio, scored_error, wilson
+from ehss_gym.benchmark.scoring import bootstrap_ci, iqm, paired_ratio, scored_error, wilson
 
 from .gainsets import run_gain_sets
 from .tune import grid
@@ -43,7 +44,7 @@ def pick(per_set: Sequence[Sequence[dict[str, Any]]]) -> list[int]:
 
 def stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """IQM and median of the scored mean |e| [mm] with their bootstrap intervals, failure and limit-cycle rates
-    (Wilson intervals), as `ehss_gym.scoring.summarize` computes them for the leaderboard."""
+    (Wilson intervals), as `ehss_gym.benchmark.scoring.summarize` computes them for the leaderboard."""
     e = scored_error(episodes)
     n = len(e)
     return {"n": n,
@@ -60,7 +61,7 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
     from tqdm import tqdm
 
     from baselines.tuned import tuned_gains
-    from ehss_gym.suite import load_suite
+    from ehss_gym.benchmark.suite import load_suite
 
     suite = load_suite(suite_name)
     sets = grid()

@@ -248,7 +248,7 @@ def report(env_id: str, out: str | Path, rows: list[dict[str, Any]], grid_file: 
     (`select`), the held-back comparison with the grid's winner and the article's gains (`compare`); where
     the winner is `better`, its gains become the entry of `env_id` in `gains_file` (else that entry is
     removed). Returns the summary."""
-    from ehss_gym.evaluate import provenance
+    from ehss_gym.benchmark.evaluate import provenance
     from ehss_gym.io import write_atomic, write_json
 
     out = Path(out)

@@ -6,11 +6,12 @@ import argparse
 import math
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import format_markdown, run_bench
     from .io import write_atomic, write_json
+    from .throughput import format_markdown, run_bench
 
     sizes = tuple(args.sizes)
     result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
@@ -23,7 +24,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .benchmark.reproduce import reproduce
 
     reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
     if not args.quiet:
@@ -32,7 +33,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _suites(args: argparse.Namespace) -> int:
-    from .suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+    from .benchmark.suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
 
     if args.action == "build":
         for name, digest in build_all(args.out or SUITE_DIR).items():
@@ -155,7 +156,7 @@ def _oracle(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
@@ -173,10 +174,19 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
+    from .benchmark.leaderboard import leaderboard
+    from .benchmark.site import build_site, site_page
+    from .benchmark.suite import list_suites
     from .extras import require
-    from .leaderboard import leaderboard
-    from .suite import list_suites
 
+    if args.site_only:
+        try:
+            page = build_site(args.out)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {page}")
+        return _screenshot(page, args.screenshot, args.suite)
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
 
@@ -189,12 +199,25 @@ def _leaderboard(args: argparse.Namespace) -> int:
         return 1
     for board in boards:
         print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
-    print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json, figures/ and site/index.html")
+    return _screenshot(site_page(args.out), args.screenshot, args.suite)
+
+
+def _screenshot(page: Path, png: str | None, suite: str) -> int:
+    if png is not None:
+        from .benchmark.site import take_screenshot
+
+        try:
+            take_screenshot(page, png, None if suite == "all" else suite)
+        except OSError as exc:  # no browser, or the PNG cannot be written
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {png}")
     return 0
 
 
 def boards_line(board: dict) -> list[str]:
-    from .evaluate import format_number
+    from .benchmark.evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]
@@ -256,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
-    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/suites/)")
+    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/benchmark/suites/)")
     suites.add_argument("action", choices=["list", "build", "check"], nargs="?", default="list",
                         help="list (default); build: redraw every suite from its seed and rewrite the files; "
                              "check: exit 1 if a committed file differs from its rebuild")
@@ -325,10 +348,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
     lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
-    lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
+    lb.add_argument("--suite", default="all", help="a suite name, or all (default); with --screenshot, the suite shown")
     _add_run_options(lb, default_out="results/leaderboard")
     lb.add_argument("--submissions", default=None,
                     help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
+    lb.add_argument("--site-only", action="store_true",
+                    help="only rebuild OUT/site/index.html from the OUT/<suite>.json files (evaluates nothing)")
+    lb.add_argument("--screenshot", metavar="PNG", default=None,
+                    help="also save a screenshot of the page (headless Chromium; the 'test' extra)")
     lb.set_defaults(func=_leaderboard)
     return parser
 

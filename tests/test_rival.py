@@ -17,9 +17,9 @@ from agents import rival as R
 from baselines import list_rivals, make_policy
 from baselines import tuned as T
 from ehss_gym import cli
-from ehss_gym.benchmark import METRIC_KEYS, run_episodes
-from ehss_gym.submissions import load_policy
-from ehss_gym.suite import load_suite
+from ehss_gym.benchmark.runner import METRIC_KEYS, run_episodes
+from ehss_gym.benchmark.submissions import load_policy
+from ehss_gym.benchmark.suite import load_suite
 
 TASK = "ehss_gym/EHSS-Robust-v0"
 
@@ -107,7 +107,7 @@ def test_oracle_on_a_suite(monkeypatch):
     suite = _short_suite("robust", [0, 1, 2, 3], 1.5)
     sets = [{"omega0": 560.0, "k3": 0.08, "kr": 0.012}, {"omega0": 25.0, "k3": 0.01, "kr": 0.0015}]
     monkeypatch.setattr(O, "grid", lambda: sets)
-    monkeypatch.setattr("ehss_gym.suite.load_suite", lambda name: suite)
+    monkeypatch.setattr("ehss_gym.benchmark.suite.load_suite", lambda name: suite)
     monkeypatch.setattr("baselines.tuned.tuned_gains", lambda env_id: sets[0])
     result = O.oracle("robust", chunk=1, progress=False)
     each = G.run_gain_sets(suite.env_kwargs, suite.entries, sets)
