@@ -26,8 +26,9 @@ limit-cycle episode (the benchmark's flag: a tuning that chatters is no rival).
 Trial 0 is the grid's winner (`baselines/tuned_gains.json`) and trial 1 the article's gains, so TPE starts from
 what the grid found. The sampler of trial t is `TPESampler(seed=seed + t, multivariate=True)`: trial t is a
 function of the seed and trials 0..t-1 alone, so a study resumed from its journal (`study.json`, rewritten
-atomically after every trial) is the same as one run without a break. The winner: the `RERANK` best trials
-re-scored on all `TUNE_SCENARIOS` tuning scenarios with full 5 s episodes, the lowest objective there. Then the
+atomically after every trial) is the same as one run without a break. The winner: the `RERANK` best trials and
+the grid's winner re-scored on all `TUNE_SCENARIOS` tuning scenarios with full 5 s episodes, the lowest
+objective there (the grid's winner itself if none beats it: then there is no TPE rival). Then the
 winner and the grid's winner are compared on `HOLDOUT_SCENARIOS` held-back training scenarios (seed
 `HOLDOUT_SEED`: neither the tuning seeds, nor agents.train's EVAL_SEED, nor any suite). The TPE winner is
 installed as a rival (`baselines/tpe_gains.json`) only where it is better there: a lower objective and no more
@@ -63,7 +64,7 @@ TRIAL_SCENARIOS = 32
 #: episode length of a trial [s] (metrics over [1 s, TRIAL_DURATION]): the budget of 3 x 300 trials on one
 #: shared core; the re-ranking and the held-back comparison run the full 5 s episodes
 TRIAL_DURATION = 3.0
-RERANK = 5
+RERANK = 10
 SAMPLER_SEED = 0
 HOLDOUT_SEED = 4_000_037
 HOLDOUT_SCENARIOS = 128
@@ -163,10 +164,14 @@ def run_study(env_id: str, out: str | Path, trials: int = TRIALS, scenarios: int
 
 def select(env_id: str, rows: list[dict[str, Any]], rerank: int = RERANK, n: int = TUNE_SCENARIOS
            ) -> dict[str, Any]:
-    """The winner of a study: its `rerank` best trials (by objective) re-scored on `n` tuning scenarios
-    (seed TUNE_SEED), the lowest there; returns {"number", "gains", "params", "scores" (on the n scenarios),
-    "reranked": [[number, objective], ...]}."""
+    """The winner of a study: its `rerank` best trials (by objective) and trial 0 (the grid's winner) re-scored
+    on `n` tuning scenarios (seed TUNE_SEED) with full episodes, the lowest there; returns {"number", "gains",
+    "params", "scores" (on the n scenarios), "reranked": [[number, objective], ...]}."""
     best = sorted(rows, key=lambda row: row["scores"]["objective"])[:rerank]
+    # the grid's winner (trial 0) competes at full length too: the trials' shorter episodes can hide a limit
+    # cycle that builds up later, so a trial ahead of it there need not be ahead over 5 s
+    if all(row["number"] != 0 for row in best):
+        best.append(next(row for row in rows if row["number"] == 0))
     kwargs, entries = training_scenarios(env_id, n, TUNE_SEED)
     scores = [aggregate(eps) for eps in run_gain_sets(kwargs, entries, [row["gains"] for row in best])]
     k = min(range(len(best)), key=lambda i: scores[i]["objective"])
@@ -277,7 +282,8 @@ def report(env_id: str, out: str | Path, rows: list[dict[str, Any]], grid_file: 
         f"{len(rows)} TPE trials (optuna, multivariate, sampler seed of trial t = {meta['sampler_seed']} + t), "
         f"{summary['trial_scenarios']} training scenarios each (`reset(seed={TUNE_SEED})`), "
         f"objective = mean log10 of the scored mean |e| [m] + {LIMIT_CYCLE_DECADES:g} per limit-cycle share. "
-        f"Winner: the best {RERANK} trials re-scored on {TUNE_SCENARIOS} tuning scenarios; trial {winner['number']}: "
+        f"Winner: the best {RERANK} trials and trial 0 (the grid's winner) re-scored on {TUNE_SCENARIOS} tuning "
+        f"scenarios with 5 s episodes; trial {winner['number']}: "
         + ", ".join(f"{key} {value}" for key, value in fmt.items()) + ".", "",
         f"Held-back training scenarios (`reset(seed={HOLDOUT_SEED})`, {HOLDOUT_SCENARIOS} scenarios, no suite):", "",
         "| gains | objective | mean log10 | IQM [um] | median [um] | limit cycles | failures | median u_hf_rms |",

@@ -183,3 +183,13 @@ def test_tpe_rivals_load_and_act(cls):
         action, _ = loaded.predict(obs)
         obs, *_ = vec.step(action)
     assert action.shape == (3, 1) and np.isfinite(action).all() and np.any(action != 0)
+
+
+def test_the_grid_winner_competes_in_the_rerank(study):
+    """Even when its trial score is the worst (here made so), trial 0 is re-scored beside the best trial."""
+    rows = _study(study, 3)
+    rows = [{**row, "scores": {**row["scores"], "objective": 0.0}} if row["number"] == 0 else row for row in rows]
+    winner = R.select(TASK, rows, rerank=1, n=2)
+    best = min(rows, key=lambda row: row["scores"]["objective"])["number"]
+    assert best != 0 and sorted(number for number, _ in winner["reranked"]) == [0, best]
+    assert winner["number"] == min(winner["reranked"], key=lambda pair: pair[1])[0]
