@@ -265,8 +265,8 @@ def report(env_id: str, out: str | Path, rows: list[dict[str, Any]], grid_file: 
     meta = json.loads((out / "study.json").read_text())["meta"]
     summary = {
         "env_id": env_id, "trials": len(rows), "trial_scenarios": meta["scenarios"],
-        "sampler_seed": meta["sampler_seed"], "tune_seed": TUNE_SEED, "holdout_seed": HOLDOUT_SEED,
-        "holdout_scenarios": HOLDOUT_SCENARIOS,
+        "trial_duration": meta["duration"], "sampler_seed": meta["sampler_seed"], "tune_seed": TUNE_SEED,
+        "holdout_seed": HOLDOUT_SEED, "holdout_scenarios": HOLDOUT_SCENARIOS,
         "limit_cycle_decades": LIMIT_CYCLE_DECADES, "space": {key: list(v) for key, v in SPACE.items()},
         "best_trial": {key: best[key] for key in ("number", "params", "gains", "scores")},
         "winner": winner, "grid_gains": grid_gains(env_id, grid_file), "holdout": held, "tpe_better": wins,
@@ -275,12 +275,12 @@ def report(env_id: str, out: str | Path, rows: list[dict[str, Any]], grid_file: 
     }
     write_json(out / "summary.json", summary)
     plot_objective(rows, out / "objective.png", f"TPE on {env_id}: {len(rows)} trials, "
-                   f"{summary['trial_scenarios']} scenarios each (seed {TUNE_SEED})")
+                   f"{summary['trial_scenarios']} scenarios of {meta['duration']:g} s each (seed {TUNE_SEED})")
     fmt = {key: f"{value:.4g}" for key, value in winner["params"].items()}
     lines = [
         f"# TPE rival on {env_id}", "",
         f"{len(rows)} TPE trials (optuna, multivariate, sampler seed of trial t = {meta['sampler_seed']} + t), "
-        f"{summary['trial_scenarios']} training scenarios each (`reset(seed={TUNE_SEED})`), "
+        f"{summary['trial_scenarios']} training scenarios of {meta['duration']:g} s each (`reset(seed={TUNE_SEED})`), "
         f"objective = mean log10 of the scored mean |e| [m] + {LIMIT_CYCLE_DECADES:g} per limit-cycle share. "
         f"Winner: the best {RERANK} trials and trial 0 (the grid's winner) re-scored on {TUNE_SCENARIOS} tuning "
         f"scenarios with 5 s episodes; trial {winner['number']}: "
@@ -336,6 +336,7 @@ def _install(env_id: str, summary: dict[str, Any] | None, out: Path, gains_file:
         table[env_id] = {"gains": summary["winner"]["gains"], "params": summary["winner"]["params"],
                          "study": str(out / "study.json"), "trial": summary["winner"]["number"],
                          "trials": summary["trials"], "trial_scenarios": summary["trial_scenarios"],
+                         "trial_duration": summary["trial_duration"],
                          "tune_seed": TUNE_SEED, "holdout": summary["holdout"], "holdout_seed": HOLDOUT_SEED,
                          "holdout_scenarios": HOLDOUT_SCENARIOS, "git_commit": summary["provenance"]["git_commit"]}
     write_json(path, dict(sorted(table.items())))
