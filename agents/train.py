@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -112,6 +113,22 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
             **_no_leftovers(ours)}
+
+
+def budget_warnings(config: dict[str, Any]) -> list[str]:
+    """What of an off-policy run's preparation its budget of `n_timesteps` cannot hold: a warm start larger than
+    the run (the replay buffer then holds more base-only transitions than the agent ever adds) or a critic
+    burn-in of more gradient steps than the run has steps."""
+    if not issubclass(ALGOS[config["algo"]], OffPolicyAlgorithm):
+        return []
+    n, out = config["n_timesteps"], []
+    if config["warm_start"] > n:
+        out.append(f"the warm start ({config['warm_start']} base-only transitions) exceeds the {n} training steps: "
+                   "the agent learns mostly from the base controller's data")
+    if config["critic_burn_in"] > n:
+        out.append(f"the critic burn-in ({config['critic_burn_in']} critic-only gradient steps) exceeds the {n} "
+                   "training steps")
+    return out
 
 
 def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
@@ -354,6 +371,8 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
         if (out / "config.json").exists():
             raise FileExistsError(f"{out} already holds a run; use --resume to continue it or another --out")
         config = resolve_config(algo, env_id, base, seed, timesteps, hyperparams)
+        for message in budget_warnings(config):
+            print(f"warning: {message}; raise --timesteps or lower it in the hyperparameter file", file=sys.stderr)
         write_json(out / "config.json", config)
     env = make_env(config, config["seed"])
     model = make_model(config, env, str(out / "tb"))

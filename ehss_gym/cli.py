@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Callable
 
@@ -115,12 +116,23 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _kernel_notice(quiet: bool) -> None:
+    """A line before this process's first episode, which waits for numba (about 15 s compiling the plant kernel
+    on a fresh checkout, a second or two loading it from numba's cache afterwards) with no bar moving yet."""
+    from . import kernel
+
+    if not quiet and not kernel.run.signatures:
+        print("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...", file=sys.stderr,
+              flush=True)
+
+
 def _evaluate(args: argparse.Namespace) -> int:
-    from .benchmark.evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary, result_folder
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
 
+    _kernel_notice(args.quiet)
     try:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
@@ -130,6 +142,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     print(format_summary(result))
+    print(f"  wrote {result_folder(args.out, result['suite']['name']) / (result['policy_key'] + '.json')}")
     return 0
 
 
@@ -142,14 +155,20 @@ def _leaderboard(args: argparse.Namespace) -> int:
         require(module, "tools", "ehss-gym leaderboard")
 
     suites = list_suites() if args.suite == "all" else [args.suite]
+
+    def done(board: dict) -> None:
+        # each suite's result as soon as it is written: a full run takes minutes
+        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)", flush=True)
+
+    _kernel_notice(args.quiet)
     try:
-        boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
-                             backend=args.backend, progress=not args.quiet, address=args.ray_address)
+        leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers, backend=args.backend,
+                    progress=not args.quiet, address=args.ray_address, on_board=done)
+    except BrokenPipeError:
+        raise  # an OSError, but no failure of the leaderboard: `main` ends quietly
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
-    for board in boards:
-        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
     print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
     return 0
 
@@ -189,8 +208,8 @@ def _seed(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
-def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
-    parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, out_help: str) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default {out_help})")
     parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
                         help="local processes, or Ray (extra 'ray')")
@@ -259,9 +278,10 @@ def build_parser() -> argparse.ArgumentParser:
     tune.set_defaults(func=_tune)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
-                    help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")
+                    help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "
+                         "eso-arise-tuned-realistic, eso-arise-tuned-wide), module:factory, or an SB3 .zip")
     ev.add_argument("--suite", required=True, help="a suite name (ehss-gym suites) or a suite file")
-    _add_run_options(ev, default_out="results/eval")
+    _add_run_options(ev, default_out=None, out_help="$XDG_CACHE_HOME or ~/.cache, under ehss-gym/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,
                     help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
     ev.add_argument("--resample", type=_seed, default=None, metavar="SEED",
@@ -270,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_evaluate)
     lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
     lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
-    _add_run_options(lb, default_out="results/leaderboard")
+    _add_run_options(lb, default_out="results/leaderboard", out_help="results/leaderboard")
     lb.add_argument("--submissions", default=None,
                     help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
     lb.set_defaults(func=_leaderboard)
@@ -282,7 +302,14 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # inside the try: a reader gone (`| head`) shows here, not as a traceback at exit
+        return status
+    except BrokenPipeError:
+        # the reader closed the pipe: stop quietly, with the status of a process ended by SIGPIPE (128 + 13);
+        # stdout goes to devnull so that the interpreter's final flush does not raise again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

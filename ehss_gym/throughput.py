@@ -108,7 +108,8 @@ def format_markdown(result: dict[str, Any]) -> str:
         else:
             label = f"CartPole-v1 native vector env, {n} envs"
         lines.append(f"| {label} | {value:,.0f} |")
-    lines += ["", "| ratio | measured | target |", "|---|---:|---:|"]
+    lines += ["", "Ratios: EHSS env-steps/s over CartPole-v1's in the same run; target: the project's speed goal for "
+              "that ratio (met when measured >= target).", "", "| ratio | measured | target |", "|---|---:|---:|"]
     for key, value in q.items():
         lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
     m = result["machine"]

@@ -202,3 +202,89 @@ def test_the_summary_never_prints_minus_zero(workdir, capsys):
     result["summary"]["score"] = {"value": -0.04, "ci95": [-0.04, 0.1]}
     line = format_summary(result).splitlines()[3]
     assert line == "  score 0.0 [0.0, 0.1] (PI = 0, ESO-ARISE = 100)"
+
+
+def test_a_tuned_rival_is_evaluated_by_the_name_the_leaderboard_shows(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "eso-arise-tuned", "--suite", "tiny.json")
+    assert (code, err) == (0, "")
+    assert json.loads((workdir / "out" / "tiny" / "eso-arise-tuned.json").read_text())["complete"]
+
+
+def test_an_unknown_policy_lists_the_names_and_forms_accepted(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "eso-arise-tunde", "--suite", "tiny.json")
+    assert code == 1 and "'eso-arise-tunde'" in err and "'eso-arise-tuned'" in err and "'bp-pid'" in err
+    assert "module:factory" in err and ".zip" in err
+
+
+def test_a_bad_reference_is_refused_before_any_policy_runs(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json", "--reference", "qa_policies:missing")
+    assert (code, err) == (1, "error: SubmissionError: entry point 'qa_policies:missing': module 'qa_policies' "
+                              "has no callable 'missing'")
+    assert not (workdir / "out").exists()  # neither the policy nor the score's references ran
+
+
+def test_evaluate_without_out_writes_to_the_user_cache_and_says_where(workdir, monkeypatch, capsys):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(workdir / "cache"))
+    capsys.readouterr()
+    assert main(["evaluate", "--quiet", "--policy", "pi", "--suite", "tiny.json"]) == 0
+    path = workdir / "cache" / "ehss-gym" / "eval" / "tiny" / "pi.json"
+    assert path.is_file() and not (workdir / "results").exists()
+    assert capsys.readouterr().out.splitlines()[-1] == f"  wrote {path}"
+
+
+def test_an_unreachable_ray_address_fails_at_once_with_the_address(workdir, capsys):
+    import socket
+
+    with socket.socket() as probe:  # a port nothing listens on once this socket is closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json", "--backend", "ray",
+                          "--ray-address", f"127.0.0.1:{port}")
+    assert code == 1 and err.startswith(f"error: RuntimeError: Ray cluster at '127.0.0.1:{port}' not reachable (")
+
+
+def test_a_ray_head_that_never_answers_times_out(monkeypatch):
+    import socket
+
+    from ehss_gym.benchmark import backends
+
+    def silent(address, timeout):
+        assert timeout == 0.5
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(socket, "create_connection", silent)
+    with pytest.raises(RuntimeError, match=r"'ray://10\.1\.2\.3:10001' not reachable \(timed out within 0\.5 s\)"):
+        backends.check_reachable("ray://10.1.2.3:10001", timeout=0.5)
+    backends.check_reachable("auto", timeout=0.5)  # Ray's own forms are Ray's to resolve
+
+
+def test_output_into_a_closed_pipe_ends_quietly_after_the_compile_notice(workdir):
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-m", "ehss_gym.cli", "evaluate", "--policy", "pi", "--suite",
+                             "tiny.json", "--out", "out"], cwd=workdir, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # the reader is gone before the first line, as `| head` is after its lines
+    err = proc.stderr.read()
+    assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipeError" not in err
+    # numba's wait is announced before the first bar
+    assert err.startswith("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...\n")
+
+
+def test_leaderboard_reports_each_suite_as_it_finishes_and_keeps_the_bars(workdir, capsys):
+    from ehss_gym.benchmark.leaderboard import leaderboard
+
+    for name in ("first", "second"):
+        (workdir / f"{name}.json").write_text(suite_text(tiny_suite(n=2, t1=0.3, name=name).to_dict()))
+    seen = []
+
+    def on_board(board):
+        seen.append((board["suite"], sorted(p.name for p in (workdir / "lb").glob("*.json"))))
+
+    leaderboard(["first.json", "second.json"], out=workdir / "lb", on_board=on_board)
+    assert seen == [("first", ["first.json"]), ("second", ["first.json", "second.json"])]
+    # every finished bar stays as a line of its own, named with the suite counter
+    done = [line.rsplit("\r", 1)[-1] for line in capsys.readouterr().err.split("\n")]
+    for counter, suite in (("1/2", "first"), ("2/2", "second")):
+        for policy in ("eso-arise", "arise", "pi", "bp-pid"):
+            assert any(line.startswith(f"[suite {counter}] {suite}: {policy}: 100%") for line in done), policy

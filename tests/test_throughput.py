@@ -21,6 +21,8 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     assert set(result["ratios"]) == {"single_vs_cartpole"} and result["ratios"]["single_vs_cartpole"] > 0
     markdown = md_path.read_text()
     assert "| CartPole-v1 via gym.make |" in markdown and "single_vs_cartpole" in markdown
+    # the target column is explained where it is printed
+    assert "target: the project's speed goal for that ratio (met when measured >= target)" in markdown
     assert markdown.strip() in capsys.readouterr().out
 
 

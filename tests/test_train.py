@@ -131,3 +131,16 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert main(["train", "--base", "lqr", "--out", str(tmp_path / "bad"), "--quiet"]) == 1
     assert not (tmp_path / "bad").exists()
     assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1
+
+
+def test_a_budget_below_the_warm_start_or_the_burn_in_is_warned_about(hyperparams, tmp_path, capsys):
+    assert T.budget_warnings(T.resolve_config("sac", TASK, "eso-arise", 0, None)) == []
+    short = T.budget_warnings(T.resolve_config("td3", TASK, "eso-arise", 0, 1500))
+    assert short == ["the warm start (10000 base-only transitions) exceeds the 1500 training steps: the agent "
+                     "learns mostly from the base controller's data",
+                     "the critic burn-in (2000 critic-only gradient steps) exceeds the 1500 training steps"]
+    assert T.budget_warnings(T.resolve_config("ppo", TASK, "eso-arise", 0, 1500)) == []  # neither applies
+    T.train("sac", TASK, "eso-arise", 32, 0, tmp_path / "run", progress=False, hyperparams=hyperparams("sac"))
+    assert capsys.readouterr().err == ("warning: the warm start (64 base-only transitions) exceeds the 32 training "
+                                       "steps: the agent learns mostly from the base controller's data; raise "
+                                       "--timesteps or lower it in the hyperparameter file\n")

@@ -8,6 +8,8 @@ contiguous slices; with `chunk=None` there is one chunk per worker (one batch wh
 from __future__ import annotations
 
 import os
+import re
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
@@ -19,6 +21,8 @@ from .runner import run_episodes
 from .suite import Suite
 
 BACKENDS = ("local", "ray")
+#: how long a Ray head named by address may take to accept a connection [s]
+RAY_CONNECT_TIMEOUT_S = 10.0
 
 
 def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[int]]:
@@ -63,6 +67,7 @@ def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, a
     if started:
         address = address or os.environ.get("RAY_ADDRESS")
         if address:
+            check_reachable(address)
             ray.init(address=address)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
@@ -76,3 +81,19 @@ def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, a
     finally:
         if started:
             ray.shutdown()
+
+
+def check_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse a Ray address "host:port" (or "ray://host:port") that accepts no TCP connection within `timeout`
+    [s]: `ray.init` would otherwise retry for minutes. Other forms ("auto", "local") are left to Ray."""
+    match = re.fullmatch(r"(?:ray://)?\[?([^\s\[\]/]+?)\]?:(\d+)", address.strip())
+    if match is None:
+        return
+    host, port = match.group(1), int(match.group(2))
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else str(exc)
+        raise RuntimeError(f"Ray cluster at {address!r} not reachable ({reason} within {timeout:g} s): start "
+                           "it (`ray start --head`) or give the address of a running one (--ray-address, "
+                           "RAY_ADDRESS)") from None

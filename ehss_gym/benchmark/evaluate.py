@@ -10,6 +10,7 @@ done; episodes are only reused when the file's suite hash and policy key match.
 from __future__ import annotations
 
 import hashlib
+import os
 import platform
 import re
 import subprocess
@@ -28,13 +29,37 @@ from .suite import Suite, build_suite, content_hash, list_suites, load_suite, su
 SCORE_REFERENCES = ("pi", "eso-arise")
 
 
+def default_out() -> Path:
+    """Where `evaluate` writes without `out`: the user's cache ($XDG_CACHE_HOME, else ~/.cache) under
+    ehss-gym/eval, never the working directory, so that an evaluation run in a checkout leaves it clean."""
+    cache = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(cache) / "ehss-gym" / "eval"
+
+
+def result_folder(out: str | Path | None, suite_name: str) -> Path:
+    """The folder of a suite's result files under `out` (None: `default_out()`)."""
+    return Path(out if out is not None else default_out()) / suite_name
+
+
+def check_policies(suite: Suite, policies: list[str]) -> None:
+    """Load each policy for a one-env batch of `suite` (nothing runs): a bad spec raises its `SubmissionError`
+    (or the rival's missing gains, `ValueError`) before any episode, not after the policies before it ran."""
+    from ..vector_env import EHSSVectorEnv
+    from .submissions import load_policy
+
+    env = EHSSVectorEnv(num_envs=1, **suite.env_kwargs)
+    for spec in dict.fromkeys(policies):
+        load_policy(spec, env)
+    env.close()
+
+
 def policy_key(policy: str) -> str:
     """A file-name-safe key of a policy spec; a model file's key (a .zip, or any file `load_policy` reads as
     one) carries the start of its sha256, so that a changed file is never mistaken for results already
     computed."""
-    from baselines import list_policies
+    from baselines import list_policies, list_rivals
 
-    if policy not in list_policies() and Path(policy).is_file():
+    if policy not in list_policies() + list_rivals() and Path(policy).is_file():
         digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
         key = f"{Path(policy).stem}-{digest}"
     else:
@@ -103,10 +128,11 @@ def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, 
 
 
 def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",
-               chunk: int | None = None, progress: bool = True, address: str | None = None
-               ) -> tuple[list[dict[str, Any]], float]:
+               chunk: int | None = None, progress: bool = True, address: str | None = None,
+               label: str | None = None) -> tuple[list[dict[str, Any]], float]:
     """All episodes of `policy` on `suite`, resumed from `path` and checkpointed there after every chunk.
-    Returns the episodes in index order and the total wall time spent on them [s]."""
+    Returns the episodes in index order and the total wall time spent on them [s]. The progress bar, named
+    "<label (default: the suite's name)>: <policy>", stays on the terminal when done."""
     key = policy_key(policy)
     done, wall = _read_done(path, suite, key)
     todo = [i for i in range(len(suite)) if i not in done]
@@ -117,8 +143,8 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
         if progress:
             tqdm = require("tqdm", "tools", "progress bars").tqdm
             steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
-            bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=False,
-                       unit="step" if in_process else "episode", desc=f"{suite.name}: {policy}")
+            bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=True,
+                       unit="step" if in_process else "episode", desc=f"{label or suite.name}: {policy}")
         base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key}
         tic = time.perf_counter()
         on_steps = bar.update if bar is not None and in_process else None
@@ -137,29 +163,33 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
     return [done[i] for i in range(len(suite))], wall
 
 
-def evaluate(suite: str | Path | Suite, policy: str, out: str | Path = "results/eval", workers: int = 1,
+def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = None, workers: int = 1,
              backend: str = "local", chunk: int | None = None, resample: int | None = None,
-             reference: str = "eso-arise", progress: bool = True, address: str | None = None) -> dict[str, Any]:
+             reference: str = "eso-arise", progress: bool = True, address: str | None = None,
+             label: str | None = None) -> dict[str, Any]:
     """Evaluate `policy` on `suite`; write and return the result (see the module docstring).
 
     Args:
         suite: a built-in suite name, a suite file, or a `Suite`.
-        policy: a baseline name, "module:factory", or a path to an SB3 .zip.
-        out: results folder; the file is out/<suite>/<policy key>.json, next to the references' files.
+        policy: a baseline or tuned rival name, "module:factory", or a path to an SB3 .zip.
+        out: results folder (default `default_out()`); the file is out/<suite>/<policy key>.json, next to the
+            references' files.
         workers, backend, chunk, address: how the episodes run (`ehss_gym.benchmark.backends.run_chunks`).
         resample: draw a fresh set of scenarios of the suite's distribution with this seed.
         reference: the policy of the paired comparison (`vs_reference` in the summary).
+        label: the start of the progress bars' names (default: the suite's name).
     """
     from .scoring import BOOTSTRAP_SEED, summarize
 
     suite = resolve_suite(suite, resample)
-    folder = Path(out) / suite.name
+    folder = result_folder(out, suite.name)
     runs: dict[str, list[dict[str, Any]]] = {}
     walls: dict[str, float] = {}
     keys = {name: policy_key(name) for name in [policy, *SCORE_REFERENCES, reference]}
+    check_policies(suite, list(keys))
     for name, key in keys.items():
         runs[name], walls[name] = run_policy(suite, name, folder / f"{key}.json", workers, backend, chunk,
-                                             progress, address)
+                                             progress, address, label)
     summary = summarize(runs[policy], {name: runs[name] for name in {*SCORE_REFERENCES, reference}}, reference)
     result = {
         "suite": {"name": suite.name, "sha256": suite.sha256, "version": suite.version, "seed": suite.seed,

@@ -16,6 +16,7 @@ import csv
 import io
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -57,16 +58,17 @@ def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
 
 
 def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: int = 1, backend: str = "local",
-                progress: bool = True, address: str | None = None
+                progress: bool = True, address: str | None = None, counter: str = ""
                 ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     """Evaluate every policy on one suite; returns the leaderboard record (the .json's content) and the
-    episodes of each policy."""
+    episodes of each policy. `counter` (e.g. "suite 2/7") starts the progress bars' names."""
     suite = load_suite(suite_spec)
     rows, episodes = {}, {}
     tic = time.perf_counter()
+    label = f"[{counter}] {suite.name}" if counter else suite.name
     for name, spec in policies.items():
         result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=progress,
-                          address=address)
+                          address=address, label=label)
         s = result["summary"]
         rows[name] = {"policy": spec, "policy_key": result["policy_key"], "mu_mm": s["mu_mm"],
                       "failure_rate": s["failure_rate"], "limit_cycle_rate": s["limit_cycle_rate"],
@@ -218,24 +220,28 @@ def index_markdown(boards: list[dict[str, Any]]) -> str:
 
 
 def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, submissions: str | Path | None = None,
-                workers: int = 1, backend: str = "local", progress: bool = True, address: str | None = None
-                ) -> list[dict[str, Any]]:
+                workers: int = 1, backend: str = "local", progress: bool = True, address: str | None = None,
+                on_board: Callable[[dict[str, Any]], Any] | None = None) -> list[dict[str, Any]]:
     """Evaluate the baselines and submissions on `suites` (names or suite files; default: all built-in) and
-    write the leaderboard files."""
+    write the leaderboard files; `on_board`, if given, is called with each suite's record as soon as that
+    suite's files are written."""
     out = Path(out)
     suites = list_suites() if suites is None else suites
     if submissions is not None and not Path(submissions).is_file():
         raise ValueError(f"submissions file {str(submissions)!r} does not exist")
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
     boards = []
-    for spec in suites:
-        board, episodes = suite_board(spec, policies, out, workers, backend, progress, address)
+    for i, spec in enumerate(suites, 1):
+        board, episodes = suite_board(spec, policies, out, workers, backend, progress, address,
+                                      counter=f"suite {i}/{len(suites)}")
         name = board["suite"]
         figures(board, episodes, out / "figures")
         write_json(out / f"{name}.json", board)
         write_atomic(out / f"{name}.csv", to_csv(board))
         write_atomic(out / f"{name}.md", to_markdown(board))
         boards.append(board)
+        if on_board is not None:
+            on_board(board)
     if set(suites) == set(list_suites()):
         write_atomic(out / "README.md", index_markdown(boards))
     return boards

@@ -5,7 +5,8 @@ without unpickling anything.
 deterministic=True)` for a single env or a native vector env (observations (n_obs,) or (N, n_obs), actions (1,)
 or (N, 1)). `spec` is one of:
 
-- a registered baseline name (`baselines.list_policies()`), built with `baselines.make_policy(name, env)`;
+- a registered baseline name (`baselines.list_policies()`) or a tuned rival's (`baselines.list_rivals()`),
+  built with `baselines.make_policy(name, env)`;
 - `"package.module:factory"`: the module is imported and `factory(env)` is called. This runs the submitter's
   code with the evaluator's rights, by design: use it only for code you trust;
 - a path to an SB3 `.zip` (see below). Nothing in the zip is executed or unpickled.
@@ -146,7 +147,8 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
     """The policy named by `spec` for `env` (a single env, a native vector env, or a wrapper of either).
 
     Args:
-        spec: a baseline name, `"module:factory"` (runs that code: trusted submissions only), or a `.zip` path.
+        spec: a baseline or tuned rival name, `"module:factory"` (runs that code: trusted submissions only), or a
+            `.zip` path.
         env: the env the policy will act on; its single observation and action spaces are checked.
         algo: for a zip whose `data` lacks `policy_class.__module__`, the algorithm ("SAC", "TD3", "PPO", "TQC").
 
@@ -154,18 +156,18 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
         SubmissionError: unknown name, entry point that cannot be imported or gives no `predict`, or a zip
             refused (see the module docstring).
     """
-    from baselines import list_policies, make_policy
+    from baselines import list_policies, list_rivals, make_policy
 
     if not isinstance(spec, str) or not spec:
         raise SubmissionError(f"policy spec must be a non-empty string, got {spec!r}")
-    if spec in list_policies():
+    if spec in list_policies() + list_rivals():
         return make_policy(spec, env)
     if spec.endswith(".zip") or os.path.isfile(spec):
         return load_sb3_zip(spec, env, algo=algo)
     if re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", spec):
         return _load_entry_point(spec, env)
-    raise SubmissionError(f"unknown policy {spec!r}: expected a baseline name {list_policies()}, "
-                          "a 'module:factory' entry point, or a path to an SB3 .zip")
+    raise SubmissionError(f"unknown policy {spec!r}: expected a baseline name {list_policies()}, a tuned rival "
+                          f"{list_rivals()}, a 'module:factory' entry point, or a path to an SB3 .zip")
 
 
 def _load_entry_point(spec: str, env: Any) -> Any:
