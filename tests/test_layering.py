@@ -93,3 +93,17 @@ def test_former_submissions_path_is_the_wing_module():
 
     assert former is current
     assert load_policy is current.load_policy and export_sb3_model is current.export_sb3_model
+
+
+def test_every_policy_the_committed_leaderboard_names_still_loads(monkeypatch):
+    import json
+
+    from ehss_gym import EHSSVectorEnv
+    from ehss_gym.benchmark.submissions import load_policy
+
+    monkeypatch.chdir(ROOT)  # model paths are relative to the repository root
+    listed = json.loads((ROOT / "results" / "leaderboard" / "submissions.json").read_text())["submissions"]
+    env = EHSSVectorEnv(num_envs=2)
+    for sub in listed:
+        assert callable(load_policy(sub["policy"], env).predict), sub
+    assert any(sub["policy"].startswith("baselines.tuned:") for sub in listed)
