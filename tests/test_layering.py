@@ -107,3 +107,14 @@ def test_every_policy_the_committed_leaderboard_names_still_loads(monkeypatch):
     for sub in listed:
         assert callable(load_policy(sub["policy"], env).predict), sub
     assert any(sub["policy"].startswith("baselines.tuned:") for sub in listed)
+
+
+def test_the_readme_layout_names_every_module():
+    readme = (ROOT / "README.md").read_text()
+    layout = readme.split("## Layout", 1)[1].split("```")[1]
+    named = {line.split()[0] for line in layout.splitlines() if line.strip()}
+    wing = [f"{p.name}" for p in sorted((ROOT / "ehss_gym" / "benchmark").glob("*.py")) if p.name != "__init__.py"]
+    flat = [p.relative_to(ROOT).as_posix() for folder in ("ehss_gym", "agents")
+            for p in sorted((ROOT / folder).glob("*.py")) if p.name != "__init__.py"]
+    missing = [name for name in wing + flat if name not in named]
+    assert missing == []
