@@ -72,8 +72,7 @@ def test_references_are_the_bases_and_the_rivals_of_groups_and_suites(tmp_path, 
     sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["realistic"]))
     # the rivals are the distributions' strongest (TPE's where it beat the grid; tests/test_rival.py)
     rivals = [strongest(env) for env in ("ehss_gym/EHSS-Robust-v0", "ehss_gym/EHSS-Realistic-v0")]
-    assert S.references(sweep) == {"eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned",
-                                   **{cls.name: cls.entry_point for cls in rivals}}
+    assert S.references(sweep) == {"eso-arise": "eso-arise", **{cls.name: cls.entry_point for cls in rivals}}
 
 
 def test_stratified_iqm_resamples_seeds_within_scenarios():
