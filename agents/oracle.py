@@ -8,7 +8,9 @@ fixed gain set is below the rival's one gain set per distribution.
 
 Every gain set runs on every scenario of the suite (`agents.gainsets.run_gain_sets`, batched); per scenario the
 oracle keeps the episode with the lowest scored mean |e| (`ehss_gym.benchmark.scoring.scored_error`: failures
-count as the half stroke; ties go to the earlier gain set of the grid). Its IQM (with the bootstrap interval),
+count as the half stroke; ties go to the earlier gain set of the grid), and the oracle without limit cycles the
+lowest among the episodes the benchmark does not flag as limit cycles (the bound of a scheduler that must not
+chatter; where every gain set chatters, the lowest of all). Their IQM (with the bootstrap interval),
 failure and limit-cycle rates are computed by the functions the leaderboard uses (`ehss_gym.benchmark.scoring`),
 and so are those of the suite's grid rival (the winner of `ehss-gym tune` on the suite's training distribution,
 a point of the grid) and of the best single gain set in hindsight (the grid point with the lowest IQM on the
@@ -35,10 +37,14 @@ SUITES = ("robust", "wide", "realistic")
 CHUNK = 10
 
 
-def pick(per_set: Sequence[Sequence[dict[str, Any]]]) -> list[int]:
+def pick(per_set: Sequence[Sequence[dict[str, Any]]], smooth: bool = False) -> list[int]:
     """Per scenario, the index of the gain set whose episode has the lowest scored mean |e| (the first on ties);
-    `per_set[k][i]` is gain set k's episode on scenario i."""
+    `per_set[k][i]` is gain set k's episode on scenario i. With `smooth`, among the episodes without a limit
+    cycle only, where there is one."""
     errors = np.stack([scored_error(episodes) for episodes in per_set])
+    if smooth:
+        cycles = np.array([[ep["limit_cycle"] for ep in episodes] for episodes in per_set])
+        errors = np.where(cycles & ~cycles.all(axis=0), np.inf, errors)
     return [int(k) for k in np.argmin(errors, axis=0)]
 
 
@@ -69,8 +75,9 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
     for first in tqdm(range(0, len(sets), chunk), desc=f"oracle {suite_name}", unit="batch",
                       disable=not progress):
         per_set += run_gain_sets(suite.env_kwargs, suite.entries, sets[first:first + chunk])
-    chosen = pick(per_set)
+    chosen, calm = pick(per_set), pick(per_set, smooth=True)
     episodes = [per_set[k][i] for i, k in enumerate(chosen)]
+    calm_episodes = [per_set[k][i] for i, k in enumerate(calm)]
     env_id = suite.training_env["id"]
     rival_gains = tuned_gains(env_id)
     rival = sets.index(rival_gains) if rival_gains in sets else None
@@ -82,15 +89,18 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
                  "(a bound on what a gain scheduler could reach, not a policy)",
         "grid": sets,
         "oracle": {**stats(episodes), "distinct_gain_sets": len(set(chosen))},
+        "oracle_smooth": {**stats(calm_episodes), "distinct_gain_sets": len(set(calm))},
         "best_single_in_hindsight": {"gains": sets[single], **stats(per_set[single])},
         "rival": None,
         "scenarios": [{"index": ep["index"], "label": ep["label"], "grid_index": k, "gains": sets[k],
-                       **{key: ep[key] for key in ("mu_mm", "failure", "limit_cycle", "u_hf_rms")}}
-                      for k, ep in zip(chosen, episodes, strict=True)],
+                       **{key: ep[key] for key in ("mu_mm", "failure", "limit_cycle", "u_hf_rms")},
+                       "smooth": {"grid_index": j, **{key: calm_ep[key] for key in ("mu_mm", "limit_cycle")}}}
+                      for k, ep, j, calm_ep in zip(chosen, episodes, calm, calm_episodes, strict=True)],
     }
     if rival is not None:
         r = scored_error(per_set[rival])
-        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "oracle_vs_rival": paired_ratio(e, r)}
+        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "oracle_vs_rival": paired_ratio(e, r),
+                        "oracle_smooth_vs_rival": paired_ratio(scored_error(calm_episodes), r)}
     return out
 
 
@@ -114,10 +124,13 @@ def table(results: Sequence[dict[str, Any]]) -> str:
         name = res["suite"]
         lines.append(_line(f"**{name}: oracle** ({res['oracle']['distinct_gain_sets']} distinct gain sets)",
                            res["oracle"]))
+        lines.append(_line(f"**{name}: oracle without limit cycles** "
+                           f"({res['oracle_smooth']['distinct_gain_sets']} distinct gain sets)", res["oracle_smooth"]))
         if res["rival"] is not None:
-            ratio = res["rival"]["oracle_vs_rival"]
-            lines.append(_line(f"{name}: grid rival {res['rival']['gains']} (oracle / rival paired ratio "
-                               f"{ratio['ratio']:.2f} [{ratio['ci95'][0]:.2f}, {ratio['ci95'][1]:.2f}])",
+            ratios = [res["rival"][key] for key in ("oracle_vs_rival", "oracle_smooth_vs_rival")]
+            lines.append(_line(f"{name}: grid rival {res['rival']['gains']} (paired ratio oracle / rival "
+                               + ", without limit cycles ".join(f"{r['ratio']:.2f} [{r['ci95'][0]:.2f}, "
+                                                                 f"{r['ci95'][1]:.2f}]" for r in ratios) + ")",
                                res["rival"]))
         best = res["best_single_in_hindsight"]
         lines.append(_line(f"{name}: best single gain set in hindsight {best['gains']}", best))

@@ -101,6 +101,11 @@ def test_oracle_picks_each_scenarios_minimum():
                [_episode(2.0), _episode(4.0), _episode(1.5)]]
     # a failure counts as 50 mm whatever its mean |e|; a tie keeps the earlier gain set
     assert O.pick(per_set) == [1, 0, 2]
+    per_set[1][0]["limit_cycle"] = per_set[2][2]["limit_cycle"] = True
+    per_set[0][2]["limit_cycle"] = per_set[1][2]["limit_cycle"] = True
+    # without limit cycles: the next best smooth episode; where all chatter, the best of all
+    assert O.pick(per_set, smooth=True) == [2, 0, 2]
+    assert O.pick(per_set) == [1, 0, 2]
 
 
 def test_oracle_on_a_suite(monkeypatch):
@@ -113,6 +118,7 @@ def test_oracle_on_a_suite(monkeypatch):
     each = G.run_gain_sets(suite.env_kwargs, suite.entries, sets)
     for i, row in enumerate(result["scenarios"]):
         assert row["mu_mm"] == min(each[0][i]["mu_mm"], each[1][i]["mu_mm"])
+        assert row["smooth"]["mu_mm"] == each[row["smooth"]["grid_index"]][i]["mu_mm"] >= row["mu_mm"]
         assert row["gains"] == sets[row["grid_index"]]
     assert result["rival"]["gains"] == sets[0]
     assert result["oracle"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
