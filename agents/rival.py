@@ -318,9 +318,10 @@ def overview(folder: str | Path) -> str:
             continue
         summary = json.loads(path.read_text())
         held = summary["holdout"]
-        verdict = f"rival `{summary['rival']}`" if summary["tpe_better"] else "not better: no rival"
-        lines += [_row(f"{env_id}: TPE (trial {summary['winner']['number']} of {summary['trials']}; {verdict})",
-                       held["tpe"]),
+        number = summary["winner"]["number"]
+        verdict = (f"rival `{summary['rival']}`" if summary["tpe_better"] else
+                   "no trial beat the grid's winner over 5 s: no rival" if number == 0 else "not better: no rival")
+        lines += [_row(f"{env_id}: TPE (trial {number} of {summary['trials']}; {verdict})", held["tpe"]),
                   _row(f"{env_id}: grid {summary['grid_gains']}", held["grid"]),
                   _row(f"{env_id}: article", held["article"])]
     return "\n".join(lines) + "\n"
