@@ -11,6 +11,10 @@ import numpy as np
 from . import kernel as K
 from .task import Batch, TaskConfig
 
+# the output rows a step reads, as plain ints (see kernel.INFO_ROWS)
+_REWARD, _TERMINATED, _TRUNCATED = int(K.Out.reward), int(K.Out.terminated), int(K.Out.truncated)
+_FAILURE, _CLIPPED = int(K.Out.failure), int(K.Out.clipped)
+
 
 def check_action(action: Any) -> float:
     """The single env's action as a float; a non-finite or misshapen action raises `ValueError`."""
@@ -122,7 +126,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = Batch(self.config, 1)
         # views into the batch of one, so that a step reads and writes no more than it must
-        self._out = self._batch.buf[K.P_END:K.O_END, 0]
+        self._out = self._batch.buf[:K.N_OUT, 0]
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -142,7 +146,8 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b.rngs[0] = self.np_random
         b.load(0, options)
         b.run(1, reset=1.0)
-        info = self._info(self._out.tolist())
+        out = self._out.tolist()
+        info = {key: out[row] for key, row in K.INFO_ROWS}
         info.update(b.reset_info(0))
         self._history = []
         if self.render_mode is not None:
@@ -154,20 +159,12 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b.act[0] = check_action(action)
         b.run(0)
         out = self._out.tolist()
-        info = self._info(out)
-        info["failure"] = K.FAILURES[int(out[K.O_FAIL - K.P_END])]
-        info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0.0
+        info = {key: out[row] for key, row in K.INFO_ROWS}
+        info["failure"] = K.FAILURES[int(out[_FAILURE])]
+        info["clipped"] = out[_CLIPPED] != 0.0
         if self.render_mode is not None:
             self._record(info)
-        return (b.obs[0].copy(), out[0], out[K.O_TERM - K.P_END] != 0.0, out[K.O_TRUNC - K.P_END] != 0.0, info)
-
-    @staticmethod
-    def _info(out: list[float]) -> dict[str, Any]:
-        # the keys of task.INFO_KEYS, spelt out: a dict literal is the cheapest way to build the step's info
-        o = K.P_END
-        return {"t": out[K.O_T - o], "x": out[K.O_X - o], "v": out[K.O_V - o], "P1": out[K.O_P1 - o],
-                "P2": out[K.O_P2 - o], "x_ref": out[K.O_XREF - o], "error": out[K.O_ERR - o], "u": out[K.O_U - o],
-                "n_clipped": out[K.O_NCLIP - o]}
+        return b.obs[0].copy(), out[_REWARD], out[_TERMINATED] != 0.0, out[_TRUNCATED] != 0.0, info
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))

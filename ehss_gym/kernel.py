@@ -25,28 +25,132 @@ state discards the whole control step (the state stays at its last finite value;
 
 from __future__ import annotations
 
+from enum import IntEnum, auto
+
 import numba
 import numpy as np
 
 from .params import MAX_DELAY
 from .signals import signal_jet, signal_value
 
-# Everything per env lives in one float64 buffer `buf` (N_ROWS, N), one column per env, in blocks:
-# state (what evolves), parameters (plant and task settings, written at reset), outputs (info, reward, flags),
-# and the inputs of a call (action, reset flag). One buffer keeps the kernel's call to four arguments, which is
-# most of what a single-env step costs in dispatch.
-S_X, S_V, S_P1, S_P2, S_SPOOL, S_SPOOL_V, S_T, S_K, S_U, S_F, S_NCLIP, S_RNG_SEED, S_RNG_COUNT, S_BUF = range(14)
-N_STATE = S_BUF + MAX_DELAY
+# Everything per env lives in one float64 buffer `buf` (N_ROWS, N), one column per env, in blocks: the outputs
+# of a call (reward, flags, info), its inputs, the state (what evolves), and the plant parameters and task
+# settings (written at reset). One buffer keeps the kernel's call to four arguments, which is most of what a
+# single-env step costs in dispatch. Each block is an IntEnum whose members name its rows: numba folds
+# `buf[Plant.beta_e, i]` to a constant row, and the packing (`ehss_gym.task`) and the info dicts are generated
+# from the member names, so a row is named in one place only.
 
-(P_M, P_A, P_K, P_FV, P_V01, P_V02, P_BETA, P_CT, P_KT, P_PS, P_PR, P_Q1, P_Q2, P_XS, P_PMIN,
- P_VORD, P_VTAU, P_VOM, P_VZ, P_VSIGN, P_VK, P_USAT, P_UDEAD, P_FC, P_FS, P_VS, P_VEPS,
- P_NX, P_QX, P_NP, P_QP, P_DELAY, P_NSUB,
- P_DT, P_UMAX, P_SENSORS, P_KMAX, P_E0, P_RSCALE, P_CU, P_END) = range(N_STATE, N_STATE + 41)
 
-(O_REWARD, O_TERM, O_TRUNC, O_FAIL, O_T, O_X, O_V, O_P1, O_P2, O_XREF, O_ERR, O_U, O_NCLIP,
- O_CLIPPED, O_END) = range(P_END, P_END + 15)
-I_ACT, I_RESET = O_END, O_END + 1
-N_ROWS = I_RESET + 1
+class Out(IntEnum):
+    """Rows of the outputs of a call, first in `buf` so that a copy of `buf[:N_OUT]` is indexed by these names:
+    reward, flags, then the info entries named by their info keys (from `t` on, in INFO_KEYS' order)."""
+
+    reward = 0
+    terminated = auto()
+    truncated = auto()
+    failure = auto()  # index in FAILURES
+    clipped = auto()  # this step's action was clipped
+    t = auto()
+    x = auto()
+    v = auto()
+    P1 = auto()
+    P2 = auto()
+    x_ref = auto()
+    error = auto()
+    u = auto()
+    n_clipped = auto()
+
+
+N_OUT = Out.n_clipped + 1
+
+
+class In(IntEnum):
+    """Rows of the inputs of a call."""
+
+    action = Out.n_clipped + 1
+    reset = auto()
+
+
+class State(IntEnum):
+    """Rows of the evolving state; `delay_line` is the first of MAX_DELAY rows of held valve commands."""
+
+    x = In.reset + 1  # position [m]
+    v = auto()  # velocity [m/s]
+    P1 = auto()  # chamber pressures [Pa]
+    P2 = auto()
+    spool = auto()  # spool position (in valve-input volts) and its rate, with spool dynamics on
+    spool_v = auto()
+    t = auto()  # time [s]
+    k = auto()  # control steps since the reset
+    u = auto()  # valve voltage applied over the last period [V]
+    f = auto()  # external force at t [N]
+    n_clipped = auto()  # clipped actions so far
+    rng_seed = auto()  # the sensor-noise stream and its draw counter
+    rng_count = auto()
+    delay_line = auto()
+
+
+N_STATE = State.delay_line + MAX_DELAY
+
+
+class Plant(IntEnum):
+    """Rows of the plant parameters, named by their `PlantParams` fields (valve_sign by its index in
+    params.VALVE_SIGNS); `substeps` is `PlantParams.substeps(dt)`."""
+
+    m_p = N_STATE
+    A_p = auto()
+    k = auto()
+    f_v = auto()
+    V_01 = auto()
+    V_02 = auto()
+    beta_e = auto()
+    C_t = auto()
+    k_t = auto()
+    P_s = auto()
+    P_r = auto()
+    q_1 = auto()
+    q_2 = auto()
+    x_stroke = auto()
+    P_min = auto()
+    valve_order = auto()
+    valve_tau = auto()
+    valve_omega = auto()
+    valve_zeta = auto()
+    valve_sign = auto()
+    valve_K = auto()
+    u_sat = auto()
+    u_dead = auto()
+    F_c = auto()
+    F_s = auto()
+    v_s = auto()
+    v_eps = auto()
+    noise_x = auto()
+    quant_x = auto()
+    noise_P = auto()
+    quant_P = auto()
+    delay_steps = auto()
+    substeps = auto()
+
+
+class Task(IntEnum):
+    """Rows of the task settings, named by their `ehss_gym.task.TaskConfig` attributes (sensors by its index in
+    SENSORS)."""
+
+    dt = Plant.substeps + 1
+    u_max = auto()
+    sensors = auto()
+    max_steps = auto()
+    reward_e0 = auto()
+    reward_scale = auto()
+    reward_effort = auto()
+
+
+N_ROWS = Task.reward_effort + 1
+#: the info keys every reset and step reports, in the order of their rows (from Out.t to the end of Out)
+INFO_KEYS = tuple(row.name for row in Out if row >= Out.t)
+#: (info key, row as a plain int) pairs: the single env builds its info from these, since looking up an IntEnum
+#: member costs Python ~0.2 us, a sizeable share of a step
+INFO_ROWS = tuple((row.name, int(row)) for row in Out if row >= Out.t)
 
 SENSORS = ("position", "pressure", "full")
 FAILURES = ("", "stroke_end", "non_finite")
@@ -72,33 +176,43 @@ _TWO_OVER_PI = 2.0 / np.pi
 
 
 @numba.njit(cache=True, inline="always")
-def _rhs(x, v, P1, P2, sp, spv, u, f, p):
-    """Time derivatives of (x, v, P1, P2, spool, spool rate) for valve input u [V] and force f [N]."""
-    (m, A, k, fv, V01, V02, beta, Ct, kt, Ps, Pr, q1, q2, vord, vtau, vom, vz, vsign, vK, udead,
-     Fc, Fs, vs, veps) = p
+def _rhs(x, v, P1, P2, sp, spv, u, f, buf, i):
+    """Time derivatives of (x, v, P1, P2, spool, spool rate) for valve input u [V] and force f [N], with the plant
+    parameters of env i."""
+    A = buf[Plant.A_p, i]
+    Ps = buf[Plant.P_s, i]
+    Pr = buf[Plant.P_r, i]
+    kt = buf[Plant.k_t, i]
+    Ct = buf[Plant.C_t, i]
+    vord = int(buf[Plant.valve_order, i])
+    udead = buf[Plant.u_dead, i]
+    Fc = buf[Plant.F_c, i]
+    Fs = buf[Plant.F_s, i]
     opening = u if vord == 0 else sp
     if udead > 0.0:
         mag = abs(opening) - udead
         opening = np.copysign(mag, opening) if mag > 0.0 else 0.0
-    if vsign == 0:
+    if buf[Plant.valve_sign, i] == 0.0:
         s = 1.0 if opening > 0.0 else (-1.0 if opening < 0.0 else 0.0)
     else:
-        s = _TWO_OVER_PI * np.arctan(vK * opening)
+        s = _TWO_OVER_PI * np.arctan(buf[Plant.valve_K, i] * opening)
     g1 = np.sqrt(max(0.0, 0.5 * (Ps - Pr + (Ps - 2.0 * P1 + Pr) * s)))
     g2 = np.sqrt(max(0.0, 0.5 * (Ps - Pr - (Ps - 2.0 * P2 + Pr) * s)))
     PL = P1 - P2
-    dP1 = beta / (V01 + A * x) * (kt * g1 * opening - A * v - Ct * PL + q1)
-    dP2 = beta / (V02 - A * x) * (A * v + Ct * PL - kt * g2 * opening - q2)
-    force = A * PL - k * x - fv * v + f
+    beta = buf[Plant.beta_e, i]
+    dP1 = beta / (buf[Plant.V_01, i] + A * x) * (kt * g1 * opening - A * v - Ct * PL + buf[Plant.q_1, i])
+    dP2 = beta / (buf[Plant.V_02, i] - A * x) * (A * v + Ct * PL - kt * g2 * opening - buf[Plant.q_2, i])
+    force = A * PL - buf[Plant.k, i] * x - buf[Plant.f_v, i] * v + f
     if Fs > 0.0 or Fc > 0.0:
-        force -= (Fc + (Fs - Fc) * np.exp(-(v / vs) ** 2)) * np.tanh(v / veps)
-    dv = force / m
+        force -= (Fc + (Fs - Fc) * np.exp(-(v / buf[Plant.v_s, i]) ** 2)) * np.tanh(v / buf[Plant.v_eps, i])
+    dv = force / buf[Plant.m_p, i]
     if vord == 1:
-        dsp = (u - sp) / vtau
+        dsp = (u - sp) / buf[Plant.valve_tau, i]
         dspv = 0.0
     elif vord == 2:
         dsp = spv
-        dspv = vom * vom * (u - sp) - 2.0 * vz * vom * spv
+        vom = buf[Plant.valve_omega, i]
+        dspv = vom * vom * (u - sp) - 2.0 * buf[Plant.valve_zeta, i] * vom * spv
     else:
         dsp = 0.0
         dspv = 0.0
@@ -109,9 +223,9 @@ def _rhs(x, v, P1, P2, sp, spv, u, f, p):
 def _gauss(buf, i):
     """A standard normal draw (Box-Muller over splitmix64 of a per-env counter: the stream never depends on the
     batch it runs in). Not inlined: kept out of the noise-free hot path, where it cost ~60 ns per env-step."""
-    seed = np.uint64(buf[S_RNG_SEED, i])
-    count = buf[S_RNG_COUNT, i]
-    buf[S_RNG_COUNT, i] = count + 2.0
+    seed = np.uint64(buf[State.rng_seed, i])
+    count = buf[State.rng_count, i]
+    buf[State.rng_count, i] = count + 2.0
     u1 = _splitmix(seed, np.uint64(count + 1.0))
     u2 = _splitmix(seed, np.uint64(count + 2.0))
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
@@ -137,15 +251,6 @@ def _measure(value, noise, quant, buf, i):
 
 
 @numba.njit(cache=True, inline="always")
-def _plant_tuple(buf, i):
-    return (buf[P_M, i], buf[P_A, i], buf[P_K, i], buf[P_FV, i], buf[P_V01, i], buf[P_V02, i],
-            buf[P_BETA, i], buf[P_CT, i], buf[P_KT, i], buf[P_PS, i], buf[P_PR, i], buf[P_Q1, i],
-            buf[P_Q2, i], int(buf[P_VORD, i]), buf[P_VTAU, i], buf[P_VOM, i], buf[P_VZ, i],
-            int(buf[P_VSIGN, i]), buf[P_VK, i], buf[P_UDEAD, i], buf[P_FC, i], buf[P_FS, i],
-            buf[P_VS, i], buf[P_VEPS, i])
-
-
-@numba.njit(cache=True, inline="always")
 def _put(obs, i, j, value, bound):
     """Observations stay finite and inside the space's bounds whatever the state does."""
     if not np.isfinite(value):
@@ -156,25 +261,25 @@ def _put(obs, i, j, value, bound):
 @numba.njit(cache=True, inline="always")
 def _observe(buf, sig, obs, i, ref):
     """Sensors, reference and info of env i at its current state (after a step or a reset)."""
-    x = buf[S_X, i]
-    v = buf[S_V, i]
-    P1 = buf[S_P1, i]
-    P2 = buf[S_P2, i]
-    t = buf[S_T, i]
+    x = buf[State.x, i]
+    v = buf[State.v, i]
+    P1 = buf[State.P1, i]
+    P2 = buf[State.P2, i]
+    t = buf[State.t, i]
     signal_jet(sig[0, i], t, ref, 5)
-    mode = int(buf[P_SENSORS, i])
+    mode = int(buf[Task.sensors, i])
     if mode == 2:
         xm, P1m, P2m = x, P1, P2
     else:
-        xm = _measure(x, buf[P_NX, i], buf[P_QX, i], buf, i)
-        P1m = _measure(P1, buf[P_NP, i], buf[P_QP, i], buf, i)
-        P2m = _measure(P2, buf[P_NP, i], buf[P_QP, i], buf, i)
+        xm = _measure(x, buf[Plant.noise_x, i], buf[Plant.quant_x, i], buf, i)
+        P1m = _measure(P1, buf[Plant.noise_P, i], buf[Plant.quant_P, i], buf, i)
+        P2m = _measure(P2, buf[Plant.noise_P, i], buf[Plant.quant_P, i], buf, i)
     _put(obs, i, 0, (xm - ref[0]) * 1e6, B_ERROR)
     _put(obs, i, 1, xm * 1e3, B_X)
     j = 2
     if mode == 2:
-        _, a, _, _, _, _ = _rhs(x, v, P1, P2, buf[S_SPOOL, i], buf[S_SPOOL_V, i], buf[S_U, i],
-                                signal_value(sig[1, i], t), _plant_tuple(buf, i))
+        _, a, _, _, _, _ = _rhs(x, v, P1, P2, buf[State.spool, i], buf[State.spool_v, i], buf[State.u, i],
+                                signal_value(sig[1, i], t), buf, i)
         _put(obs, i, 2, v * 1e3, B_V)
         _put(obs, i, 3, a * 1e3, B_A)
         j = 4
@@ -184,51 +289,51 @@ def _observe(buf, sig, obs, i, ref):
         j += 2
     for r in range(5):
         _put(obs, i, j + r, ref[r] * 1e3, B_REF[r])
-    _put(obs, i, j + 5, buf[S_U, i] / buf[P_UMAX, i], 1.0)
-    buf[O_T, i] = t
-    buf[O_X, i] = x
-    buf[O_V, i] = v
-    buf[O_P1, i] = P1
-    buf[O_P2, i] = P2
-    buf[O_XREF, i] = ref[0]
-    buf[O_ERR, i] = x - ref[0]
-    buf[O_U, i] = buf[S_U, i]
-    buf[O_NCLIP, i] = buf[S_NCLIP, i]
+    _put(obs, i, j + 5, buf[State.u, i] / buf[Task.u_max, i], 1.0)
+    buf[Out.t, i] = t
+    buf[Out.x, i] = x
+    buf[Out.v, i] = v
+    buf[Out.P1, i] = P1
+    buf[Out.P2, i] = P2
+    buf[Out.x_ref, i] = ref[0]
+    buf[Out.error, i] = x - ref[0]
+    buf[Out.u, i] = buf[State.u, i]
+    buf[Out.n_clipped, i] = buf[State.n_clipped, i]
 
 
 @numba.njit(cache=True, inline="always")
 def _reset_env(buf, sig, i):
-    seed = buf[S_RNG_SEED, i]
-    for r in range(N_STATE):
+    seed = buf[State.rng_seed, i]
+    for r in range(State.x, N_STATE):
         buf[r, i] = 0.0
-    buf[S_RNG_SEED, i] = seed
-    buf[S_P1, i] = 0.5 * (buf[P_PS, i] + buf[P_PR, i])
-    buf[S_P2, i] = buf[S_P1, i]
-    buf[S_F, i] = signal_value(sig[1, i], 0.0)
+    buf[State.rng_seed, i] = seed
+    buf[State.P1, i] = 0.5 * (buf[Plant.P_s, i] + buf[Plant.P_r, i])
+    buf[State.P2, i] = buf[State.P1, i]
+    buf[State.f, i] = signal_value(sig[1, i], 0.0)
 
 
 @numba.njit(cache=True)
 def run(buf, sig, obs, mode):
-    """Reset the envs with buf[I_RESET, i] != 0; if mode == 0 also step every other env by one control period
-    with the normalised valve command buf[I_ACT, i] (finite; outside [-1, 1] it is clipped and counted).
+    """Reset the envs with buf[In.reset, i] != 0; if mode == 0 also step every other env by one control period
+    with the normalised valve command buf[In.action, i] (finite; outside [-1, 1] it is clipped and counted).
 
     Writes the outputs rows of buf and obs[i] (float32) of every env it touched; mode == 1 resets the flagged
     envs and leaves the others alone.
     """
     ref = np.empty(5)
     for i in range(buf.shape[1]):
-        if buf[I_RESET, i] != 0.0:
+        if buf[In.reset, i] != 0.0:
             _reset_env(buf, sig, i)
             _observe(buf, sig, obs, i, ref)
-            buf[O_REWARD, i] = 0.0
-            buf[O_TERM, i] = 0.0
-            buf[O_TRUNC, i] = 0.0
-            buf[O_FAIL, i] = 0.0
-            buf[O_CLIPPED, i] = 0.0
+            buf[Out.reward, i] = 0.0
+            buf[Out.terminated, i] = 0.0
+            buf[Out.truncated, i] = 0.0
+            buf[Out.failure, i] = 0.0
+            buf[Out.clipped, i] = 0.0
             continue
         if mode != 0:
             continue
-        a = buf[I_ACT, i]
+        a = buf[In.action, i]
         clipped = 0.0
         if a > 1.0:
             a = 1.0
@@ -236,47 +341,46 @@ def run(buf, sig, obs, mode):
         elif a < -1.0:
             a = -1.0
             clipped = 1.0
-        buf[S_NCLIP, i] += clipped
-        u_cmd = buf[P_UMAX, i] * a
-        delay = int(buf[P_DELAY, i])
+        buf[State.n_clipped, i] += clipped
+        u_cmd = buf[Task.u_max, i] * a
+        delay = int(buf[Plant.delay_steps, i])
         if delay == 0:
             u = u_cmd
         else:
-            u = buf[S_BUF + delay - 1, i]
+            u = buf[State.delay_line + delay - 1, i]
             for j in range(delay - 1, 0, -1):
-                buf[S_BUF + j, i] = buf[S_BUF + j - 1, i]
-            buf[S_BUF, i] = u_cmd
-        usat = buf[P_USAT, i]
+                buf[State.delay_line + j, i] = buf[State.delay_line + j - 1, i]
+            buf[State.delay_line, i] = u_cmd
+        usat = buf[Plant.u_sat, i]
         u = min(max(u, -usat), usat)
 
-        p = _plant_tuple(buf, i)
         fsig = sig[1, i]
-        x = buf[S_X, i]
-        v = buf[S_V, i]
-        P1 = buf[S_P1, i]
-        P2 = buf[S_P2, i]
-        sp = buf[S_SPOOL, i]
-        spv = buf[S_SPOOL_V, i]
-        k_step = buf[S_K, i]
-        dt = buf[P_DT, i]
+        x = buf[State.x, i]
+        v = buf[State.v, i]
+        P1 = buf[State.P1, i]
+        P2 = buf[State.P2, i]
+        sp = buf[State.spool, i]
+        spv = buf[State.spool_v, i]
+        k_step = buf[State.k, i]
+        dt = buf[Task.dt, i]
         t0 = k_step * dt
-        n_sub = int(buf[P_NSUB, i])
+        n_sub = int(buf[Plant.substeps, i])
         h = dt / n_sub
-        Pmin = buf[P_PMIN, i]
+        Pmin = buf[Plant.P_min, i]
         # the force at the end of the last step is the force at the start of this one (saves a third of the
         # force evaluations)
-        f0 = buf[S_F, i]
+        f0 = buf[State.f, i]
         for n in range(n_sub):
             t = t0 + n * h
             f_mid = signal_value(fsig, t + 0.5 * h)
             f1 = signal_value(fsig, t0 + (n + 1) * h)
-            k1 = _rhs(x, v, P1, P2, sp, spv, u, f0, p)
+            k1 = _rhs(x, v, P1, P2, sp, spv, u, f0, buf, i)
             k2 = _rhs(x + 0.5 * h * k1[0], v + 0.5 * h * k1[1], P1 + 0.5 * h * k1[2], P2 + 0.5 * h * k1[3],
-                      sp + 0.5 * h * k1[4], spv + 0.5 * h * k1[5], u, f_mid, p)
+                      sp + 0.5 * h * k1[4], spv + 0.5 * h * k1[5], u, f_mid, buf, i)
             k3 = _rhs(x + 0.5 * h * k2[0], v + 0.5 * h * k2[1], P1 + 0.5 * h * k2[2], P2 + 0.5 * h * k2[3],
-                      sp + 0.5 * h * k2[4], spv + 0.5 * h * k2[5], u, f_mid, p)
+                      sp + 0.5 * h * k2[4], spv + 0.5 * h * k2[5], u, f_mid, buf, i)
             k4 = _rhs(x + h * k3[0], v + h * k3[1], P1 + h * k3[2], P2 + h * k3[3],
-                      sp + h * k3[4], spv + h * k3[5], u, f1, p)
+                      sp + h * k3[4], spv + h * k3[5], u, f1, buf, i)
             c = h / 6.0
             x += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
             v += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
@@ -289,27 +393,27 @@ def run(buf, sig, obs, mode):
         fail = 0.0
         if np.isfinite(x) and np.isfinite(v) and np.isfinite(P1) and np.isfinite(P2) \
                 and np.isfinite(sp) and np.isfinite(spv):
-            buf[S_X, i] = x
-            buf[S_V, i] = v
-            buf[S_P1, i] = P1
-            buf[S_P2, i] = P2
-            buf[S_SPOOL, i] = sp
-            buf[S_SPOOL_V, i] = spv
-            if abs(x) >= buf[P_XS, i]:
+            buf[State.x, i] = x
+            buf[State.v, i] = v
+            buf[State.P1, i] = P1
+            buf[State.P2, i] = P2
+            buf[State.spool, i] = sp
+            buf[State.spool_v, i] = spv
+            if abs(x) >= buf[Plant.x_stroke, i]:
                 fail = 1.0
         else:
             fail = 2.0
-        buf[S_U, i] = u
-        buf[S_F, i] = f0
+        buf[State.u, i] = u
+        buf[State.f, i] = f0
         k_step += 1.0
-        buf[S_K, i] = k_step
+        buf[State.k, i] = k_step
         # t from the step count, not by accumulation, so that t stays exactly k * dt over long episodes
-        buf[S_T, i] = k_step * dt
+        buf[State.t, i] = k_step * dt
         _observe(buf, sig, obs, i, ref)
 
-        track = np.log1p(abs(buf[O_ERR, i]) / buf[P_E0, i]) * buf[P_RSCALE, i]
-        buf[O_REWARD, i] = 1.0 - min(track, 1.0) - buf[P_CU, i] * a * a
-        buf[O_TERM, i] = 1.0 if fail > 0.0 else 0.0
-        buf[O_TRUNC, i] = 1.0 if (fail == 0.0 and k_step >= buf[P_KMAX, i]) else 0.0
-        buf[O_FAIL, i] = fail
-        buf[O_CLIPPED, i] = clipped
+        track = np.log1p(abs(buf[Out.error, i]) / buf[Task.reward_e0, i]) * buf[Task.reward_scale, i]
+        buf[Out.reward, i] = 1.0 - min(track, 1.0) - buf[Task.reward_effort, i] * a * a
+        buf[Out.terminated, i] = 1.0 if fail > 0.0 else 0.0
+        buf[Out.truncated, i] = 1.0 if (fail == 0.0 and k_step >= buf[Task.max_steps, i]) else 0.0
+        buf[Out.failure, i] = fail
+        buf[Out.clipped, i] = clipped

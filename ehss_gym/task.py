@@ -18,7 +18,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from . import kernel as K
-from .params import PlantParams
+from .params import VALVE_SIGNS, PlantParams
 from .scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
 from .signals import SIG_LEN, Signal
 
@@ -78,6 +78,11 @@ class TaskConfig:
         return 1.0 / self.control_rate
 
     @property
+    def reward_scale(self) -> float:
+        """1 / ln(1 + e_max / e0): the tracking reward's slope in ln(1 + |e| / e0) [-]."""
+        return 1.0 / math.log1p(self.reward_emax / self.reward_e0)
+
+    @property
     def max_steps(self) -> int:
         """Steps per episode before truncation."""
         return int(round(self.duration * self.control_rate))
@@ -104,9 +109,10 @@ class Batch:
         self.buf = np.zeros((K.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
-        self.act = self.buf[K.I_ACT]
+        self.act = self.buf[K.In.action]
         # set only inside `run`, so that a step never resets an env by accident
-        self.reset_flags = self.buf[K.I_RESET]
+        self.reset_flags = self.buf[K.In.reset]
+        self._task_rows = [_task_row(config, row) for row in K.Task]
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -127,21 +133,15 @@ class Batch:
         if scenario.noise_seed is None:
             # drawn from the env's generator, so one seed fixes the whole episode, noise included
             scenario = dataclasses.replace(scenario, noise_seed=int(rng.integers(0, 2**53)))
-        self.buf[K.S_RNG_SEED, i] = float(scenario.noise_seed)
+        self.buf[K.State.rng_seed, i] = float(scenario.noise_seed)
         self._pack(i, scenario)
         self.scenarios[i] = scenario
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
-        p, c, col = sc.params, self.config, self.buf[:, i]
-        col[K.P_M:K.P_VORD] = (p.m_p, p.A_p, p.k, p.f_v, p.V_01, p.V_02, p.beta_e, p.C_t, p.k_t, p.P_s, p.P_r,
-                               p.q_1, p.q_2, p.x_stroke, p.P_min)
-        col[K.P_VORD:K.P_DT] = (p.valve_order, p.valve_tau, p.valve_omega, p.valve_zeta,
-                                 0.0 if p.valve_sign == "sign" else 1.0, p.valve_K, p.u_sat, p.u_dead, p.F_c,
-                                 p.F_s, p.v_s, p.v_eps, p.noise_x, p.quant_x, p.noise_P, p.quant_P,
-                                 p.delay_steps, p.substeps(c.dt))
-        col[K.P_DT:K.P_END] = (c.dt, c.u_max, K.SENSORS.index(c.sensors), c.max_steps, c.reward_e0,
-                               1.0 / math.log1p(c.reward_emax / c.reward_e0), c.reward_effort)
+        p, col = sc.params, self.buf[:, i]
+        col[K.Plant.m_p:K.Task.dt] = [_plant_row(p, row, self.config.dt) for row in K.Plant]
+        col[K.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
 
@@ -162,6 +162,17 @@ class Batch:
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-#: info key -> row of `Batch.buf`
-INFO_KEYS = {"t": K.O_T, "x": K.O_X, "v": K.O_V, "P1": K.O_P1, "P2": K.O_P2, "x_ref": K.O_XREF,
-             "error": K.O_ERR, "u": K.O_U, "n_clipped": K.O_NCLIP}
+def _plant_row(p: PlantParams, row: K.Plant, dt: float) -> float:
+    """The value of a `kernel.Plant` row for plant `p` at control period `dt` [s]."""
+    if row == K.Plant.substeps:
+        return p.substeps(dt)
+    if row == K.Plant.valve_sign:
+        return VALVE_SIGNS.index(p.valve_sign)
+    return getattr(p, row.name)
+
+
+def _task_row(c: TaskConfig, row: K.Task) -> float:
+    """The value of a `kernel.Task` row for task `c`."""
+    if row == K.Task.sensors:
+        return K.SENSORS.index(c.sensors)
+    return getattr(c, row.name)

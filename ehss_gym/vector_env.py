@@ -9,7 +9,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernel as K
-from .task import INFO_KEYS, Batch, TaskConfig
+from .task import Batch, TaskConfig
 
 _FAILURES = np.array(K.FAILURES, dtype=object)
 
@@ -109,8 +109,7 @@ class EHSSVectorEnv(VectorEnv):
             b.load(i)
         b.run(0, reset=self._autoreset if len(resets) else None)
         out, info = self._outputs()
-        reward, terminated, truncated = out[K.O_REWARD - K.P_END], out[K.O_TERM - K.P_END] != 0, \
-            out[K.O_TRUNC - K.P_END] != 0
+        reward, terminated, truncated = out[K.Out.reward], out[K.Out.terminated] != 0, out[K.Out.truncated] != 0
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
@@ -135,11 +134,11 @@ class EHSSVectorEnv(VectorEnv):
 
     def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """One copy of the output rows, and the step info as views into it."""
-        out = self._batch.buf[K.P_END:K.O_END].copy()
+        out = self._batch.buf[:K.N_OUT].copy()
         info = self._info(out)
-        fail = out[K.O_FAIL - K.P_END]
+        fail = out[K.Out.failure]
         info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
-        info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0
+        info["clipped"] = out[K.Out.clipped] != 0
         return out, info
 
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
@@ -151,7 +150,7 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self, out: np.ndarray | None = None) -> dict[str, Any]:
-        """The INFO_KEYS entries as views into `out` (a copy of the output rows; made here if not given)."""
+        """The kernel.INFO_ROWS entries as views into `out` (a copy of the output rows; made here if not given)."""
         if out is None:
-            out = self._batch.buf[K.P_END:K.O_END].copy()
-        return {key: out[row - K.P_END] for key, row in INFO_KEYS.items()}
+            out = self._batch.buf[:K.N_OUT].copy()
+        return {key: out[row] for key, row in K.INFO_ROWS}

@@ -165,9 +165,9 @@ def test_vector_seed_list_and_reset_mask():
     assert obs[2].tobytes() == single.reset(seed=7)[0].tobytes()
     assert set(info["params"]) == set(TABLE_1) and info["params"]["m_p"].shape == (3,)
     vec.step(np.full((3, 1), 0.2))
-    x_before = vec._batch.buf[ehss_gym.kernel.S_X].copy()
+    x_before = vec._batch.buf[ehss_gym.kernel.State.x].copy()
     vec.reset(options={"reset_mask": np.array([False, True, False])})
-    x_after = vec._batch.buf[ehss_gym.kernel.S_X]
+    x_after = vec._batch.buf[ehss_gym.kernel.State.x]
     assert x_after[1] == 0.0 and x_after[0] == x_before[0] and x_after[2] == x_before[2]
 
 
