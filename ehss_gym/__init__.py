@@ -6,6 +6,7 @@ from .distributions import DEFAULT_SENSOR_NOISE, TRAINING_ENVS
 from .env import EHSSEnv
 from .params import PlantParams, alpha, theta
 from .scenario import DEFAULT_RANGES, Scenario
+from .task import set_num_threads
 from .vector_env import EHSSVectorEnv
 
 __version__ = "0.1.0"
@@ -39,4 +40,5 @@ def _register() -> None:
 _register()
 
 __all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "PAPER_TASKS",
-           "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "theta"]
+           "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS", "__version__", "alpha", "set_num_threads",
+           "theta"]

@@ -25,6 +25,7 @@ state discards the whole control step (the state stays at its last finite value;
 
 from __future__ import annotations
 
+import os
 from enum import IntEnum, auto
 
 import numba
@@ -32,6 +33,13 @@ import numpy as np
 
 from .params import MAX_DELAY
 from .signals import signal_jet, signal_value
+
+# numba's own choice would be OpenMP where libgomp is found, whose threads spin while they wait: on a busy machine
+# (measured on 2 shared cores) that made 2 threads 5x slower than one, where workqueue's gave 1.4x faster. Only if
+# the user has not chosen a layer; workqueue's one limit is that two Python threads must not call the threaded
+# kernel at once (set NUMBA_THREADING_LAYER=omp or tbb for that).
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 # Everything per env lives in one float64 buffer `buf` (N_ROWS, N), one column per env, in blocks: the outputs
 # of a call (reward, flags, info), its inputs, the state (what evolves), and the plant parameters and task
@@ -312,108 +320,130 @@ def _reset_env(buf, sig, i):
     buf[State.f, i] = signal_value(sig[1, i], 0.0)
 
 
+@numba.njit(cache=True, inline="always")
+def _run_env(buf, sig, obs, mode, i, ref):
+    """`run` for env i alone (`ref`: scratch for its reference jet); the one body every driver calls, so an env's
+    result never depends on the driver, its batch or its thread."""
+    if buf[In.reset, i] != 0.0:
+        _reset_env(buf, sig, i)
+        _observe(buf, sig, obs, i, ref)
+        buf[Out.reward, i] = 0.0
+        buf[Out.terminated, i] = 0.0
+        buf[Out.truncated, i] = 0.0
+        buf[Out.failure, i] = 0.0
+        buf[Out.clipped, i] = 0.0
+        return
+    if mode != 0:
+        return
+    a = buf[In.action, i]
+    clipped = 0.0
+    if a > 1.0:
+        a = 1.0
+        clipped = 1.0
+    elif a < -1.0:
+        a = -1.0
+        clipped = 1.0
+    buf[State.n_clipped, i] += clipped
+    u_cmd = buf[Task.u_max, i] * a
+    delay = int(buf[Plant.delay_steps, i])
+    if delay == 0:
+        u = u_cmd
+    else:
+        u = buf[State.delay_line + delay - 1, i]
+        for j in range(delay - 1, 0, -1):
+            buf[State.delay_line + j, i] = buf[State.delay_line + j - 1, i]
+        buf[State.delay_line, i] = u_cmd
+    usat = buf[Plant.u_sat, i]
+    u = min(max(u, -usat), usat)
+
+    fsig = sig[1, i]
+    x = buf[State.x, i]
+    v = buf[State.v, i]
+    P1 = buf[State.P1, i]
+    P2 = buf[State.P2, i]
+    sp = buf[State.spool, i]
+    spv = buf[State.spool_v, i]
+    k_step = buf[State.k, i]
+    dt = buf[Task.dt, i]
+    t0 = k_step * dt
+    n_sub = int(buf[Plant.substeps, i])
+    h = dt / n_sub
+    Pmin = buf[Plant.P_min, i]
+    # the force at the end of the last step is the force at the start of this one (saves a third of the
+    # force evaluations)
+    f0 = buf[State.f, i]
+    for n in range(n_sub):
+        t = t0 + n * h
+        f_mid = signal_value(fsig, t + 0.5 * h)
+        f1 = signal_value(fsig, t0 + (n + 1) * h)
+        k1 = _rhs(x, v, P1, P2, sp, spv, u, f0, buf, i)
+        k2 = _rhs(x + 0.5 * h * k1[0], v + 0.5 * h * k1[1], P1 + 0.5 * h * k1[2], P2 + 0.5 * h * k1[3],
+                  sp + 0.5 * h * k1[4], spv + 0.5 * h * k1[5], u, f_mid, buf, i)
+        k3 = _rhs(x + 0.5 * h * k2[0], v + 0.5 * h * k2[1], P1 + 0.5 * h * k2[2], P2 + 0.5 * h * k2[3],
+                  sp + 0.5 * h * k2[4], spv + 0.5 * h * k2[5], u, f_mid, buf, i)
+        k4 = _rhs(x + h * k3[0], v + h * k3[1], P1 + h * k3[2], P2 + h * k3[3],
+                  sp + h * k3[4], spv + h * k3[5], u, f1, buf, i)
+        c = h / 6.0
+        x += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        v += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        P1 = max(P1 + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]), Pmin)
+        P2 = max(P2 + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]), Pmin)
+        sp += c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        spv += c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+        f0 = f1
+
+    fail = 0.0
+    if np.isfinite(x) and np.isfinite(v) and np.isfinite(P1) and np.isfinite(P2) \
+            and np.isfinite(sp) and np.isfinite(spv):
+        buf[State.x, i] = x
+        buf[State.v, i] = v
+        buf[State.P1, i] = P1
+        buf[State.P2, i] = P2
+        buf[State.spool, i] = sp
+        buf[State.spool_v, i] = spv
+        if abs(x) >= buf[Plant.x_stroke, i]:
+            fail = 1.0
+    else:
+        fail = 2.0
+    buf[State.u, i] = u
+    buf[State.f, i] = f0
+    k_step += 1.0
+    buf[State.k, i] = k_step
+    # t from the step count, not by accumulation, so that t stays exactly k * dt over long episodes
+    buf[State.t, i] = k_step * dt
+    _observe(buf, sig, obs, i, ref)
+
+    track = np.log1p(abs(buf[Out.error, i]) / buf[Task.reward_e0, i]) * buf[Task.reward_scale, i]
+    buf[Out.reward, i] = 1.0 - min(track, 1.0) - buf[Task.reward_effort, i] * a * a
+    buf[Out.terminated, i] = 1.0 if fail > 0.0 else 0.0
+    buf[Out.truncated, i] = 1.0 if (fail == 0.0 and k_step >= buf[Task.max_steps, i]) else 0.0
+    buf[Out.failure, i] = fail
+    buf[Out.clipped, i] = clipped
+
+
+#: envs per block of the threaded driver: enough to amortise a block's scratch and scheduling
+BLOCK = 64
+
+
 @numba.njit(cache=True)
 def run(buf, sig, obs, mode):
     """Reset the envs with buf[In.reset, i] != 0; if mode == 0 also step every other env by one control period
     with the normalised valve command buf[In.action, i] (finite; outside [-1, 1] it is clipped and counted).
 
     Writes the outputs rows of buf and obs[i] (float32) of every env it touched; mode == 1 resets the flagged
-    envs and leaves the others alone.
+    envs and leaves the others alone. One thread; `run_threads` is the same on numba's threads.
     """
     ref = np.empty(5)
     for i in range(buf.shape[1]):
-        if buf[In.reset, i] != 0.0:
-            _reset_env(buf, sig, i)
-            _observe(buf, sig, obs, i, ref)
-            buf[Out.reward, i] = 0.0
-            buf[Out.terminated, i] = 0.0
-            buf[Out.truncated, i] = 0.0
-            buf[Out.failure, i] = 0.0
-            buf[Out.clipped, i] = 0.0
-            continue
-        if mode != 0:
-            continue
-        a = buf[In.action, i]
-        clipped = 0.0
-        if a > 1.0:
-            a = 1.0
-            clipped = 1.0
-        elif a < -1.0:
-            a = -1.0
-            clipped = 1.0
-        buf[State.n_clipped, i] += clipped
-        u_cmd = buf[Task.u_max, i] * a
-        delay = int(buf[Plant.delay_steps, i])
-        if delay == 0:
-            u = u_cmd
-        else:
-            u = buf[State.delay_line + delay - 1, i]
-            for j in range(delay - 1, 0, -1):
-                buf[State.delay_line + j, i] = buf[State.delay_line + j - 1, i]
-            buf[State.delay_line, i] = u_cmd
-        usat = buf[Plant.u_sat, i]
-        u = min(max(u, -usat), usat)
+        _run_env(buf, sig, obs, mode, i, ref)
 
-        fsig = sig[1, i]
-        x = buf[State.x, i]
-        v = buf[State.v, i]
-        P1 = buf[State.P1, i]
-        P2 = buf[State.P2, i]
-        sp = buf[State.spool, i]
-        spv = buf[State.spool_v, i]
-        k_step = buf[State.k, i]
-        dt = buf[Task.dt, i]
-        t0 = k_step * dt
-        n_sub = int(buf[Plant.substeps, i])
-        h = dt / n_sub
-        Pmin = buf[Plant.P_min, i]
-        # the force at the end of the last step is the force at the start of this one (saves a third of the
-        # force evaluations)
-        f0 = buf[State.f, i]
-        for n in range(n_sub):
-            t = t0 + n * h
-            f_mid = signal_value(fsig, t + 0.5 * h)
-            f1 = signal_value(fsig, t0 + (n + 1) * h)
-            k1 = _rhs(x, v, P1, P2, sp, spv, u, f0, buf, i)
-            k2 = _rhs(x + 0.5 * h * k1[0], v + 0.5 * h * k1[1], P1 + 0.5 * h * k1[2], P2 + 0.5 * h * k1[3],
-                      sp + 0.5 * h * k1[4], spv + 0.5 * h * k1[5], u, f_mid, buf, i)
-            k3 = _rhs(x + 0.5 * h * k2[0], v + 0.5 * h * k2[1], P1 + 0.5 * h * k2[2], P2 + 0.5 * h * k2[3],
-                      sp + 0.5 * h * k2[4], spv + 0.5 * h * k2[5], u, f_mid, buf, i)
-            k4 = _rhs(x + h * k3[0], v + h * k3[1], P1 + h * k3[2], P2 + h * k3[3],
-                      sp + h * k3[4], spv + h * k3[5], u, f1, buf, i)
-            c = h / 6.0
-            x += c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            v += c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            P1 = max(P1 + c * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]), Pmin)
-            P2 = max(P2 + c * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]), Pmin)
-            sp += c * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-            spv += c * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-            f0 = f1
 
-        fail = 0.0
-        if np.isfinite(x) and np.isfinite(v) and np.isfinite(P1) and np.isfinite(P2) \
-                and np.isfinite(sp) and np.isfinite(spv):
-            buf[State.x, i] = x
-            buf[State.v, i] = v
-            buf[State.P1, i] = P1
-            buf[State.P2, i] = P2
-            buf[State.spool, i] = sp
-            buf[State.spool_v, i] = spv
-            if abs(x) >= buf[Plant.x_stroke, i]:
-                fail = 1.0
-        else:
-            fail = 2.0
-        buf[State.u, i] = u
-        buf[State.f, i] = f0
-        k_step += 1.0
-        buf[State.k, i] = k_step
-        # t from the step count, not by accumulation, so that t stays exactly k * dt over long episodes
-        buf[State.t, i] = k_step * dt
-        _observe(buf, sig, obs, i, ref)
-
-        track = np.log1p(abs(buf[Out.error, i]) / buf[Task.reward_e0, i]) * buf[Task.reward_scale, i]
-        buf[Out.reward, i] = 1.0 - min(track, 1.0) - buf[Task.reward_effort, i] * a * a
-        buf[Out.terminated, i] = 1.0 if fail > 0.0 else 0.0
-        buf[Out.truncated, i] = 1.0 if (fail == 0.0 and k_step >= buf[Task.max_steps, i]) else 0.0
-        buf[Out.failure, i] = fail
-        buf[Out.clipped, i] = clipped
+@numba.njit(cache=True, parallel=True)
+def run_threads(buf, sig, obs, mode):
+    """`run` with blocks of BLOCK envs spread over numba's threads (`numba.set_num_threads`); bit for bit the
+    same per env."""
+    n = buf.shape[1]
+    for block in numba.prange((n + BLOCK - 1) // BLOCK):
+        ref = np.empty(5)
+        for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            _run_env(buf, sig, obs, mode, i, ref)

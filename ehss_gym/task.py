@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -99,12 +100,40 @@ class TaskConfig:
         return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
 
-class Batch:
-    """The kernel's arrays for `n` envs of one task, and the scenario each column currently runs."""
+def max_threads() -> int:
+    """The most threads the kernel can run on: numba's NUMBA_NUM_THREADS (all cores unless set lower)."""
+    return numba.config.NUMBA_NUM_THREADS
 
-    def __init__(self, config: TaskConfig, n: int) -> None:
+
+def check_threads(num_threads: int) -> int:
+    """`num_threads` if it is a thread count the kernel can run on, else `ValueError`."""
+    top = max_threads()
+    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) \
+            or not 1 <= num_threads <= top:
+        raise ValueError(f"num_threads must be an integer in 1..{top} (NUMBA_NUM_THREADS), got {num_threads!r}")
+    return int(num_threads)
+
+
+def set_num_threads(num_threads: int) -> None:
+    """Threads of every batch kernel call in this thread that names no count of its own (default: all cores).
+
+    Results are bit-identical whatever the count: each env is integrated alone, by the same machine code."""
+    numba.set_num_threads(check_threads(num_threads))
+
+
+class Batch:
+    """The kernel's arrays for `n` envs of one task, and the scenario each column currently runs.
+
+    `num_threads`: threads of this batch's kernel calls (None: numba's current count, see `set_num_threads`).
+    A batch of at most `kernel.BLOCK` envs, or one thread, runs on the calling thread alone."""
+
+    def __init__(self, config: TaskConfig, n: int, num_threads: int | None = None) -> None:
         self.config = config
         self.n = n
+        self.num_threads = None if num_threads is None else check_threads(num_threads)
+        self._kernel = K.run if n <= K.BLOCK or self.num_threads == 1 else K.run_threads
+        # the count set around each call of the threaded kernel (None: numba's current one)
+        self._threads = self.num_threads if self._kernel is K.run_threads else None
         self.n_obs = len(config.obs_layout())
         self.buf = np.zeros((K.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
@@ -148,14 +177,20 @@ class Batch:
     def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
         """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
         mode == 0 step the others; with mode == 1 only the resets happen."""
-        if reset is None:
-            K.run(self.buf, self.sig, self.obs, mode)
+        if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
+            self._kernel(self.buf, self.sig, self.obs, mode)
             return
-        self.reset_flags[:] = reset
+        if reset is not None:
+            self.reset_flags[:] = reset
+        before = numba.get_num_threads()
         try:
-            K.run(self.buf, self.sig, self.obs, mode)
+            if self._threads is not None:
+                numba.set_num_threads(self._threads)
+            self._kernel(self.buf, self.sig, self.obs, mode)
         finally:
-            self.reset_flags[:] = 0.0
+            numba.set_num_threads(before)
+            if reset is not None:
+                self.reset_flags[:] = 0.0
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]

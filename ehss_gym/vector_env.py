@@ -30,12 +30,16 @@ class EHSSVectorEnv(VectorEnv):
     that autoresets some envs adds "scenario" (None for the others) with mask "_scenario".
     `reset(options=...)` accepts "scenario" (one scenario for all envs, or a list of N) and "reset_mask"
     (bool array: reset only those envs).
+
+    Threads: `num_threads` (1 .. NUMBA_NUM_THREADS) runs this env's kernel calls on that many threads, in blocks
+    of `kernel.BLOCK` envs; None (default) on numba's current count, all cores unless `ehss_gym.set_num_threads`
+    said otherwise. Results are bit-identical whatever the count.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
+                 num_threads: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
@@ -54,7 +58,7 @@ class EHSSVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
-        self._batch = Batch(self.config, self.num_envs)
+        self._batch = Batch(self.config, self.num_envs, num_threads)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._no_failure = np.full(self.num_envs, "", dtype=object)
 

@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ehss_gym
-from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario
+from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario, kernel, task
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
 
@@ -155,6 +155,28 @@ def test_vector_env_matches_single_envs_bit_for_bit(mode):
             assert r == reward[i] and te == term[i] and tr == trunc[i]
             assert inf["x"] == info["x"][i] and inf["error"] == info["error"][i]
             needs_reset[i] = mode == "next_step" and (te or tr)
+
+
+def test_threads_give_each_env_the_bits_of_one_thread():
+    """Blocks of envs on numba's threads: every output bit for bit that of the one-thread kernel (and so of the
+    single env, by the test above), over episodes with autoresets; bad thread counts are named."""
+    n, steps = 3 * kernel.BLOCK + 5, 60
+    kwargs = {"duration": 0.025, "params": ehss_gym.DEFAULT_SENSOR_NOISE}
+    actions = np.random.default_rng(3).uniform(-1.2, 1.2, (steps, n, 1))
+    runs = []
+    for threads in (1, task.max_threads()):
+        vec = EHSSVectorEnv(num_envs=n, num_threads=threads, **kwargs)
+        record = [vec.reset(seed=4)[0].tobytes()]
+        for k in range(steps):
+            obs, reward, term, trunc, info = vec.step(actions[k])
+            record += [obs.tobytes(), reward.tobytes(), term.tobytes(), trunc.tobytes()]
+            record += [info[key].tobytes() for key in kernel.INFO_KEYS]
+        runs.append(record)
+    assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match=r"num_threads must be an integer in 1\.\.\d+ \(NUMBA_NUM_THREADS\), got 0"):
+        EHSSVectorEnv(num_envs=2, num_threads=0)
+    with pytest.raises(ValueError, match="num_threads must be an integer"):
+        ehss_gym.set_num_threads(task.max_threads() + 1)
 
 
 def test_vector_seed_list_and_reset_mask():
