@@ -9,8 +9,8 @@ from collections.abc import Callable
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import format_markdown, run_bench
     from .io import write_atomic, write_json
+    from .throughput import format_markdown, run_bench
 
     sizes = tuple(args.sizes)
     result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
@@ -23,7 +23,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .benchmark.reproduce import reproduce
 
     reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
     if not args.quiet:
@@ -32,7 +32,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _suites(args: argparse.Namespace) -> int:
-    from .suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+    from .benchmark.suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
 
     if args.action == "build":
         for name, digest in build_all(args.out or SUITE_DIR).items():
@@ -79,6 +79,29 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    for module in ("stable_baselines3", "torch", "yaml", "tqdm", "tensorboard"):
+        require(module, "rl", "ehss-gym sweep")
+    from agents.aggregate import report
+    from agents.sweep import evaluate_all, load_sweep, train_all
+
+    try:
+        sweep = load_sweep(args.file)
+        if args.stage in ("train", "all"):
+            train_all(sweep, args.workers, args.backend, args.ray_address, progress=not args.quiet)
+        if args.stage in ("evaluate", "all"):
+            evaluate_all(sweep, args.eval_workers, progress=not args.quiet)
+        if args.stage in ("report", "all"):
+            report(sweep)
+            print(f"wrote {sweep.out}/tables.md, summary.json and learning_curves.png")
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _tune(args: argparse.Namespace) -> int:
     from .extras import require
 
@@ -93,7 +116,7 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
@@ -111,9 +134,9 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
+    from .benchmark.leaderboard import leaderboard
+    from .benchmark.suite import list_suites
     from .extras import require
-    from .leaderboard import leaderboard
-    from .suite import list_suites
 
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
@@ -132,7 +155,7 @@ def _leaderboard(args: argparse.Namespace) -> int:
 
 
 def boards_line(board: dict) -> list[str]:
-    from .evaluate import format_number
+    from .benchmark.evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]
@@ -194,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
-    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/suites/)")
+    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/benchmark/suites/)")
     suites.add_argument("action", choices=["list", "build", "check"], nargs="?", default="list",
                         help="list (default); build: redraw every suite from its seed and rewrite the files; "
                              "check: exit 1 if a committed file differs from its rebuild")
@@ -214,6 +237,19 @@ def build_parser() -> argparse.ArgumentParser:
                        help="RL Zoo-style yaml (default: agents/hyperparams/<algo>.yml)")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
+    sw = sub.add_parser("sweep", help="train seeds x configurations of a sweep file, evaluate them on the suites "
+                                      "and aggregate across seeds (resumable)")
+    sw.add_argument("file", help="sweep file (YAML, see agents/sweep.py), e.g. agents/sweeps/main.yml")
+    sw.add_argument("--stage", choices=["train", "evaluate", "report", "all"], default="all",
+                    help="run one stage, or all three in order (default)")
+    sw.add_argument("--workers", type=_positive_int, default=1, help="training runs at once (default 1)")
+    sw.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local processes (default) or Ray tasks for the training runs")
+    sw.add_argument("--ray-address", default=None, help="address of a running Ray cluster (default: start one)")
+    sw.add_argument("--eval-workers", type=_positive_int, default=1,
+                    help="processes per evaluation (default 1: in this process)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bars")
+    sw.set_defaults(func=_sweep)
     tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
                                        "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
     tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
