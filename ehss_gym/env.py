@@ -8,12 +8,12 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from . import kernel as K
+from . import layout as L
 from .task import Batch, TaskConfig
 
-# the output rows a step reads, as plain ints (see kernel.INFO_ROWS)
-_REWARD, _TERMINATED, _TRUNCATED = int(K.Out.reward), int(K.Out.terminated), int(K.Out.truncated)
-_FAILURE, _CLIPPED = int(K.Out.failure), int(K.Out.clipped)
+# the output rows a step reads, as plain ints (see layout.INFO_ROWS)
+_REWARD, _TERMINATED, _TRUNCATED = int(L.Out.reward), int(L.Out.terminated), int(L.Out.truncated)
+_FAILURE, _CLIPPED = int(L.Out.failure), int(L.Out.clipped)
 
 
 def check_action(action: Any) -> float:
@@ -126,7 +126,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = Batch(self.config, 1)
         # views into the batch of one, so that a step reads and writes no more than it must
-        self._out = self._batch.buf[:K.N_OUT, 0]
+        self._out = self._batch.buf[:L.N_OUT, 0]
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -147,7 +147,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b.load(0, options)
         b.run(1, reset=1.0)
         out = self._out.tolist()
-        info = {key: out[row] for key, row in K.INFO_ROWS}
+        info = {key: out[row] for key, row in L.INFO_ROWS}
         info.update(b.reset_info(0))
         self._history = []
         if self.render_mode is not None:
@@ -159,8 +159,8 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b.act[0] = check_action(action)
         b.run(0)
         out = self._out.tolist()
-        info = {key: out[row] for key, row in K.INFO_ROWS}
-        info["failure"] = K.FAILURES[int(out[_FAILURE])]
+        info = {key: out[row] for key, row in L.INFO_ROWS}
+        info["failure"] = L.FAILURES[int(out[_FAILURE])]
         info["clipped"] = out[_CLIPPED] != 0.0
         if self.render_mode is not None:
             self._record(info)

@@ -18,7 +18,8 @@ The value is ``offset + envelope(t) * shape(t)``. Units are those of the quantit
 (m for reference positions, N for forces); times are in s, angular frequencies in rad/s, frequencies in Hz
 and phases in rad.
 
-:func:`signal_value` and :func:`signal_derivs` are the numba entry points used by the plant kernel;
+:func:`signal_value` and :func:`signal_jet` are the numba entry points used by the plant kernel (one source
+for the CPU and CUDA, see :data:`SOURCE`);
 the :class:`Signal` dataclasses are the user-facing, validated, serialisable description.
 """
 
@@ -32,9 +33,8 @@ from typing import Any, ClassVar
 
 import numba
 import numpy as np
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
+
+from .targets import compile_for, cpu_jit
 
 SIG_LEN = 64
 
@@ -54,27 +54,8 @@ ATAN_SINE_SCALE = 0.7854
 _JET = MAX_DERIV_ORDER + 1
 _FACT = np.array([float(math.factorial(k)) for k in range(_JET)])
 _INV_FACT = 1.0 / _FACT
-_SCRATCH_LEN = 3 * _JET
 
 
-@intrinsic
-def _stack_scratch(typingctx, n):
-    """Pointer to ``n`` (a compile-time constant) float64s on the caller's stack frame.
-
-    A heap array (np.zeros) costs ~60 ns per call through the NRT, several times the arithmetic of a
-    typical call of :func:`signal_derivs`; stack scratch is free and needs no reference counting.
-    """
-    if not isinstance(n, types.IntegerLiteral):
-        return None
-    size = n.literal_value
-
-    def codegen(context, builder, signature, args):
-        return cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
-
-    return types.CPointer(types.float64)(n), codegen
-
-
-@numba.njit(cache=True)
 def _envelope(tau: float, t: float) -> float:
     if tau == 0.0:
         return 1.0
@@ -82,7 +63,6 @@ def _envelope(tau: float, t: float) -> float:
     return -math.expm1(-t / tau)
 
 
-@numba.njit(cache=True)
 def signal_value(p: np.ndarray, t: float) -> float:
     """Value of the packed signal ``p`` at time ``t`` (s), in the signal's unit.
 
@@ -116,22 +96,19 @@ def signal_value(p: np.ndarray, t: float) -> float:
     return p[1] + shape * _envelope(p[2], t)
 
 
-@numba.njit(cache=True, inline="always")
-def signal_jet(p: np.ndarray, t: float, out: np.ndarray, m: int) -> None:
-    """Fill ``out[k]`` with the exact k-th time derivative of signal ``p`` at ``t`` (s), k < len(out) <= 6.
+def signal_jet(p: np.ndarray, t: float, out: np.ndarray, m: int, w: np.ndarray) -> None:
+    """Fill ``out[k]`` with the exact k-th time derivative of signal ``p`` at ``t`` (s), k < m <= 6; ``w`` is
+    scratch of shape (3, 6) (a heap array on the CPU, a local array on CUDA: the caller's to allocate).
 
     Units are the signal's unit per s**k. The derivatives come from truncated Taylor series (jets): the
     shape's normalised Taylor coefficients are built with the usual recurrences (sin/cos, atan through
     y' = u' / (1 + u^2), tanh through y' = u' (1 - y^2)), multiplied by the envelope's series (Cauchy
     product) and finally scaled by k!. ``out[0]`` equals :func:`signal_value` up to rounding.
     """
-    if m > _JET:
-        raise ValueError("signal_derivs: len(out) must be <= 6")
     if m == 0:
         return
     # Row 0 is the shape jet, rows 1-2 are auxiliary jets; every used entry is written before it is read
     # except the accumulated shape jet, hence the explicit zeroing.
-    w = numba.carray(_stack_scratch(_SCRATCH_LEN), (3, _JET))
     s = w[0]
     for k in range(m):
         s[k] = 0.0
@@ -249,10 +226,19 @@ def signal_jet(p: np.ndarray, t: float, out: np.ndarray, m: int) -> None:
     out[0] += p[1]
 
 
+#: the signal functions of the one physics source (`ehss_gym.targets`), compiled here for the CPU and by
+#: `ehss_gym.cuda` for CUDA
+SOURCE = (_envelope, signal_value, signal_jet)
+CPU = compile_for(SOURCE, cpu_jit(inline=["signal_jet"]))
+_envelope, signal_value, signal_jet = CPU["_envelope"], CPU["signal_value"], CPU["signal_jet"]
+
+
 @numba.njit(cache=True)
 def signal_derivs(p: np.ndarray, t: float, out: np.ndarray) -> None:
     """`signal_jet` for orders 0 .. len(out) - 1 (len(out) <= 6)."""
-    signal_jet(p, t, out, out.shape[0])
+    if out.shape[0] > _JET:
+        raise ValueError("signal_derivs: len(out) must be <= 6")
+    signal_jet(p, t, out, out.shape[0], np.empty((3, _JET)))
 
 
 @numba.njit(cache=True)
@@ -263,9 +249,10 @@ def _values_many(p: np.ndarray, ts: np.ndarray, out: np.ndarray) -> None:
 
 @numba.njit(cache=True)
 def _derivs_many(p: np.ndarray, ts: np.ndarray, out: np.ndarray) -> None:
-    # Row-major (time, order) so that each call of signal_derivs writes a contiguous row.
+    # Row-major (time, order) so that each call writes a contiguous row; one scratch for all.
+    w = np.empty((3, _JET))
     for i in range(ts.shape[0]):
-        signal_derivs(p, ts[i], out[i])
+        signal_jet(p, ts[i], out[i], out.shape[1], w)
 
 
 def _as_float(owner: str, name: str, value: Any) -> float:

@@ -19,6 +19,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from . import kernel as K
+from . import layout as L
 from .params import VALVE_SIGNS, PlantParams
 from .scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
 from .signals import SIG_LEN, Signal
@@ -43,8 +44,8 @@ class TaskConfig:
     sampler: ScenarioSampler = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.sensors not in K.SENSORS:
-            raise ValueError(f"sensors must be one of {K.SENSORS}, got {self.sensors!r}")
+        if self.sensors not in L.SENSORS:
+            raise ValueError(f"sensors must be one of {L.SENSORS}, got {self.sensors!r}")
         for name in ("control_rate", "duration", "u_max", "reward_e0", "reward_emax"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
@@ -90,7 +91,7 @@ class TaskConfig:
 
     def obs_layout(self) -> list[tuple[str, str, float]]:
         """(name, unit, bound) of every observation entry, in order."""
-        return K.OBS_LAYOUT[self.sensors]
+        return L.OBS_LAYOUT[self.sensors]
 
     def observation_space(self) -> spaces.Box:
         bound = np.array([b for _, _, b in self.obs_layout()], dtype=np.float32)
@@ -135,13 +136,13 @@ class Batch:
         # the count set around each call of the threaded kernel (None: numba's current one)
         self._threads = self.num_threads if self._kernel is K.run_threads else None
         self.n_obs = len(config.obs_layout())
-        self.buf = np.zeros((K.N_ROWS, n), order="F")
+        self.buf = np.zeros((L.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
-        self.act = self.buf[K.In.action]
+        self.act = self.buf[L.In.action]
         # set only inside `run`, so that a step never resets an env by accident
-        self.reset_flags = self.buf[K.In.reset]
-        self._task_rows = [_task_row(config, row) for row in K.Task]
+        self.reset_flags = self.buf[L.In.reset]
+        self._task_rows = [_task_row(config, row) for row in L.Task]
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -162,15 +163,15 @@ class Batch:
         if scenario.noise_seed is None:
             # drawn from the env's generator, so one seed fixes the whole episode, noise included
             scenario = dataclasses.replace(scenario, noise_seed=int(rng.integers(0, 2**53)))
-        self.buf[K.State.rng_seed, i] = float(scenario.noise_seed)
+        self.buf[L.State.rng_seed, i] = float(scenario.noise_seed)
         self._pack(i, scenario)
         self.scenarios[i] = scenario
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
         p, col = sc.params, self.buf[:, i]
-        col[K.Plant.m_p:K.Task.dt] = [_plant_row(p, row, self.config.dt) for row in K.Plant]
-        col[K.Task.dt:] = self._task_rows
+        col[L.Plant.m_p:L.Task.dt] = [_plant_row(p, row, self.config.dt) for row in L.Plant]
+        col[L.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
 
@@ -197,17 +198,17 @@ class Batch:
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-def _plant_row(p: PlantParams, row: K.Plant, dt: float) -> float:
-    """The value of a `kernel.Plant` row for plant `p` at control period `dt` [s]."""
-    if row == K.Plant.substeps:
+def _plant_row(p: PlantParams, row: L.Plant, dt: float) -> float:
+    """The value of a `layout.Plant` row for plant `p` at control period `dt` [s]."""
+    if row == L.Plant.substeps:
         return p.substeps(dt)
-    if row == K.Plant.valve_sign:
+    if row == L.Plant.valve_sign:
         return VALVE_SIGNS.index(p.valve_sign)
     return getattr(p, row.name)
 
 
-def _task_row(c: TaskConfig, row: K.Task) -> float:
-    """The value of a `kernel.Task` row for task `c`."""
-    if row == K.Task.sensors:
-        return K.SENSORS.index(c.sensors)
+def _task_row(c: TaskConfig, row: L.Task) -> float:
+    """The value of a `layout.Task` row for task `c`."""
+    if row == L.Task.sensors:
+        return L.SENSORS.index(c.sensors)
     return getattr(c, row.name)

@@ -8,10 +8,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import kernel as K
+from . import layout as L
 from .task import Batch, TaskConfig
 
-_FAILURES = np.array(K.FAILURES, dtype=object)
+_FAILURES = np.array(L.FAILURES, dtype=object)
 
 
 class EHSSVectorEnv(VectorEnv):
@@ -113,7 +113,7 @@ class EHSSVectorEnv(VectorEnv):
             b.load(i)
         b.run(0, reset=self._autoreset if len(resets) else None)
         out, info = self._outputs()
-        reward, terminated, truncated = out[K.Out.reward], out[K.Out.terminated] != 0, out[K.Out.truncated] != 0
+        reward, terminated, truncated = out[L.Out.reward], out[L.Out.terminated] != 0, out[L.Out.truncated] != 0
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
@@ -138,11 +138,11 @@ class EHSSVectorEnv(VectorEnv):
 
     def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """One copy of the output rows, and the step info as views into it."""
-        out = self._batch.buf[:K.N_OUT].copy()
+        out = self._batch.buf[:L.N_OUT].copy()
         info = self._info(out)
-        fail = out[K.Out.failure]
+        fail = out[L.Out.failure]
         info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
-        info["clipped"] = out[K.Out.clipped] != 0
+        info["clipped"] = out[L.Out.clipped] != 0
         return out, info
 
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
@@ -154,7 +154,7 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self, out: np.ndarray | None = None) -> dict[str, Any]:
-        """The kernel.INFO_ROWS entries as views into `out` (a copy of the output rows; made here if not given)."""
+        """The layout.INFO_ROWS entries as views into `out` (a copy of the output rows; made here if not given)."""
         if out is None:
-            out = self._batch.buf[:K.N_OUT].copy()
-        return {key: out[row] for key, row in K.INFO_ROWS}
+            out = self._batch.buf[:L.N_OUT].copy()
+        return {key: out[row] for key, row in L.INFO_ROWS}

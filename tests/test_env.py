@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ehss_gym
-from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario, kernel, task
+from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario, kernel, layout, task
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
 
@@ -170,7 +170,7 @@ def test_threads_give_each_env_the_bits_of_one_thread():
         for k in range(steps):
             obs, reward, term, trunc, info = vec.step(actions[k])
             record += [obs.tobytes(), reward.tobytes(), term.tobytes(), trunc.tobytes()]
-            record += [info[key].tobytes() for key in kernel.INFO_KEYS]
+            record += [info[key].tobytes() for key in layout.INFO_KEYS]
         runs.append(record)
     assert runs[0] == runs[1]
     with pytest.raises(ValueError, match=r"num_threads must be an integer in 1\.\.\d+ \(NUMBA_NUM_THREADS\), got 0"):
@@ -187,9 +187,9 @@ def test_vector_seed_list_and_reset_mask():
     assert obs[2].tobytes() == single.reset(seed=7)[0].tobytes()
     assert set(info["params"]) == set(TABLE_1) and info["params"]["m_p"].shape == (3,)
     vec.step(np.full((3, 1), 0.2))
-    x_before = vec._batch.buf[ehss_gym.kernel.State.x].copy()
+    x_before = vec._batch.buf[ehss_gym.layout.State.x].copy()
     vec.reset(options={"reset_mask": np.array([False, True, False])})
-    x_after = vec._batch.buf[ehss_gym.kernel.State.x]
+    x_after = vec._batch.buf[ehss_gym.layout.State.x]
     assert x_after[1] == 0.0 and x_after[0] == x_before[0] and x_after[2] == x_before[2]
 
 

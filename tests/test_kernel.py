@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from ehss_gym import DEFAULT_RANGES, EHSSEnv, PlantParams, kernel
+from ehss_gym import DEFAULT_RANGES, EHSSEnv, PlantParams, layout, physics
 from ehss_gym.disturbances import paper_force
 
 
@@ -228,7 +228,7 @@ def _spool_trace(valve: dict, steps: int = 40, action: float = 0.05) -> np.ndarr
     spool = []
     for _ in range(steps):
         env.step(np.array([action], dtype=np.float32))
-        spool.append(env._batch.buf[kernel.State.spool, 0])
+        spool.append(env._batch.buf[layout.State.spool, 0])
     return np.array(spool)
 
 
@@ -358,7 +358,7 @@ def test_valve_flow_and_chamber_equations(P1, P2, u):
     env = EHSSEnv(trajectory="normal", force="none", randomize=False, params=p)
     env.reset(seed=0)
     x, v, f = 0.01, 0.02, 5.0
-    rhs = kernel._rhs.py_func(x, v, P1, P2, 0.0, 0.0, u, f, env._batch.buf, 0)
+    rhs = physics._rhs(x, v, P1, P2, 0.0, 0.0, u, f, env._batch.buf, 0)
     if u > 0:
         g1, g2 = math.sqrt(max(0.0, p.P_s - P1)), math.sqrt(max(0.0, P2 - p.P_r))
     else:
