@@ -10,10 +10,19 @@ from collections.abc import Callable
 
 def _bench(args: argparse.Namespace) -> int:
     from .io import write_atomic, write_json
-    from .throughput import format_markdown, run_bench
+    from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda
 
-    sizes = tuple(args.sizes)
-    result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
+    if args.device == "cuda":
+        from .cuda import gpu_available
+
+        reason = gpu_available()
+        if reason is not None:
+            print(f"ehss-gym bench --device cuda: {reason}", file=sys.stderr)
+            return 1
+        result = run_bench_cuda(seconds=args.seconds, sizes=tuple(args.sizes or CUDA_SIZES),
+                                progress=not args.quiet)
+    else:
+        result = run_bench(seconds=args.seconds, sizes=tuple(args.sizes or VECTOR_SIZES), progress=not args.quiet)
     print(format_markdown(result))
     if args.json:
         write_json(args.json, result)
@@ -202,10 +211,14 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1")
+    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1, or on the GPU")
     bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
-    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=[1, 64, 1024, 4096],
-                       help="vector env sizes to measure (1024 is needed for the target ratio)")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=None,
+                       help="vector env sizes to measure (default: 1 64 1024 4096 16384 on the CPU, 1024 and 4096 "
+                            "needed for the target ratios; 65536 262144 1048576 on CUDA)")
+    bench.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                       help="cpu: the env and vector env on 1 thread and on all, against CartPole-v1; cuda: "
+                            "ehss_gym.cuda.CudaVectorEnv on the GPU (says so in one line when there is none)")
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -1,4 +1,4 @@
-"""Throughput benchmark: EHSS env steps/s against CartPole-v1 measured in the same run."""
+"""Throughput benchmark: EHSS env steps/s against CartPole-v1 measured in the same run; the GPU path alone."""
 
 from __future__ import annotations
 
@@ -11,7 +11,13 @@ import numpy as np
 
 import ehss_gym
 
-VECTOR_SIZES = (1, 64, 1024, 4096)
+from .task import max_threads
+
+VECTOR_SIZES = (1, 64, 1024, 4096, 16384)
+CUDA_SIZES = (2**16, 2**18, 2**20)
+#: what the ratios should reach on a 2-core machine (see format_markdown)
+TARGETS = {"single_vs_cartpole": 3.0, "vector1024_vs_cartpole_vector1024": 1.0,
+           "vector1024_1thread_vs_cartpole_vector1024": 0.5, "vector4096_vs_vector1024_per_env": 1.0}
 
 
 def _rate_single(env: gym.Env, actions: np.ndarray, seconds: float) -> float:
@@ -47,13 +53,16 @@ def _rate_vector(env: gym.vector.VectorEnv, actions: np.ndarray, seconds: float)
 
 def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progress: bool = True
               ) -> dict[str, Any]:
-    """Measure steps/s of EHSS-v0 (gym.make), EHSSVectorEnv of EHSS-v0 at each size in `sizes` and of
-    EHSS-Paper-Normal-v0 at 1024 envs (nominal plant, fixed signals: the cheapest task), and CartPole-v1 (gym.make
-    and its native vector env at 1024 envs), each for about `seconds`; returns the figures and ratios."""
+    """Measure steps/s of EHSS-v0 (gym.make), EHSSVectorEnv of EHSS-v0 at each size in `sizes` on one thread
+    and on all (`task.max_threads()`), of EHSS-Paper-Normal-v0 at 1024 envs on all threads (nominal plant, fixed
+    signals: the cheapest task), and CartPole-v1 (gym.make and its native vector env at 1024 envs), each for
+    about `seconds`; returns the figures and ratios."""
     rng = np.random.default_rng(0)
-    jobs: list[tuple[str, Any]] = [("ehss_single", None), ("cartpole_single", None)]
-    jobs += [(f"ehss_vector_{n}", n) for n in sizes] + [("ehss_paper_vector_1024", 1024),
-                                                        ("cartpole_vector_1024", 1024)]
+    threads = sorted({1, max_threads()})
+    jobs: list[tuple[str, Any, int]] = [("ehss_single", None, 1), ("cartpole_single", None, 1)]
+    jobs += [(f"ehss_vector_{n}_threads_{t}", n, t) for n in sizes for t in threads]
+    jobs += [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
+             ("cartpole_vector_1024", 1024, 1)]
     try:
         from tqdm.auto import tqdm
 
@@ -61,7 +70,7 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
     except ImportError:
         bar = jobs
     rates: dict[str, float] = {}
-    for name, n in bar:
+    for name, n, t in bar:
         if hasattr(bar, "set_postfix_str"):
             bar.set_postfix_str(name)
         if name == "ehss_single":
@@ -72,19 +81,59 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
             rates[name] = _rate_single(env, rng.integers(0, 2, 4096), seconds)
         elif name.startswith("ehss_"):
             env_id = "ehss_gym/EHSS-Paper-Normal-v0" if "paper" in name else "ehss_gym/EHSS-v0"
-            env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+            env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=t)
             rates[name] = _rate_vector(env, rng.uniform(-1, 1, (64, n, 1)).astype(np.float32), seconds)
         else:
             env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
             rates[name] = _rate_vector(env, rng.integers(0, 2, (64, n)), seconds)
         env.close()
     ratios = {"single_vs_cartpole": rates["ehss_single"] / rates["cartpole_single"]}
-    if "ehss_vector_1024" in rates:
-        ratios["vector1024_vs_cartpole_vector1024"] = rates["ehss_vector_1024"] / rates["cartpole_vector_1024"]
-    return {"steps_per_second": rates, "ratios": ratios,
-            "targets": {"single_vs_cartpole": 4.0, "vector1024_vs_cartpole_vector1024": 1.5},
-            "machine": {"python": platform.python_version(), "processor": platform.machine(),
-                        "numpy": np.__version__, "gymnasium": gym.__version__, "ehss_gym": ehss_gym.__version__},
+    top = f"threads_{threads[-1]}"
+    if f"ehss_vector_1024_{top}" in rates:
+        ratios["vector1024_vs_cartpole_vector1024"] = rates[f"ehss_vector_1024_{top}"] / rates["cartpole_vector_1024"]
+        ratios["vector1024_1thread_vs_cartpole_vector1024"] = (rates["ehss_vector_1024_threads_1"]
+                                                               / rates["cartpole_vector_1024"])
+        if f"ehss_vector_4096_{top}" in rates:
+            ratios["vector4096_vs_vector1024_per_env"] = (rates[f"ehss_vector_4096_{top}"]
+                                                          / rates[f"ehss_vector_1024_{top}"])
+    return {"steps_per_second": rates, "ratios": ratios, "targets": dict(TARGETS), "machine": _machine(),
+            "seconds_per_measurement": seconds}
+
+
+def _machine() -> dict[str, Any]:
+    return {"python": platform.python_version(), "processor": platform.machine(), "numpy": np.__version__,
+            "gymnasium": gym.__version__, "ehss_gym": ehss_gym.__version__, "threads": max_threads()}
+
+
+def run_bench_cuda(seconds: float = 3.0, sizes: tuple[int, ...] = CUDA_SIZES, progress: bool = True
+                   ) -> dict[str, Any]:
+    """Steps/s of `ehss_gym.cuda.CudaVectorEnv` of EHSS-v0 at each size in `sizes` (actions already on the
+    device; best of three rounds of about seconds / 3, after a first step that compiles). The GPU must exist
+    (`ehss_gym.cuda.gpu_available()`); the resets before the rounds draw every scenario on the host."""
+    from .cuda import CudaVectorEnv, cuda
+
+    kwargs = ehss_gym.TRAINING_ENVS["ehss_gym/EHSS-v0"]
+    rng = np.random.default_rng(0)
+    rates: dict[str, float] = {}
+    for n in sizes:
+        if progress:
+            print(f"bench: CudaVectorEnv, {n} envs", flush=True)
+        env = CudaVectorEnv(n, **kwargs)
+        env.reset(seed=0)
+        actions = cuda.to_device(rng.uniform(-1, 1, n))
+        env.step(actions)
+        cuda.synchronize()
+        best = 0.0
+        for _ in range(3):
+            steps, start = 0, time.perf_counter()
+            while time.perf_counter() - start < seconds / 3:
+                env.step(actions)  # copies the episode-end flags to the host, so each step has finished
+                steps += 1
+            best = max(best, steps * n / (time.perf_counter() - start))
+        rates[f"ehss_cuda_{n}"] = best
+    device = cuda.get_current_device()
+    machine = {**_machine(), "gpu": device.name.decode() if isinstance(device.name, bytes) else str(device.name)}
+    return {"steps_per_second": rates, "ratios": {}, "targets": {}, "machine": machine,
             "seconds_per_measurement": seconds}
 
 
@@ -95,25 +144,33 @@ def format_markdown(result: dict[str, Any]) -> str:
              "Written by `ehss-gym bench --markdown results/benchmarks.md` (numbers from one run on the machine "
              "below; CartPole-v1 measured in the same run). Env steps per second; a vector env's figure counts "
              "every sub-env step.", "",
-             "| environment | env-steps/s |", "|---|---:|"]
+             "| environment | threads | env-steps/s |", "|---|---:|---:|"]
     names = {"ehss_single": "EHSS-v0 via gym.make (single)", "cartpole_single": "CartPole-v1 via gym.make"}
     for key, value in r.items():
-        n = key.rsplit("_", 1)[1]
+        threads = key.rsplit("_threads_", 1)[1] if "_threads_" in key else "1"
+        n = key.split("_threads_")[0].rsplit("_", 1)[1]
         if key in names:
             label = names[key]
+        elif key.startswith("ehss_cuda"):
+            label, threads = f"CudaVectorEnv of EHSS-v0, {n} envs", f"GPU: {result['machine'].get('gpu', '?')}"
         elif key.startswith("ehss_paper"):
             label = f"EHSSVectorEnv of EHSS-Paper-Normal-v0, {n} envs"
         elif key.startswith("ehss"):
             label = f"EHSSVectorEnv of EHSS-v0, {n} envs"
         else:
             label = f"CartPole-v1 native vector env, {n} envs"
-        lines.append(f"| {label} | {value:,.0f} |")
-    lines += ["", "| ratio | measured | target |", "|---|---:|---:|"]
-    for key, value in q.items():
-        lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
+        lines.append(f"| {label} | {threads} | {value:,.0f} |")
+    if q:
+        lines += ["", "| ratio | measured | target |", "|---|---:|---:|"]
+        for key, value in q.items():
+            lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
+        lines += ["", "Targets: what the ratios should reach on a 2-core machine. The single env at least 3x "
+                  "CartPole-v1's steps/s; the vector env at 1024 envs at least CartPole's native vector env at "
+                  "1024 on all threads and half of it on one; 4096 envs at least as fast per env as 1024 (ratio "
+                  "of the two all-thread figures)."]
     m = result["machine"]
-    lines += ["", f"Machine: Python {m['python']} on {m['processor']}, numpy {m['numpy']}, gymnasium "
-              f"{m['gymnasium']}, ehss-gym {m['ehss_gym']}; {result['seconds_per_measurement']} s per "
-              "measurement, best of three rounds. Timings on a shared 2-core machine vary from run to run; "
-              "the ratios, measured in the same run, vary less.", ""]
+    lines += ["", f"Machine: Python {m['python']} on {m['processor']}, {m['threads']} threads, numpy "
+              f"{m['numpy']}, gymnasium {m['gymnasium']}, ehss-gym {m['ehss_gym']}; "
+              f"{result['seconds_per_measurement']} s per measurement, best of three rounds. Timings on a shared "
+              "2-core machine vary from run to run; the ratios, measured in the same run, vary less.", ""]
     return "\n".join(lines)

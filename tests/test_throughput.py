@@ -7,6 +7,7 @@ import json
 import pytest
 
 from ehss_gym.cli import main
+from ehss_gym.task import max_threads
 
 
 def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
@@ -15,12 +16,15 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
                  "--markdown", str(md_path)]) == 0
     result = json.loads(json_path.read_text())
     rates = result["steps_per_second"]
-    assert set(rates) == {"ehss_single", "cartpole_single", "ehss_vector_1", "ehss_vector_4",
-                          "ehss_paper_vector_1024", "cartpole_vector_1024"}
+    top = max_threads()
+    threads = sorted({1, top})
+    assert set(rates) == {"ehss_single", "cartpole_single", f"ehss_paper_vector_1024_threads_{top}",
+                          "cartpole_vector_1024"} | {f"ehss_vector_{n}_threads_{t}" for n in (1, 4) for t in threads}
     assert all(rate > 0 for rate in rates.values())
     assert set(result["ratios"]) == {"single_vs_cartpole"} and result["ratios"]["single_vs_cartpole"] > 0
     markdown = md_path.read_text()
-    assert "| CartPole-v1 via gym.make |" in markdown and "single_vs_cartpole" in markdown
+    assert "| CartPole-v1 via gym.make | 1 |" in markdown and "single_vs_cartpole" in markdown
+    assert f"| EHSSVectorEnv of EHSS-v0, 4 envs | {top} |" in markdown
     assert markdown.strip() in capsys.readouterr().out
 
 
