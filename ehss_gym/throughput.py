@@ -161,13 +161,14 @@ def format_markdown(result: dict[str, Any]) -> str:
             label = f"CartPole-v1 native vector env, {n} envs"
         lines.append(f"| {label} | {threads} | {value:,.0f} |")
     if q:
-        lines += ["", "| ratio | measured | target |", "|---|---:|---:|"]
+        lines += ["", "Ratios: EHSS env-steps/s over CartPole-v1's in the same run (the last: EHSS-v0's vector env at "
+                  "4096 envs over 1024, per env); target: the project's speed goal for that ratio (met when measured "
+                  ">= target), for a 2-core machine: the single env at least 3x CartPole-v1; the vector env at 1024 "
+                  "envs at least CartPole's native vector env at 1024 on all threads and half of it on one; 4096 "
+                  "envs at least as fast per env as 1024 (both on all threads).", "",
+                  "| ratio | measured | target |", "|---|---:|---:|"]
         for key, value in q.items():
             lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
-        lines += ["", "Targets: what the ratios should reach on a 2-core machine. The single env at least 3x "
-                  "CartPole-v1's steps/s; the vector env at 1024 envs at least CartPole's native vector env at "
-                  "1024 on all threads and half of it on one; 4096 envs at least as fast per env as 1024 (ratio "
-                  "of the two all-thread figures)."]
     m = result["machine"]
     lines += ["", f"Machine: Python {m['python']} on {m['processor']}, {m['threads']} threads, numpy "
               f"{m['numpy']}, gymnasium {m['gymnasium']}, ehss-gym {m['ehss_gym']}; "

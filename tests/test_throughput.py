@@ -25,6 +25,8 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     markdown = md_path.read_text()
     assert "| CartPole-v1 via gym.make | 1 |" in markdown and "single_vs_cartpole" in markdown
     assert f"| EHSSVectorEnv of EHSS-v0, 4 envs | {top} |" in markdown
+    # the target column is explained where it is printed
+    assert "target: the project's speed goal for that ratio (met when measured >= target)" in markdown
     assert markdown.strip() in capsys.readouterr().out
 
 
