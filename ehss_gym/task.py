@@ -170,7 +170,8 @@ class Batch:
 
     def _pack(self, i: int, sc: Scenario) -> None:
         p, col = sc.params, self.buf[:, i]
-        col[L.Plant.m_p:L.Task.dt] = [_plant_row(p, row, self.config.dt) for row in L.Plant]
+        dt = self.config.dt
+        col[L.Plant.m_p:L.Task.dt] = [value(p, dt) for value in _PLANT_ROWS]
         col[L.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
@@ -198,13 +199,16 @@ class Batch:
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-def _plant_row(p: PlantParams, row: L.Plant, dt: float) -> float:
-    """The value of a `layout.Plant` row for plant `p` at control period `dt` [s]."""
-    if row == L.Plant.substeps:
-        return p.substeps(dt)
-    if row == L.Plant.valve_sign:
-        return VALVE_SIGNS.index(p.valve_sign)
-    return getattr(p, row.name)
+def _plant_field(name: str) -> Any:
+    return lambda p, dt: getattr(p, name)
+
+
+#: per `layout.Plant` row, in row order, its value for plant `p` at control period `dt` [s]: the PlantParams
+#: field of the row's name, but for two coded rows. Built once: enum lookups cost ~0.2 us each, and a
+#: vector env under random actions loads dozens of scenarios per step.
+_PLANT_ROWS = tuple({"valve_sign": lambda p, dt: VALVE_SIGNS.index(p.valve_sign),
+                     "substeps": lambda p, dt: p.substeps(dt)}.get(row.name, _plant_field(row.name))
+                    for row in L.Plant)
 
 
 def _task_row(c: TaskConfig, row: L.Task) -> float:
