@@ -15,13 +15,14 @@ takes without a copy through their `__cuda_array_interface__`: `torch.as_tensor(
 
 from __future__ import annotations
 
+import importlib.util
 from typing import Any
 
 import numpy as np
 
 from . import layout as L
 from . import physics, signals
-from .extras import require
+from .extras import MissingExtraError
 from .targets import compile_for
 from .task import Batch, TaskConfig
 
@@ -37,8 +38,11 @@ _kernels: dict[str, Any] = {}
 
 
 def _cuda() -> Any:
-    if cuda is None:
-        require("numba.cuda", "cuda", "the GPU path (ehss_gym.cuda)")  # raises, naming the extra
+    """numba's CUDA target as numba-cuda provides it (numba's own, deprecated, is not used), or
+    `MissingExtraError` naming the extra."""
+    if cuda is None or importlib.util.find_spec("numba_cuda") is None:
+        raise MissingExtraError("the GPU path (ehss_gym.cuda) needs numba-cuda, which is not installed: "
+                                "pip install 'ehss-gym[cuda]'")
     return cuda
 
 

@@ -68,3 +68,17 @@ def test_cuda_bench_says_in_one_line_that_there_is_no_gpu(capsys):
         assert main(["bench", "--device", "cuda"]) == 1
         err = capsys.readouterr().err.strip()
         assert err == f"ehss-gym bench --device cuda: {reason}" and "\n" not in err
+
+
+def test_cuda_without_numba_cuda_names_the_extra(monkeypatch):
+    import importlib.util
+
+    from ehss_gym.extras import MissingExtraError
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "numba_cuda" else
+                        find_spec(name, *a))
+    message = "the GPU path (ehss_gym.cuda) needs numba-cuda, which is not installed: pip install 'ehss-gym[cuda]'"
+    assert gpu_available() == message
+    with pytest.raises(MissingExtraError, match=r"pip install 'ehss-gym\[cuda\]'"):
+        CudaVectorEnv(2)
