@@ -13,12 +13,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from . import kernel as K
-from .params import PlantParams
+from . import layout as L
+from .params import VALVE_SIGNS, PlantParams
 from .scenario import DEFAULT_RANGES, Scenario, ScenarioSampler
 from .signals import SIG_LEN, Signal
 
@@ -42,8 +44,8 @@ class TaskConfig:
     sampler: ScenarioSampler = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.sensors not in K.SENSORS:
-            raise ValueError(f"sensors must be one of {K.SENSORS}, got {self.sensors!r}")
+        if self.sensors not in L.SENSORS:
+            raise ValueError(f"sensors must be one of {L.SENSORS}, got {self.sensors!r}")
         for name in ("control_rate", "duration", "u_max", "reward_e0", "reward_emax"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
@@ -78,13 +80,18 @@ class TaskConfig:
         return 1.0 / self.control_rate
 
     @property
+    def reward_scale(self) -> float:
+        """1 / ln(1 + e_max / e0): the tracking reward's slope in ln(1 + |e| / e0) [-]."""
+        return 1.0 / math.log1p(self.reward_emax / self.reward_e0)
+
+    @property
     def max_steps(self) -> int:
         """Steps per episode before truncation."""
         return int(round(self.duration * self.control_rate))
 
     def obs_layout(self) -> list[tuple[str, str, float]]:
         """(name, unit, bound) of every observation entry, in order."""
-        return K.OBS_LAYOUT[self.sensors]
+        return L.OBS_LAYOUT[self.sensors]
 
     def observation_space(self) -> spaces.Box:
         bound = np.array([b for _, _, b in self.obs_layout()], dtype=np.float32)
@@ -94,19 +101,48 @@ class TaskConfig:
         return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
 
-class Batch:
-    """The kernel's arrays for `n` envs of one task, and the scenario each column currently runs."""
+def max_threads() -> int:
+    """The most threads the kernel can run on: numba's NUMBA_NUM_THREADS (all cores unless set lower)."""
+    return numba.config.NUMBA_NUM_THREADS
 
-    def __init__(self, config: TaskConfig, n: int) -> None:
+
+def check_threads(num_threads: int) -> int:
+    """`num_threads` if it is a thread count the kernel can run on, else `ValueError`."""
+    top = max_threads()
+    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) \
+            or not 1 <= num_threads <= top:
+        raise ValueError(f"num_threads must be an integer in 1..{top} (NUMBA_NUM_THREADS), got {num_threads!r}")
+    return int(num_threads)
+
+
+def set_num_threads(num_threads: int) -> None:
+    """Threads of every batch kernel call in this thread that names no count of its own (default: all cores).
+
+    Results are bit-identical whatever the count: each env is integrated alone, by the same machine code."""
+    numba.set_num_threads(check_threads(num_threads))
+
+
+class Batch:
+    """The kernel's arrays for `n` envs of one task, and the scenario each column currently runs.
+
+    `num_threads`: threads of this batch's kernel calls (None: numba's current count, see `set_num_threads`).
+    A batch of at most `kernel.BLOCK` envs, or one thread, runs on the calling thread alone."""
+
+    def __init__(self, config: TaskConfig, n: int, num_threads: int | None = None) -> None:
         self.config = config
         self.n = n
+        self.num_threads = None if num_threads is None else check_threads(num_threads)
+        self._kernel = K.run if n <= K.BLOCK or self.num_threads == 1 else K.run_threads
+        # the count set around each call of the threaded kernel (None: numba's current one)
+        self._threads = self.num_threads if self._kernel is K.run_threads else None
         self.n_obs = len(config.obs_layout())
-        self.buf = np.zeros((K.N_ROWS, n), order="F")
+        self.buf = np.zeros((L.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
-        self.act = self.buf[K.I_ACT]
+        self.act = self.buf[L.In.action]
         # set only inside `run`, so that a step never resets an env by accident
-        self.reset_flags = self.buf[K.I_RESET]
+        self.reset_flags = self.buf[L.In.reset]
+        self._task_rows = [_task_row(config, row) for row in L.Task]
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -127,41 +163,56 @@ class Batch:
         if scenario.noise_seed is None:
             # drawn from the env's generator, so one seed fixes the whole episode, noise included
             scenario = dataclasses.replace(scenario, noise_seed=int(rng.integers(0, 2**53)))
-        self.buf[K.S_RNG_SEED, i] = float(scenario.noise_seed)
+        self.buf[L.State.rng_seed, i] = float(scenario.noise_seed)
         self._pack(i, scenario)
         self.scenarios[i] = scenario
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
-        p, c, col = sc.params, self.config, self.buf[:, i]
-        col[K.P_M:K.P_VORD] = (p.m_p, p.A_p, p.k, p.f_v, p.V_01, p.V_02, p.beta_e, p.C_t, p.k_t, p.P_s, p.P_r,
-                               p.q_1, p.q_2, p.x_stroke, p.P_min)
-        col[K.P_VORD:K.P_DT] = (p.valve_order, p.valve_tau, p.valve_omega, p.valve_zeta,
-                                 0.0 if p.valve_sign == "sign" else 1.0, p.valve_K, p.u_sat, p.u_dead, p.F_c,
-                                 p.F_s, p.v_s, p.v_eps, p.noise_x, p.quant_x, p.noise_P, p.quant_P,
-                                 p.delay_steps, p.substeps(c.dt))
-        col[K.P_DT:K.P_END] = (c.dt, c.u_max, K.SENSORS.index(c.sensors), c.max_steps, c.reward_e0,
-                               1.0 / math.log1p(c.reward_emax / c.reward_e0), c.reward_effort)
+        p, col = sc.params, self.buf[:, i]
+        dt = self.config.dt
+        col[L.Plant.m_p:L.Task.dt] = [value(p, dt) for value in _PLANT_ROWS]
+        col[L.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
 
     def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
         """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
         mode == 0 step the others; with mode == 1 only the resets happen."""
-        if reset is None:
-            K.run(self.buf, self.sig, self.obs, mode)
+        if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
+            self._kernel(self.buf, self.sig, self.obs, mode)
             return
-        self.reset_flags[:] = reset
+        if reset is not None:
+            self.reset_flags[:] = reset
+        before = numba.get_num_threads()
         try:
-            K.run(self.buf, self.sig, self.obs, mode)
+            if self._threads is not None:
+                numba.set_num_threads(self._threads)
+            self._kernel(self.buf, self.sig, self.obs, mode)
         finally:
-            self.reset_flags[:] = 0.0
+            numba.set_num_threads(before)
+            if reset is not None:
+                self.reset_flags[:] = 0.0
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-#: info key -> row of `Batch.buf`
-INFO_KEYS = {"t": K.O_T, "x": K.O_X, "v": K.O_V, "P1": K.O_P1, "P2": K.O_P2, "x_ref": K.O_XREF,
-             "error": K.O_ERR, "u": K.O_U, "n_clipped": K.O_NCLIP}
+def _plant_field(name: str) -> Any:
+    return lambda p, dt: getattr(p, name)
+
+
+#: per `layout.Plant` row, in row order, its value for plant `p` at control period `dt` [s]: the PlantParams
+#: field of the row's name, but for two coded rows. Built once: enum lookups cost ~0.2 us each, and a
+#: vector env under random actions loads dozens of scenarios per step.
+_PLANT_ROWS = tuple({"valve_sign": lambda p, dt: VALVE_SIGNS.index(p.valve_sign),
+                     "substeps": lambda p, dt: p.substeps(dt)}.get(row.name, _plant_field(row.name))
+                    for row in L.Plant)
+
+
+def _task_row(c: TaskConfig, row: L.Task) -> float:
+    """The value of a `layout.Task` row for task `c`."""
+    if row == L.Task.sensors:
+        return L.SENSORS.index(c.sensors)
+    return getattr(c, row.name)
