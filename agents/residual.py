@@ -5,7 +5,16 @@ the env at the plant rate, batched over all envs, and is fed every plant observa
 the command that actually reached the valve (`u_prev`), its observer always sees base command plus residual.
 The agent decides every `hold` plant steps and its action is held in between:
 
-    u = clip(u_base + s a, -1, 1)   (action units, u / u_max),   a in [-1, 1],   s = `ResidualConfig.scale`
+    u = clip(u_base + r, -1, 1)   (action units, u / u_max),   a in [-1, 1],   s = `ResidualConfig.scale`
+
+where the applied residual r is s a itself (the default), or s a shaped at the plant rate (period dt) by
+`AppliedResidual`: a first-order low-pass of time constant tau, discretised exactly for an input held over
+each period, and/or a rate limit R [action units/s] on r:
+
+    r_lp = phi r_(k-1) + (1 - phi) s a,   phi = exp(-dt / tau)     (r_lp = s a without the low-pass)
+    r_k  = r_(k-1) + clip(r_lp - r_(k-1), -R dt, R dt)             (r_k = r_lp without the rate limit)
+
+r starts each episode at 0; its value is in the observation ("r"), so the task stays Markov.
 
 ## Action space
 `Box(-1, 1, (1,), float32)`: the residual a; the valve sees s a on top of the base command.
@@ -23,6 +32,7 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 | ref_0..3  | x_d^(k) / (A w^k), A = 10 mm, w = 4 pi rad/s     | 10    | always                     |
 | u_base    | the base's command for this step (action units)  | 1     | always                     |
 | a_prev    | the previous residual action                     | 1     | always                     |
+| r         | the applied residual r / s (the filter's state)  | 1     | tau > 0 or rate_limit > 0  |
 | z3        | symlog(z3 / (k1 k2 e0))                          | 10    | base eso-arise or arise    |
 | de_hat    | symlog((v_hat - x_d') / (e0 w0))                 | 10    | base eso-arise or arise    |
 | dde_hat   | symlog((a_hat - x_d'') / (e0 w0^2))              | 10    | base eso-arise or arise    |
@@ -31,17 +41,24 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 | alpha_1..4| alpha_hat mapped from [alpha_min, alpha_max] to  | 1     | base eso-arise or arise    |
 |           | [-1, 1]                                          |       |                            |
 
-symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0`; v_hat, a_hat are the ESO's estimates (the
-measured rates with sensors "full"), w0 its bandwidth. A = 10 mm and w = 4 pi rad/s are the largest reference
-amplitude and the article's fast case, so the reference entries stay O(1). Other bases contribute no internal
+symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0` (the error entry's slope at e = 0 is
+0.434 / e0: with e0 = 1 um, position noise of 0.2-1 um moves it by 0.1-0.4, a tenth of that with
+e0 = 10 um); v_hat, a_hat are the ESO's estimates (the measured rates with sensors "full"), w0 its
+bandwidth. A = 10 mm and w = 4 pi rad/s are the largest reference amplitude and the article's fast case, so
+the reference entries stay O(1). Other bases contribute no internal
 signals.
 
 ## Rewards
 Per decision, the mean over its plant steps of the tracking term, minus penalties on the residual:
 
-    r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_a a^2 - c_da (a - a_prev)^2
+    r = mean_k [max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_du ((u_k - u_(k-1)) / du_ref)^2]
+        - c_a a^2 - c_da (a - a_prev)^2
 
-with e the true tracking error: every decade of error between eps and e_max is worth 1 (5 at the floor
+with e the true tracking error and u the command sent to the valve (u_(k-1) = 0 at an episode's start): the
+c_du term prices the command's change per plant step, the quantity a chattering loop makes large (a 0.02 RMS
+oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by about 0.009 per 1 ms step), whereas
+c_da only sees the decisions' changes, which the low-pass hides and which the default weight 0.01 prices at
+a few hundredths of a decade. Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor
 eps = 0.1 um, 4 at e0 = 1 um, 1 at 1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that
 ending an episode early (a failure) never pays.
 
@@ -95,6 +112,10 @@ class ResidualConfig:
         e_max: error at which the tracking reward reaches 0 [m].
         c_residual: weight c_a of a^2.
         c_rate: weight c_da of (a - a_prev)^2.
+        tau: time constant of the low-pass on the residual [s]; 0: none.
+        rate_limit: largest rate of change of the applied residual [action units/s]; 0: none.
+        c_du: weight of the command-change penalty ((u_k - u_(k-1)) / du_ref)^2 per plant step.
+        du_ref: command change per plant step that costs c_du [action units].
     """
 
     base: str = "eso-arise"
@@ -106,17 +127,21 @@ class ResidualConfig:
     e_max: float = 1e-2
     c_residual: float = 0.01
     c_rate: float = 0.01
+    tau: float = 0.0
+    rate_limit: float = 0.0
+    c_du: float = 0.0
+    du_ref: float = 0.01
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str):
             raise TypeError(f"base must be a policy name (str), got {self.base!r}")
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
-        for name in ("scale", "decision_rate", "e0", "eps", "e_max"):
+        for name in ("scale", "decision_rate", "e0", "eps", "e_max", "du_ref"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f"ResidualConfig.{name} must be a finite number > 0, got {value!r}")
-        for name in ("c_residual", "c_rate"):
+        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
                 raise ValueError(f"ResidualConfig.{name} must be a finite number >= 0, got {value!r}")
@@ -145,6 +170,37 @@ class ResidualConfig:
             raise ValueError(f"decision_rate {self.decision_rate!r} Hz must divide the control rate "
                              f"{control_rate!r} Hz")
         return hold
+
+
+class AppliedResidual:
+    """The residual that reaches the valve, r (module docstring), over N envs at the plant rate: the env and
+    `ResidualPolicy` both advance it, so that both send bit for bit the same commands.
+
+    Args:
+        config: the task's settings (scale, tau, rate_limit).
+        dt: plant period [s].
+        num_envs: N.
+    """
+
+    def __init__(self, config: ResidualConfig, dt: float, num_envs: int) -> None:
+        self.shaped = config.tau > 0 or config.rate_limit > 0
+        self.phi = float(np.exp(-dt / config.tau)) if config.tau > 0 else 0.0
+        self.max_step = config.rate_limit * dt if config.rate_limit > 0 else np.inf
+        self.scale = config.scale
+        self.value = np.zeros(num_envs)
+
+    def restart(self, mask: np.ndarray) -> None:
+        """r = 0 for the envs in `mask` (new episodes)."""
+        self.value[mask] = 0.0
+
+    def step(self, a: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """r for this plant step, from the held actions `a` (N,); envs not `active` get r = 0 (and restart)."""
+        target = self.scale * a
+        if self.shaped:
+            r = self.phi * self.value + (1.0 - self.phi) * target
+            target = self.value + np.clip(r - self.value, -self.max_step, self.max_step)
+        self.value = np.where(active, target, 0.0)
+        return self.value
 
 
 class NoBase:
@@ -197,6 +253,11 @@ class ResidualObservation:
             bounds += [2.0, 2.0, 2.0]
         names += ["ref_0", "ref_1", "ref_2", "ref_3", "u_base", "a_prev"]
         bounds += [10.0] * 4 + [1.0, 1.0]
+        self.shaped = config.tau > 0 or config.rate_limit > 0
+        if self.shaped:
+            names.append("r")
+            bounds.append(1.0)
+        self.scale = config.scale
         self.internal = isinstance(base, EsoArise)
         if self.internal:
             names += ["z3", "de_hat", "dde_hat", "dist", "alpha_1", "alpha_2", "alpha_3", "alpha_4"]
@@ -208,9 +269,10 @@ class ResidualObservation:
         # raw units mm, mm/s, ... -> SI, divided by A w^k
         self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
 
-    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray) -> np.ndarray:
-        """(N, n) float32 observation from raw plant observations (N, n_raw), base commands and previous
-        residual actions (N,); the base's internal signals are read from its current state."""
+    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """(N, n) float32 observation from raw plant observations (N, n_raw), base commands, previous
+        residual actions and applied residuals r (N,); the base's internal signals are read from its current
+        state."""
         raw = np.asarray(raw, dtype=np.float64)
         ix = self.index
         e = raw[:, ix["error"]] * 1e-6
@@ -220,6 +282,8 @@ class ResidualObservation:
             cols += [p1, p2, p1 - p2]
         ref = raw[:, self._ref_cols] * self._ref_scale
         cols += [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], u_base, a_prev]
+        if self.shaped:
+            cols.append(r / self.scale)
         if self.internal:
             b = self.base
             xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
@@ -255,7 +319,8 @@ class ResidualVectorEnv(VectorEnv):
     episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
 
     Info: the plant's step info after the decision's last plant step (arrays over envs), plus "u_base" (the
-    base's command of that step) and "residual" (s a), both in action units.
+    base's command for the next step) and "residual" (the applied residual r of the last step), both in
+    action units.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -287,6 +352,8 @@ class ResidualVectorEnv(VectorEnv):
         self._raw = np.zeros((n, self.plant.single_observation_space.shape[0]), dtype=np.float32)
         self._u_base = np.zeros(n)
         self._a_prev = np.zeros(n)
+        self.applied = AppliedResidual(self.residual, self.config.dt, n)
+        self._u_last = np.zeros(n)  # the command of the previous plant step (c_du)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -298,6 +365,8 @@ class ResidualVectorEnv(VectorEnv):
         self._raw = raw
         self._u_base = self._base_command(raw, start)
         self._a_prev[:] = 0.0
+        self.applied.restart(start)
+        self._u_last[:] = 0.0
         return self._observe(), info
 
     def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -305,7 +374,7 @@ class ResidualVectorEnv(VectorEnv):
         return np.asarray(action, dtype=np.float64).reshape(self.num_envs)
 
     def _observe(self) -> np.ndarray:
-        return self.observer.build(self._raw, self._u_base, self._a_prev)
+        return self.observer.build(self._raw, self._u_base, self._a_prev, self.applied.value)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, c = self.num_envs, self.residual
@@ -313,19 +382,24 @@ class ResidualVectorEnv(VectorEnv):
         if a.shape not in ((n, 1), (n,)) or not np.isfinite(a).all():
             raise ValueError(f"actions must be finite with shape ({n}, 1), got {a!r}")
         a = np.clip(a.reshape(n), -1.0, 1.0)
-        res = c.scale * a
         active = np.ones(n, dtype=bool)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         tracking = np.zeros(n)
         steps = np.zeros(n)
+        du_cost = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
         for _ in range(self.hold):
             # float32, as a policy's action reaching the plant env would be
-            u = np.clip(self._u_base + np.where(active, res, 0.0), -1.0, 1.0).astype(np.float32)
+            r = self.applied.step(a, active)
+            u = np.clip(self._u_base + r, -1.0, 1.0).astype(np.float32)
             raw, _, term, trunc, info = self.plant.step(u.reshape(n, 1))
             tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
+            if c.c_du > 0:
+                u_sent = u.astype(np.float64)
+                du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
+                self._u_last = np.where(term | trunc, 0.0, u_sent)
             steps += active
             ended = (term | trunc) & active
             if ended.any():
@@ -333,21 +407,21 @@ class ResidualVectorEnv(VectorEnv):
                 truncated |= trunc & active
                 last_raw = raw.copy()
                 last_raw[ended] = np.stack(list(info["final_obs"][ended]))
-                final = self.observer.build(last_raw, self._u_base, a)
+                final = self.observer.build(last_raw, self._u_base, a, r)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = final[i]
                 final_info = _merge_final_info(final_info, info["final_info"], ended, n)
                 active &= ~ended
             self._u_base = self._base_command(raw, term | trunc)
         self._raw = raw
-        reward = tracking / steps - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2
+        reward = (tracking - c.c_du * du_cost) / steps - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2
         ended = terminated | truncated
         self._a_prev = np.where(ended, 0.0, a)
         info = dict(info)
         for key in ("final_obs", "_final_obs", "final_info", "_final_info"):
             info.pop(key, None)
         info["u_base"] = self._u_base.copy()
-        info["residual"] = res
+        info["residual"] = r
         if ended.any():
             info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
             info["final_info"], info["_final_info"] = final_info, ended.copy()
@@ -433,6 +507,7 @@ class ResidualPolicy:
         n = self.num_envs
         self._phase = np.zeros(n, dtype=np.int64)
         self._a = np.zeros(n)
+        self.applied = AppliedResidual(config, unwrapped.config.dt, n)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restart all envs (or those in `mask`) at their next `predict` call."""
@@ -441,6 +516,7 @@ class ResidualPolicy:
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         self._phase[mask] = 0
         self._a[mask] = 0.0
+        self.applied.restart(mask)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -452,16 +528,18 @@ class ResidualPolicy:
         start = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
         self._phase[start] = 0
         self._a[start] = 0.0
+        self.applied.restart(start)
         action, _ = self.base.predict(raw, episode_start=start)
         u_base = np.asarray(action, dtype=np.float64).reshape(n)
         decide = self._phase == 0
         if decide.any():
-            robs = self.observer.build(raw, u_base, self._a)
+            robs = self.observer.build(raw, u_base, self._a, self.applied.value)
             a, _ = self.actor.predict(robs, deterministic=deterministic)
             a = np.clip(np.asarray(a, dtype=np.float64).reshape(n), -1.0, 1.0)
             self._a = np.where(decide, a, self._a)
         self._phase = (self._phase + 1) % self.hold
-        u = np.clip(u_base + self.residual.scale * self._a, -1.0, 1.0).astype(np.float32)
+        r = self.applied.step(self._a, np.ones(n, dtype=bool))
+        u = np.clip(u_base + r, -1.0, 1.0).astype(np.float32)
         return (u.reshape(1) if single else u.reshape(n, 1)), state
 
 

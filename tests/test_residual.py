@@ -1,6 +1,7 @@
 """The residual task: env checkers, zero residual = base alone, reward scale, autoreset, and the submission
 policy reproducing the env's commands."""
 
+import dataclasses
 import warnings
 
 import gymnasium as gym
@@ -9,7 +10,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ehss_gym
-from agents.residual import ResidualConfig, ResidualEnv, ResidualVectorEnv, policy_from_submission, tracking_reward
+from agents.residual import (
+    AppliedResidual,
+    ResidualConfig,
+    ResidualEnv,
+    ResidualVectorEnv,
+    policy_from_submission,
+    tracking_reward,
+)
 from baselines import make_policy
 
 TASK = "ehss_gym/EHSS-Paper-Normal-v0"
@@ -89,14 +97,15 @@ def test_bad_settings_are_rejected():
         ResidualConfig.from_dict({"hold": 3})
 
 
-@pytest.mark.parametrize("base", ["eso-arise", "none"])
-def test_submission_policy_reproduces_the_env_commands(base):
+@pytest.mark.parametrize(("base", "shaping"), [("eso-arise", {}), ("none", {}),
+                                               ("eso-arise", {"tau": 0.01, "rate_limit": 5.0})])
+def test_submission_policy_reproduces_the_env_commands(base, shaping):
     """An untrained (non-zero) actor on the randomised task (noise, two different plants): the policy on the raw
     plant sends the same commands as the residual env, bit for bit."""
     from stable_baselines3 import SAC
 
     n, decisions = 2, 60
-    config = ResidualConfig(base=base, decision_rate=250, scale=0.2)
+    config = ResidualConfig(base=base, decision_rate=250, scale=0.2, **shaping)
     env = ResidualVectorEnv(n, task=RANDOM_TASK, residual=config)
     model = SAC("MlpPolicy", ResidualEnv(task=RANDOM_TASK, residual=config), seed=0, policy_kwargs={"net_arch": [16]})
     sent = []
@@ -119,3 +128,57 @@ def test_submission_policy_reproduces_the_env_commands(base):
     assert np.array(sent).shape == (decisions * env.hold - 1, n)
     assert np.ptp(np.array(sent)) > 1e-3 and np.abs(np.diff(np.array(sent)[:, 0])).max() > 0
     np.testing.assert_array_equal(np.array(applied), np.array(sent))
+
+
+def test_low_pass_is_the_exact_discretisation_of_its_step_response():
+    """A held step s a through the low-pass: r_k = s a (1 - exp(-k dt / tau)) at every plant step, to rounding."""
+    tau, dt, n = 0.005, 1e-3, 40
+    applied = AppliedResidual(ResidualConfig(scale=0.2, tau=tau), dt, 2)
+    a, active = np.array([1.0, -0.5]), np.ones(2, dtype=bool)
+    r = np.array([applied.step(a, active).copy() for _ in range(n)])
+    t = dt * np.arange(1, n + 1)[:, None]
+    np.testing.assert_allclose(r, 0.2 * a * (1.0 - np.exp(-t / tau)), rtol=1e-12, atol=1e-15)
+
+
+def test_rate_limit_bounds_the_applied_residual_s_change():
+    """A step of 0.2 under a limit of 20 /s: a ramp of 0.02 per 1 ms step, reaching the target after 10 steps."""
+    applied = AppliedResidual(ResidualConfig(scale=0.2, rate_limit=20.0), 1e-3, 1)
+    r = np.array([applied.step(np.ones(1), np.ones(1, dtype=bool))[0] for _ in range(12)])
+    np.testing.assert_allclose(r, np.minimum(0.02 * np.arange(1, 13), 0.2), rtol=1e-12)
+    # an inactive env (its episode ended inside a decision) gets no residual and restarts from 0
+    assert applied.step(np.ones(1), np.zeros(1, dtype=bool))[0] == 0.0
+    assert applied.step(np.ones(1), np.ones(1, dtype=bool))[0] == pytest.approx(0.02)
+
+
+def test_filter_state_is_observed_and_command_changes_are_priced():
+    c = ResidualConfig(decision_rate=250, scale=0.1, tau=0.01, c_du=0.5, du_ref=0.01, c_residual=0.0, c_rate=0.0)
+    env = ResidualVectorEnv(1, task=TASK, residual=c)
+    assert env.observer.names[-9] == "r"  # before the base's 8 internal signals
+    env.reset(seed=0)
+    sent = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
+    obs, reward, _, _, info = env.step(np.ones((1, 1)))
+    r_expected = 0.1 * (1.0 - np.exp(-4e-3 / 0.01))
+    assert info["residual"][0] == pytest.approx(r_expected, rel=1e-12)
+    assert obs[0, env.observer.names.index("r")] == pytest.approx(r_expected / 0.1, rel=1e-6)
+    u = np.array([0.0] + sent)
+    du_cost = np.sum((np.diff(u) / 0.01) ** 2) / 4
+    env.reset(seed=0)
+    env.residual = dataclasses.replace(c, c_du=0.0)
+    unpriced = env.step(np.ones((1, 1)))[1]
+    assert du_cost > 0.1 and reward[0] == pytest.approx(unpriced[0] - 0.5 * du_cost, rel=1e-9)
+
+
+def test_old_configs_load_with_the_old_task():
+    """A zip's wrapper_kwargs written before the smoothing options: no filter, no r entry, no c_du term."""
+    old = {"base": "eso-arise", "base_kwargs": {}, "scale": 0.1, "decision_rate": 1000.0, "e0": 1e-6, "eps": 1e-7,
+           "e_max": 1e-2, "c_residual": 0.01, "c_rate": 0.01}
+    c = ResidualConfig.from_dict(old)
+    assert (c.tau, c.rate_limit, c.c_du) == (0.0, 0.0, 0.0)
+    env = ResidualVectorEnv(1, task=TASK, residual=old)
+    assert "r" not in env.observer.names and env.single_observation_space.shape == (19,)
+    with pytest.raises(ValueError, match="tau"):
+        ResidualConfig(tau=-0.01)
+    with pytest.raises(ValueError, match="du_ref"):
+        ResidualConfig(du_ref=0.0)
