@@ -24,6 +24,7 @@ evaluate). The keys of this package are under `ehss_gym`:
 | residual        | `ResidualConfig` fields (decision rate, scale, reward weights); `--base` sets base |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
 | action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
+| caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.caps.CapsSAC`)    |
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
 | critic_burn_in  | gradient steps on the critic alone after the warm start                            |
 | eval_envs       | scenarios of each periodic evaluation                                              |
@@ -67,6 +68,7 @@ import ehss_gym
 from ehss_gym.io import write_atomic, write_json
 from ehss_gym.submissions import export_sb3_model
 
+from .caps import CapsSAC
 from .episodes import run_scenarios
 from .residual import ResidualConfig, ResidualPolicy, make_base
 from .sb3_vecenv import make_sb3_vec_env
@@ -109,9 +111,21 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "policy_kwargs": dict(hp.pop("policy_kwargs", {})), "env_kwargs": dict(hp.pop("env_kwargs", {})),
             "algo_kwargs": hp, "residual": residual,
             "initial_log_std": ours.pop("initial_log_std", None), "action_noise": ours.pop("action_noise", None),
+            "caps": _caps(algo, ours.pop("caps", None)),
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
             **_no_leftovers(ours)}
+
+
+def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
+    """The CAPS weights of the `caps` key ({lambda_t, lambda_s, sigma}), checked; SAC only."""
+    if caps is None:
+        return None
+    if algo != "sac":
+        raise ValueError(f"the {_OURS} key 'caps' is for SAC (agents.caps.CapsSAC), not {algo!r}")
+    if not isinstance(caps, dict) or set(caps) != {"lambda_t", "lambda_s", "sigma"}:
+        raise ValueError(f"{_OURS}.caps must be a mapping with lambda_t, lambda_s and sigma, got {caps!r}")
+    return {k: float(v) for k, v in caps.items()}
 
 
 def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
@@ -133,8 +147,13 @@ def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None)
     kwargs = dict(config["algo_kwargs"])
     if config["action_noise"] is not None:
         kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(config["action_noise"])))
-    model = ALGOS[algo](config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
-                        tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
+    cls = ALGOS[algo]
+    caps = config.get("caps")  # absent from configs written before CAPS
+    if caps is not None:
+        cls = CapsSAC
+        kwargs.update(lambda_t=caps["lambda_t"], lambda_s=caps["lambda_s"], caps_sigma=caps["sigma"])
+    model = cls(config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
+                tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
     zero_residual(model, config["initial_log_std"])
     return model
 

@@ -504,7 +504,8 @@ def export_sb3_model(model: Any, path: str | os.PathLike, metadata: dict[str, An
     `metadata` follows the `ehss_gym.json` format; "format" and "algo" are filled in when absent. The file is
     written atomically; the zip stays loadable by SB3's own `load` (for trusted resumption of training).
     """
-    algo = type(model).__name__
+    # a subclass (e.g. agents.caps.CapsSAC, whose policy is SAC's) is exported as the algorithm it extends
+    algo = next((c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS), type(model).__name__)
     if algo not in ALGORITHMS:
         raise ValueError(f"model must be one of {list(ALGORITHMS)}, got {algo}")
     meta = parse_metadata({"format": METADATA_FORMAT, "algo": algo, **(metadata or {})}, "metadata:")

@@ -131,3 +131,20 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert main(["train", "--base", "lqr", "--out", str(tmp_path / "bad"), "--quiet"]) == 1
     assert not (tmp_path / "bad").exists()
     assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1
+
+
+def test_caps_key_trains_caps_sac_and_exports_as_sac(hyperparams, tmp_path):
+    from agents.caps import CapsSAC
+
+    path = hyperparams("sac")
+    hp = yaml.safe_load(path.read_text())
+    hp[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["caps"] = {"lambda_t": 0.5, "lambda_s": 0.2, "sigma": 0.05}
+    path.write_text(yaml.safe_dump(hp))
+    config = T.resolve_config("sac", TASK, "eso-arise", 0, 64, path)
+    model = T.make_model(config, T.make_env(config, 0), None)
+    assert isinstance(model, CapsSAC) and (model.lambda_t, model.lambda_s, model.caps_sigma) == (0.5, 0.2, 0.05)
+    out = T.train("sac", TASK, "eso-arise", 64, 0, tmp_path / "run", progress=False, hyperparams=path)
+    env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
+    assert load_policy(str(out), env).actor.algo == "SAC"
+    with pytest.raises(ValueError, match="caps"):
+        T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
