@@ -1,0 +1,185 @@
+"""An ablation of learned agents on a training distribution: the variants of a plan file, each trained with
+`agents.train` for the same seeds and decisions, then scored by the benchmark's safe loader on the same fresh
+scenarios of the training distribution (never a suite), beside the base controller alone.
+
+    python -m agents.ablation agents/ablations/residual.yml --out results/agents/ablations/residual
+
+## Plan file (YAML)
+| key           | meaning                                                                                 |
+|---------------|-----------------------------------------------------------------------------------------|
+| env_id        | training distribution (a plant task id)                                                 |
+| base          | base controller of every variant unless a variant sets its own ("none": pure RL)        |
+| timesteps     | decisions per run (the same for every variant)                                          |
+| seeds         | training seeds (the same for every variant)                                             |
+| scenarios     | scenarios scored per run                                                                |
+| scenario_seed | seed of the scored scenarios (env i gets scenario_seed + i), away from `agents.train`'s |
+| variants      | name -> {algo, hyperparams (a file in agents/hyperparams), base (optional), set}        |
+
+`set` maps dotted keys of the hyperparameter file's entry to values (e.g. `ehss_gym.residual.tau: 0.005`,
+`n_envs: 64`); the resolved file is written into the run folder and recorded in its `config.json`.
+
+## Output
+`<out>.json`: per variant and seed the run's settings, wall time (training, periodic evaluations included),
+decisions/s and the scores of `agents.episodes.run_scenarios` (per scenario and aggregated); `<out>.md`: one
+row per variant with the IQM of mean |e| over all seeds x scenarios, the medians of `u_hf_rms` and
+`u_tv_per_s`, the limit-cycle and failure rates, decisions/s and wall time. Runs live in `--runs`
+(default `<out>-runs/`, not committed); a finished run (model.zip) is not retrained and an interrupted one is
+resumed, so rerunning the command continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import ehss_gym
+from ehss_gym.io import write_atomic, write_json
+
+from .episodes import FAIL_ERROR, FLOOR_ERROR, iqm, run_scenarios
+from .train import HYPERPARAMS_DIR, train
+
+_PLAN_KEYS = {"env_id", "base", "timesteps", "seeds", "scenarios", "scenario_seed", "variants"}
+
+
+def load_plan(path: str | Path) -> dict[str, Any]:
+    """The plan file (module docstring), checked."""
+    plan = yaml.safe_load(Path(path).read_text())
+    if not isinstance(plan, dict) or set(plan) != _PLAN_KEYS:
+        raise ValueError(f"{path}: a plan needs exactly the keys {sorted(_PLAN_KEYS)}, got "
+                         f"{sorted(plan) if isinstance(plan, dict) else plan!r}")
+    for name, v in plan["variants"].items():
+        if not isinstance(v, dict) or not {"algo", "hyperparams"} <= set(v) <= {"algo", "hyperparams", "base", "set"}:
+            raise ValueError(f"{path}: variant {name!r} needs algo and hyperparams (optional: base, set), got {v!r}")
+    return plan
+
+
+def variant_hyperparams(variant: dict[str, Any]) -> dict[str, Any]:
+    """The hyperparameter file of `variant` with its `set` overrides applied (a YAML-able mapping)."""
+    table = yaml.safe_load((HYPERPARAMS_DIR / variant["hyperparams"]).read_text())
+    entry = table[ehss_gym.RESIDUAL_ENV_ID]
+    for dotted, value in (variant.get("set") or {}).items():
+        *parents, leaf = dotted.split(".")
+        node = entry
+        for key in parents:
+            node = node.setdefault(key, {})
+        node[leaf] = value
+    return table
+
+
+def run_variant(plan: dict[str, Any], name: str, seed: int, runs: Path) -> dict[str, Any]:
+    """Train (or resume, or reuse) one variant's run for `seed` and score it."""
+    from ehss_gym.submissions import load_policy
+
+    variant = plan["variants"][name]
+    out = runs / name / f"s{seed}"
+    base = variant.get("base", plan["base"])
+    hp_file = runs / name / "hyperparams.yml"
+    write_atomic(hp_file, yaml.safe_dump(variant_hyperparams(variant), sort_keys=False))
+    if not (out / "model.zip").is_file():
+        resume = (out / "checkpoint" / "state.json").is_file()
+        if (out / "config.json").exists() and not resume:
+            shutil.rmtree(out)  # stopped before its first checkpoint: nothing to resume
+        tic = time.perf_counter()
+        train(variant["algo"], plan["env_id"], base, plan["timesteps"], seed, out, resume=resume, progress=False,
+              hyperparams=hp_file)
+        print(f"{name} s{seed}: trained in {time.perf_counter() - tic:.0f} s", flush=True)
+    evaluations = json.loads((out / "evaluations.json").read_text())
+    config = json.loads((out / "config.json").read_text())
+    wall = evaluations["results"][-1]["wall_s"]
+    model = str(out / "model.zip")
+    scores = run_scenarios(lambda plant: load_policy(model, plant), plan["env_id"], plan["scenarios"],
+                           plan["scenario_seed"])
+    return {"variant": name, "seed": seed, "algo": variant["algo"], "base": base, "set": variant.get("set", {}),
+            "residual": config["residual"], "n_envs": config["n_envs"], "timesteps": config["n_timesteps"],
+            "wall_s": wall, "decisions_per_s": config["n_timesteps"] / wall, **scores}
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One variant's aggregate over its seeds' rows (all seeds x scenarios pooled)."""
+    scored = np.clip(np.concatenate([r["mean_abs_error"] for r in rows]), FLOOR_ERROR, FAIL_ERROR)
+    failed = np.concatenate([r["failed"] for r in rows])
+    cat = {k: np.concatenate([r[k] for r in rows]) for k in ("u_hf_rms", "u_tv_per_s", "limit_cycle")}
+    return {"iqm": iqm(scored), "median_u_hf_rms": float(np.median(cat["u_hf_rms"])),
+            "median_u_tv_per_s": float(np.median(cat["u_tv_per_s"])),
+            "limit_cycle_rate": float(np.mean(cat["limit_cycle"])), "failures": float(np.mean(failed)),
+            "decisions_per_s": float(np.mean([r["decisions_per_s"] for r in rows])),
+            "wall_s": float(np.mean([r["wall_s"] for r in rows]))}
+
+
+def table(result: dict[str, Any]) -> str:
+    """The markdown report of `result` (as `ablate` writes it)."""
+    plan = result["plan"]
+    lines = [f"# Ablation on {plan['env_id']} (base {plan['base']})", "",
+             f"{plan['timesteps']:,} decisions per run, seeds {plan['seeds']}; every run scored on the same "
+             f"{plan['scenarios']} scenarios of {plan['env_id']} (seeds {plan['scenario_seed']} + i, not a suite). "
+             "IQM of the per-scenario mean |e| after 1 s over seeds x scenarios; medians of the evaluator's "
+             "u_hf_rms and u_tv_per_s; limit cycle = the evaluator's flag. Decisions/s and wall time include "
+             "the runs' evaluations, measured on a shared 2-core machine.", "",
+             "| variant | algo | base | settings | IQM mean abs(e) [um] | median u_hf_rms | median u_tv_per_s [1/s] "
+             "| limit cycles | failures | decisions/s | wall [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    ref = result["base_alone"]
+    lines.append(f"| base alone | - | {plan['base']} | - | {ref['iqm'] * 1e6:.1f} | {ref['median_u_hf_rms']:.4f} | "
+                 f"{ref['median_u_tv_per_s']:.2f} | {ref['limit_cycle_rate']:.0%} | {ref['failures']:.0%} | - | - |")
+    for name, s in result["summary"].items():
+        v = plan["variants"][name]
+        settings = ", ".join(f"{k.rsplit('.', 1)[-1]}={val}" for k, val in (v.get("set") or {}).items()) or "-"
+        lines.append(f"| {name} | {v['algo']} | {v.get('base', plan['base'])} | {settings} | {s['iqm'] * 1e6:.1f} | "
+                     f"{s['median_u_hf_rms']:.4f} | {s['median_u_tv_per_s']:.2f} | {s['limit_cycle_rate']:.0%} | "
+                     f"{s['failures']:.0%} | {s['decisions_per_s']:,.0f} | {s['wall_s']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def ablate(plan_path: str | Path, out: str | Path, runs: str | Path | None = None,
+           only: list[str] | None = None) -> dict[str, Any]:
+    """Run the plan (all variants, or those in `only`), writing `<out>.json` and `<out>.md` after every run."""
+    from baselines import make_policy
+
+    plan = load_plan(plan_path)
+    out = Path(out)
+    runs = Path(runs) if runs is not None else out.parent / f"{out.name}-runs"
+    path = out.with_suffix(".json")
+    result = json.loads(path.read_text()) if path.is_file() else {"runs": []}
+    result["plan"] = plan
+    if "base_alone" not in result:
+        result["base_alone"] = run_scenarios(lambda plant: make_policy(plan["base"], plant), plan["env_id"],
+                                             plan["scenarios"], plan["scenario_seed"])
+    names = [n for n in plan["variants"] if only is None or n in only]
+    for name in names:
+        for seed in plan["seeds"]:
+            if any(r["variant"] == name and r["seed"] == seed for r in result["runs"]):
+                continue
+            result["runs"].append(run_variant(plan, name, seed, runs))
+            _write(result, out)
+    _write(result, out)
+    return result
+
+
+def _write(result: dict[str, Any], out: Path) -> None:
+    plan = result["plan"]
+    result["summary"] = {name: summarize(rows) for name in plan["variants"]
+                         if (rows := [r for r in result["runs"] if r["variant"] == name])}
+    write_json(out.with_suffix(".json"), result)
+    write_atomic(out.with_suffix(".md"), table(result))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.ablation", description=__doc__.split("\n\n")[0])
+    parser.add_argument("plan", help="plan file (YAML, see the module docstring)")
+    parser.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
+    parser.add_argument("--runs", default=None, help="folder of the run folders (default <out>-runs)")
+    parser.add_argument("--only", nargs="+", default=None, help="run only these variants")
+    args = parser.parse_args(argv)
+    ablate(args.plan, args.out, args.runs, args.only)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""Scoring on training scenarios (agents.episodes) flags a chattering command as the evaluator does, and the
+ablation's plan file is checked and applied (agents.ablation)."""
+
+import numpy as np
+import pytest
+import yaml
+
+import ehss_gym
+from agents import ablation
+from agents.episodes import run_scenarios
+from baselines import make_policy
+
+TASK = "ehss_gym/EHSS-Paper-Normal-v0"
+
+
+class _Chatter:
+    """The base's command plus a +-0.05 square wave at 250 Hz: a limit cycle's command."""
+
+    def __init__(self, plant):
+        self.base, self.k = make_policy("eso-arise", plant), 0
+
+    def predict(self, obs, episode_start=None, deterministic=True):
+        u, _ = self.base.predict(obs, episode_start=episode_start)
+        self.k += 1
+        return u + (0.05 if self.k % 4 < 2 else -0.05), None
+
+
+def test_run_scenarios_scores_the_command_as_the_evaluator():
+    kw = {"duration": 1.5}
+    smooth = run_scenarios(lambda plant: make_policy("eso-arise", plant), TASK, 2, 0, kw)
+    chatter = run_scenarios(_Chatter, TASK, 2, 0, kw)
+    assert smooth["limit_cycle"] == [False, False] and smooth["median_u_hf_rms"] < 0.01
+    assert chatter["limit_cycle"] == [True, True] and chatter["limit_cycle_rate"] == 1.0
+    # the wave alone: 0.05 RMS and 0.1 every 2 ms (50 per second); the base's reaction to it adds more
+    assert chatter["median_u_hf_rms"] > 0.05 and chatter["median_u_tv_per_s"] > 50.0
+    assert smooth["median_u_tv_per_s"] < 5.0
+
+
+def test_plan_overrides_reach_the_hyperparameters(tmp_path):
+    variant = {"algo": "ppo", "hyperparams": "ppo-many.yml",
+               "set": {"n_envs": 8, "ehss_gym.residual.tau": 0.02, "ehss_gym.caps": {"lambda_t": 1.0}}}
+    entry = ablation.variant_hyperparams(variant)[ehss_gym.RESIDUAL_ENV_ID]
+    assert entry["n_envs"] == 8 and entry["ehss_gym"]["residual"]["tau"] == 0.02
+    assert entry["ehss_gym"]["residual"]["scale"] == 0.1  # untouched keys stay
+    assert entry["ehss_gym"]["caps"] == {"lambda_t": 1.0}
+    plan = yaml.safe_load(open("agents/ablations/residual.yml"))
+    del plan["seeds"]
+    bad = tmp_path / "plan.yml"
+    bad.write_text(yaml.safe_dump(plan))
+    with pytest.raises(ValueError, match="seeds"):
+        ablation.load_plan(bad)
+    assert ablation.load_plan("agents/ablations/residual.yml")["variants"]
+
+
+def test_summary_pools_seeds_and_scenarios():
+    rows = [{"mean_abs_error": [1e-6, 2e-6], "failed": [False, False], "u_hf_rms": [0.001, 0.003],
+             "u_tv_per_s": [1.0, 3.0], "limit_cycle": [False, True], "decisions_per_s": 10.0, "wall_s": 5.0},
+            {"mean_abs_error": [3e-6, 0.05], "failed": [False, True], "u_hf_rms": [0.002, 0.004],
+             "u_tv_per_s": [2.0, 4.0], "limit_cycle": [False, False], "decisions_per_s": 20.0, "wall_s": 7.0}]
+    s = ablation.summarize(rows)
+    assert s["iqm"] == pytest.approx(2.5e-6) and s["limit_cycle_rate"] == 0.25 and s["failures"] == 0.25
+    assert s["median_u_hf_rms"] == pytest.approx(0.0025) and s["decisions_per_s"] == 15.0
+    assert np.isfinite(s["wall_s"])
