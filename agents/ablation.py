@@ -101,6 +101,31 @@ def run_variant(plan: dict[str, Any], name: str, seed: int, runs: Path) -> dict[
             "wall_s": wall, "decisions_per_s": config["n_timesteps"] / wall, **scores}
 
 
+#: the entries scaled by e0 (`agents.residual.ResidualObservation`), whose jitter `observation_jitter` reports
+E0_ENTRIES = ("error", "z3", "de_hat", "dde_hat")
+
+
+def observation_jitter(env_id: str, base: str, e0_values: list[float], n: int, seed: int,
+                       duration: float = 2.0) -> dict[str, dict[str, float]]:
+    """What the observation does to sensor noise: per e0 [m], the RMS change between consecutive decisions
+    (1 kHz) of each entry of `E0_ENTRIES` under the base alone after the 1 s transient (median over `n`
+    scenarios of `env_id`, env i seeded seed + i): sensor noise, and the error's own zero crossings where the
+    log scale is steepest, which an actor's weights turn into command changes."""
+    from .residual import ResidualVectorEnv
+
+    out = {}
+    for e0 in e0_values:
+        env = ResidualVectorEnv(n, task=env_id, residual={"base": base, "e0": e0}, duration=duration)
+        obs, _ = env.reset(seed=seed)
+        rows = [obs]
+        for _ in range(env.config.max_steps - 1):
+            rows.append(env.step(np.zeros((n, 1)))[0])
+        x = np.array(rows)[int(round(1.0 / env.config.dt)):]
+        jitter = np.sqrt(np.mean(np.diff(x, axis=0) ** 2, axis=0))  # (n, entries)
+        out[f"{e0:g}"] = {name: float(np.median(jitter[:, env.observer.names.index(name)])) for name in E0_ENTRIES}
+    return out
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """One variant's aggregate over its seeds' rows (all seeds x scenarios pooled)."""
     scored = np.clip(np.concatenate([r["mean_abs_error"] for r in rows]), FLOOR_ERROR, FAIL_ERROR)
@@ -134,6 +159,12 @@ def table(result: dict[str, Any]) -> str:
         lines.append(f"| {name} | {v['algo']} | {v.get('base', plan['base'])} | {settings} | {s['iqm'] * 1e6:.1f} | "
                      f"{s['median_u_hf_rms']:.4f} | {s['median_u_tv_per_s']:.2f} | {s['limit_cycle_rate']:.0%} | "
                      f"{s['failures']:.0%} | {s['decisions_per_s']:,.0f} | {s['wall_s']:.0f} |")
+    jitter = result.get("observation_jitter")
+    if jitter:
+        lines += ["", "What the observation does to sensor noise: RMS change of the e0-scaled entries from one "
+                  "decision to the next under the base alone (median over the scenarios, after 1 s):", "",
+                  "| e0 | " + " | ".join(E0_ENTRIES) + " |", "|---|" + "---|" * len(E0_ENTRIES)]
+        lines += [f"| {e0} m | " + " | ".join(f"{row[k]:.3f}" for k in E0_ENTRIES) + " |" for e0, row in jitter.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -151,6 +182,9 @@ def ablate(plan_path: str | Path, out: str | Path, runs: str | Path | None = Non
     if "base_alone" not in result:
         result["base_alone"] = run_scenarios(lambda plant: make_policy(plan["base"], plant), plan["env_id"],
                                              plan["scenarios"], plan["scenario_seed"])
+    if "observation_jitter" not in result:
+        result["observation_jitter"] = observation_jitter(plan["env_id"], plan["base"], [1e-6, 1e-5],
+                                                          plan["scenarios"], plan["scenario_seed"])
     names = [n for n in plan["variants"] if only is None or n in only]
     for name in names:
         for seed in plan["seeds"]:

@@ -18,3 +18,7 @@ variants:
   sac-lp5:        {algo: sac, hyperparams: sac-many.yml, set: {ehss_gym.residual.tau: 0.005}}
   sac-lp5-caps:   {algo: sac, hyperparams: sac-many.yml, set: {ehss_gym.residual.tau: 0.005, ehss_gym.caps: {lambda_t: 1.0, lambda_s: 1.0, sigma: 0.1}}}
   pure-ppo-lp5:   {algo: ppo, hyperparams: ppo-many.yml, base: none, set: {ehss_gym.residual.tau: 0.005}}
+  ppo-du02:       {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.0, ehss_gym.residual.c_du: 0.02}}
+  ppo-e0:         {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.0, ehss_gym.residual.e0: 1.0e-5}}
+  ppo-e0-du02:    {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.0, ehss_gym.residual.e0: 1.0e-5, ehss_gym.residual.c_du: 0.02}}
+  ppo-dr250-lp10: {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.01, ehss_gym.residual.decision_rate: 250}}
