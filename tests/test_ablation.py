@@ -61,3 +61,9 @@ def test_summary_pools_seeds_and_scenarios():
     assert s["iqm"] == pytest.approx(2.5e-6) and s["limit_cycle_rate"] == 0.25 and s["failures"] == 0.25
     assert s["median_u_hf_rms"] == pytest.approx(0.0025) and s["decisions_per_s"] == 15.0
     assert np.isfinite(s["wall_s"])
+
+
+def test_a_larger_e0_flattens_the_observed_noise():
+    jitter = ablation.observation_jitter(TASK, "eso-arise", [1e-6, 1e-5], 2, 0, duration=1.3)
+    for entry in ablation.E0_ENTRIES:
+        assert 0 < jitter["1e-05"][entry] < jitter["1e-06"][entry], entry
