@@ -40,9 +40,10 @@ import numpy as np
 import yaml
 
 import ehss_gym
+from ehss_gym.benchmark.scoring import iqm
 from ehss_gym.io import write_atomic, write_json
 
-from .episodes import FAIL_ERROR, FLOOR_ERROR, iqm, run_scenarios
+from .episodes import FAIL_ERROR, FLOOR_ERROR, run_scenarios
 from .train import HYPERPARAMS_DIR, train
 
 _PLAN_KEYS = {"env_id", "base", "timesteps", "seeds", "scenarios", "scenario_seed", "variants"}
@@ -75,7 +76,7 @@ def variant_hyperparams(variant: dict[str, Any]) -> dict[str, Any]:
 
 def run_variant(plan: dict[str, Any], name: str, seed: int, runs: Path) -> dict[str, Any]:
     """Train (or resume, or reuse) one variant's run for `seed` and score it."""
-    from ehss_gym.submissions import load_policy
+    from ehss_gym.benchmark.submissions import load_policy
 
     variant = plan["variants"][name]
     out = runs / name / f"s{seed}"
@@ -131,7 +132,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     scored = np.clip(np.concatenate([r["mean_abs_error"] for r in rows]), FLOOR_ERROR, FAIL_ERROR)
     failed = np.concatenate([r["failed"] for r in rows])
     cat = {k: np.concatenate([r[k] for r in rows]) for k in ("u_hf_rms", "u_tv_per_s", "limit_cycle")}
-    return {"iqm": iqm(scored), "median_u_hf_rms": float(np.median(cat["u_hf_rms"])),
+    return {"iqm": float(iqm(scored)), "median_u_hf_rms": float(np.median(cat["u_hf_rms"])),
             "median_u_tv_per_s": float(np.median(cat["u_tv_per_s"])),
             "limit_cycle_rate": float(np.mean(cat["limit_cycle"])), "failures": float(np.mean(failed)),
             "decisions_per_s": float(np.mean([r["decisions_per_s"] for r in rows])),

@@ -1,7 +1,9 @@
-"""Episodes of a policy on freshly drawn scenarios of a plant task, in one vector env batch, scored as the
-benchmark scores them: per scenario the mean abs(e) after a 1 s transient (the references ramp in), a failed
-episode counted as the half stroke (`ehss_gym.scoring.FAIL_MM`), and over scenarios the interquartile mean, the
-median, the mean log10 error (the benchmark's log-error score is built on it) and the share of failures."""
+"""Episodes of a policy on freshly drawn scenarios of a plant task, in one vector env batch, run by the
+evaluator's own loop (`ehss_gym.benchmark.runner.drive`) and scored with the benchmark's constants: per scenario
+the mean abs(e) after the suites' transient (`ehss_gym.benchmark.suite.TRANSIENT`: the references ramp in), a
+failed episode counted as the half stroke (`ehss_gym.benchmark.scoring.FAIL_MM`), and over scenarios the
+interquartile mean (`ehss_gym.benchmark.scoring.iqm`), the median, the mean log10 error (the benchmark's
+log-error score is built on it) and the share of failures."""
 
 from __future__ import annotations
 
@@ -10,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.scoring import FAIL_MM, FLOOR_MM
+from ehss_gym.benchmark.runner import drive, episode_metrics
+from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, iqm
+from ehss_gym.benchmark.suite import TRANSIENT
 
-TRANSIENT = 1.0
 #: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m]: the
 #: benchmark's scoring constants in metres
 FAIL_ERROR = FAIL_MM * 1e-3
@@ -30,52 +33,27 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     (share), "limit_cycle_rate" (share), "median_u_hf_rms", "median_u_tv_per_s".
     """
     from ehss_gym import EHSSVectorEnv
-    from ehss_gym.benchmark import episode_metrics
 
     from .residual import plant_kwargs
 
     plant = EHSSVectorEnv(n, **plant_kwargs(env_id, env_kwargs))
-    policy = make_policy(plant)
-    obs, info = plant.reset(seed=seed)
-    steps, dt = plant.config.max_steps, plant.config.dt
-    err, act = np.zeros((steps + 1, n)), np.zeros((steps + 1, n))
-    err[0] = info["error"]
-    length = np.full(n, steps)  # last sample of each episode
-    failure = np.full(n, "", dtype=object)
-    live = np.ones(n, dtype=bool)
-    start = np.ones(n, dtype=bool)
-    for k in range(1, steps + 1):
-        action, _ = policy.predict(obs, episode_start=start)
-        start[:] = False
-        obs, _, terminated, _, info = plant.step(action)
-        err[k, live] = info["error"][live]
-        act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
-        failed = live & terminated
-        failure[failed] = info["failure"][failed]
-        length[failed] = k
-        live &= ~failed
-    t = np.arange(steps + 1) * dt
-    after = t >= TRANSIENT - 1e-9
-    episodes = [episode_metrics(t[:m + 1], err[:m + 1, j], act[:m + 1, j], str(failure[j]), (TRANSIENT, t[-1]), dt)
-                for j, m in enumerate(length)]
-    failed = failure != ""
-    abs_err = np.abs(err[1:]) * (np.arange(1, steps + 1)[:, None] <= length) * after[1:, None]
-    mean_abs = np.where(failed, FAIL_ERROR, abs_err.sum(axis=0) / max(int(after[1:].sum()), 1))
+    trace = drive(plant, make_policy(plant), np.full(n, plant.config.max_steps * plant.config.dt), env_id,
+                  seed=seed)
+    failed = trace.failure != ""
+    t = np.arange(trace.error.shape[0]) * trace.dt
+    window = np.abs(trace.error[t >= TRANSIENT - 1e-9])
+    # summed in step order (a cumulative sum, never pairwise): the learning curves and tuned gains committed
+    # so far were computed so, and stay reproducible to the bit
+    abs_sum = np.cumsum(window, axis=0)[-1] if len(window) else np.zeros(n)
+    mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(len(window), 1))
+    peak = np.where(failed, FAIL_ERROR, window.max(axis=0, initial=0.0))
     scored = np.clip(mean_abs, FLOOR_ERROR, FAIL_ERROR)
-    hf = np.array([ep["u_hf_rms"] for ep in episodes])
-    tv = np.array([ep["u_tv_per_s"] for ep in episodes])
-    cycles = np.array([ep["limit_cycle"] for ep in episodes])
-    return {"mean_abs_error": mean_abs.tolist(),
-            "max_abs_error": np.where(failed, FAIL_ERROR, abs_err.max(axis=0)).tolist(),
+    command = [episode_metrics(t[:m + 1], trace.error[:m + 1, j], trace.action[:m + 1, j], str(trace.failure[j]),
+                               (TRANSIENT, t[-1]), trace.dt) for j, m in enumerate(trace.length)]
+    hf, tv, cycles = (np.array([ep[key] for ep in command]) for key in ("u_hf_rms", "u_tv_per_s", "limit_cycle"))
+    return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(),
             "failed": failed.tolist(), "u_hf_rms": hf.tolist(), "u_tv_per_s": tv.tolist(),
-            "limit_cycle": cycles.tolist(), "iqm": iqm(scored), "median": float(np.median(scored)),
+            "limit_cycle": cycles.tolist(), "iqm": float(iqm(scored)), "median": float(np.median(scored)),
             "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean()),
             "limit_cycle_rate": float(cycles.mean()), "median_u_hf_rms": float(np.median(hf)),
             "median_u_tv_per_s": float(np.median(tv))}
-
-
-def iqm(values: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle half of the sorted values (25 % cut at each end)."""
-    x = np.sort(np.asarray(values, dtype=np.float64))
-    k = x.size // 4
-    return float(x[k:x.size - k].mean())

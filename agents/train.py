@@ -10,7 +10,7 @@
    that already knows the base controller;
 5. `model.learn` with a progress bar, TensorBoard logs, and every `checkpoint_freq` steps an evaluation and
    a checkpoint;
-6. the final model exported with `ehss_gym.submissions.export_sb3_model` (wrapper "residual"), which the
+6. the final model exported with `ehss_gym.benchmark.submissions.export_sb3_model` (wrapper "residual"), which the
    benchmark's safe loader accepts.
 
 ## Hyperparameter files
@@ -42,7 +42,7 @@ seed and the step count), so the steps since the last checkpoint are redone.
 
 ## Evaluation scenarios
 `EVAL_SEED` seeds the evaluation envs (env i gets `EVAL_SEED + i`); training envs get `seed + i`. The
-benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.suite`), which no `reset(seed=n)`
+benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.benchmark.suite`), which no `reset(seed=n)`
 reproduces, so evaluation scenarios are disjoint from every suite.
 """
 
@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -65,8 +66,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from tqdm import tqdm
 
 import ehss_gym
+from ehss_gym.benchmark.submissions import export_sb3_model
 from ehss_gym.io import write_atomic, write_json
-from ehss_gym.submissions import export_sb3_model
 
 from .caps import CapsSAC
 from .episodes import run_scenarios
@@ -126,6 +127,22 @@ def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
     if not isinstance(caps, dict) or set(caps) != {"lambda_t", "lambda_s", "sigma"}:
         raise ValueError(f"{_OURS}.caps must be a mapping with lambda_t, lambda_s and sigma, got {caps!r}")
     return {k: float(v) for k, v in caps.items()}
+
+
+def budget_warnings(config: dict[str, Any]) -> list[str]:
+    """What of an off-policy run's preparation its budget of `n_timesteps` cannot hold: a warm start larger than
+    the run (the replay buffer then holds more base-only transitions than the agent ever adds) or a critic
+    burn-in of more gradient steps than the run has steps."""
+    if not issubclass(ALGOS[config["algo"]], OffPolicyAlgorithm):
+        return []
+    n, out = config["n_timesteps"], []
+    if config["warm_start"] > n:
+        out.append(f"the warm start ({config['warm_start']} base-only transitions) exceeds the {n} training steps: "
+                   "the agent learns mostly from the base controller's data")
+    if config["critic_burn_in"] > n:
+        out.append(f"the critic burn-in ({config['critic_burn_in']} critic-only gradient steps) exceeds the {n} "
+                   "training steps")
+    return out
 
 
 def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
@@ -373,6 +390,8 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
         if (out / "config.json").exists():
             raise FileExistsError(f"{out} already holds a run; use --resume to continue it or another --out")
         config = resolve_config(algo, env_id, base, seed, timesteps, hyperparams)
+        for message in budget_warnings(config):
+            print(f"warning: {message}; raise --timesteps or lower it in the hyperparameter file", file=sys.stderr)
         write_json(out / "config.json", config)
     env = make_env(config, config["seed"])
     model = make_model(config, env, str(out / "tb"))

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import format_markdown, run_bench
     from .io import write_atomic, write_json
+    from .throughput import format_markdown, run_bench
 
     sizes = tuple(args.sizes)
     result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
@@ -23,7 +25,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .benchmark.reproduce import reproduce
 
     reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
     if not args.quiet:
@@ -32,7 +34,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _suites(args: argparse.Namespace) -> int:
-    from .suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+    from .benchmark.suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
 
     if args.action == "build":
         for name, digest in build_all(args.out or SUITE_DIR).items():
@@ -115,12 +117,23 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _kernel_notice(quiet: bool) -> None:
+    """A line before this process's first episode, which waits for numba (about 15 s compiling the plant kernel
+    on a fresh checkout, a second or two loading it from numba's cache afterwards) with no bar moving yet."""
+    from . import kernel
+
+    if not quiet and not kernel.run.signatures:
+        print("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...", file=sys.stderr,
+              flush=True)
+
+
 def _evaluate(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary, result_folder
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
 
+    _kernel_notice(args.quiet)
     try:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
@@ -130,32 +143,61 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     print(format_summary(result))
+    print(f"  wrote {result_folder(args.out, result['suite']['name']) / (result['policy_key'] + '.json')}")
     return 0
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
+    from .benchmark.leaderboard import leaderboard
+    from .benchmark.site import build_site, site_page
+    from .benchmark.suite import list_suites
     from .extras import require
-    from .leaderboard import leaderboard
-    from .suite import list_suites
 
+    if args.site_only:
+        try:
+            page = build_site(args.out)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {page}")
+        return _screenshot(page, args.screenshot, args.suite)
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
 
     suites = list_suites() if args.suite == "all" else [args.suite]
+
+    def done(board: dict) -> None:
+        # each suite's result as soon as it is written: a full run takes minutes
+        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)", flush=True)
+
+    _kernel_notice(args.quiet)
     try:
-        boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
-                             backend=args.backend, progress=not args.quiet, address=args.ray_address)
+        leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers, backend=args.backend,
+                    progress=not args.quiet, address=args.ray_address, on_board=done)
+    except BrokenPipeError:
+        raise  # an OSError, but no failure of the leaderboard: `main` ends quietly
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
-    for board in boards:
-        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
-    print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json, figures/ and site/index.html")
+    return _screenshot(site_page(args.out), args.screenshot, args.suite)
+
+
+def _screenshot(page: Path, png: str | None, suite: str) -> int:
+    if png is not None:
+        from .benchmark.site import take_screenshot
+
+        try:
+            take_screenshot(page, png, None if suite == "all" else suite)
+        except OSError as exc:  # no browser, or the PNG cannot be written
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {png}")
     return 0
 
 
 def boards_line(board: dict) -> list[str]:
-    from .evaluate import format_number
+    from .benchmark.evaluate import format_number
 
     return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
             for name, row in board["policies"].items()]
@@ -189,8 +231,8 @@ def _seed(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
-def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
-    parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, out_help: str) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default {out_help})")
     parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
                         help="local processes, or Ray (extra 'ray')")
@@ -217,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: CPUs, at most 4)")
     rep.add_argument("--quiet", action="store_true", help="no progress bar")
     rep.set_defaults(func=_reproduce)
-    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/suites/)")
+    suites = sub.add_parser("suites", help="list, rebuild or check the benchmark suites (ehss_gym/benchmark/suites/)")
     suites.add_argument("action", choices=["list", "build", "check"], nargs="?", default="list",
                         help="list (default); build: redraw every suite from its seed and rewrite the files; "
                              "check: exit 1 if a committed file differs from its rebuild")
@@ -259,9 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
     tune.set_defaults(func=_tune)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
-                    help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")
+                    help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "
+                         "eso-arise-tuned-realistic, eso-arise-tuned-wide), module:factory, or an SB3 .zip")
     ev.add_argument("--suite", required=True, help="a suite name (ehss-gym suites) or a suite file")
-    _add_run_options(ev, default_out="results/eval")
+    _add_run_options(ev, default_out=None, out_help="$XDG_CACHE_HOME or ~/.cache, under ehss-gym/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,
                     help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
     ev.add_argument("--resample", type=_seed, default=None, metavar="SEED",
@@ -269,10 +312,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
     lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
-    lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
-    _add_run_options(lb, default_out="results/leaderboard")
+    lb.add_argument("--suite", default="all", help="a suite name, or all (default); with --screenshot, the suite shown")
+    _add_run_options(lb, default_out="results/leaderboard", out_help="results/leaderboard")
     lb.add_argument("--submissions", default=None,
                     help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
+    lb.add_argument("--site-only", action="store_true",
+                    help="only rebuild OUT/site/index.html from the OUT/<suite>.json files (evaluates nothing)")
+    lb.add_argument("--screenshot", metavar="PNG", default=None,
+                    help="also save a screenshot of the page (headless Chromium; the 'test' extra)")
     lb.set_defaults(func=_leaderboard)
     return parser
 
@@ -282,7 +329,14 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # inside the try: a reader gone (`| head`) shows here, not as a traceback at exit
+        return status
+    except BrokenPipeError:
+        # the reader closed the pipe: stop quietly, with the status of a process ended by SIGPIPE (128 + 13);
+        # stdout goes to devnull so that the interpreter's final flush does not raise again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

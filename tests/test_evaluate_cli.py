@@ -10,10 +10,10 @@ import gymnasium as gym
 import pytest
 from test_benchmark import tiny_suite
 
-import ehss_gym.evaluate
+import ehss_gym.benchmark.evaluate
+from ehss_gym.benchmark.submissions import load_policy
+from ehss_gym.benchmark.suite import build_suite, load_suite, suite_text
 from ehss_gym.cli import main
-from ehss_gym.submissions import load_policy
-from ehss_gym.suite import build_suite, load_suite, suite_text
 
 POLICIES = """\
 from baselines import make_policy
@@ -110,7 +110,7 @@ def test_an_interrupted_evaluation_says_how_to_resume(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ehss_gym.evaluate, "evaluate", interrupted)
+    monkeypatch.setattr(ehss_gym.benchmark.evaluate, "evaluate", interrupted)
     code, err = _evaluate(capsys, "--policy", "pi", "--suite", "paper")
     assert (code, err) == (130, "interrupted (rerun the same command to resume from the episodes saved)")
 
@@ -136,14 +136,14 @@ def test_results_are_readable_as_any_file_the_user_writes(workdir, capsys):
 def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsys):
     import shutil
 
-    import ehss_gym.suite
+    import ehss_gym.benchmark.suite
 
     folder = tmp_path / "suites"
-    shutil.copytree(ehss_gym.suite.SUITE_DIR, folder)
+    shutil.copytree(ehss_gym.benchmark.suite.SUITE_DIR, folder)
     content = json.loads((folder / "paper.json").read_text())
     content["scenarios"][0]["window"][0] = 1.0
     (folder / "paper.json").write_text(suite_text(content))
-    monkeypatch.setattr(ehss_gym.suite, "SUITE_DIR", folder)
+    monkeypatch.setattr(ehss_gym.benchmark.suite, "SUITE_DIR", folder)
     capsys.readouterr()
     assert main(["suites", "check"]) == 1
     out = capsys.readouterr().out.strip()
@@ -157,7 +157,7 @@ def test_suites_check_reports_a_file_edited_by_hand(tmp_path, monkeypatch, capsy
 
 def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
     """`load_policy` reads any existing file as a zip, so its results must be keyed by content like a .zip's."""
-    from ehss_gym.evaluate import policy_key
+    from ehss_gym.benchmark.evaluate import policy_key
 
     (workdir / "model").write_bytes(b"first")
     first = policy_key("model")
@@ -170,7 +170,7 @@ def test_a_model_file_without_zip_suffix_is_keyed_by_its_content(workdir):
 def test_provenance_names_the_network_packages_when_installed():
     from importlib import metadata
 
-    from ehss_gym.evaluate import provenance
+    from ehss_gym.benchmark.evaluate import provenance
 
     versions = provenance()["versions"]
     assert versions["torch"] == metadata.version("torch")
@@ -196,9 +196,95 @@ def test_resample_of_a_suite_file_that_is_not_built_in_says_so(workdir, capsys):
 
 def test_the_summary_never_prints_minus_zero(workdir, capsys):
     """BP-PID's score interval on nominal starts just below 0: the summary shows 0.0 there, not -0.0."""
-    from ehss_gym.evaluate import format_summary
+    from ehss_gym.benchmark.evaluate import format_summary
 
-    result = ehss_gym.evaluate.evaluate(tiny_suite(n=2, t1=0.3), "pi", out="out", progress=False)
+    result = ehss_gym.benchmark.evaluate.evaluate(tiny_suite(n=2, t1=0.3), "pi", out="out", progress=False)
     result["summary"]["score"] = {"value": -0.04, "ci95": [-0.04, 0.1]}
     line = format_summary(result).splitlines()[3]
     assert line == "  score 0.0 [0.0, 0.1] (PI = 0, ESO-ARISE = 100)"
+
+
+def test_a_tuned_rival_is_evaluated_by_the_name_the_leaderboard_shows(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "eso-arise-tuned", "--suite", "tiny.json")
+    assert (code, err) == (0, "")
+    assert json.loads((workdir / "out" / "tiny" / "eso-arise-tuned.json").read_text())["complete"]
+
+
+def test_an_unknown_policy_lists_the_names_and_forms_accepted(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "eso-arise-tunde", "--suite", "tiny.json")
+    assert code == 1 and "'eso-arise-tunde'" in err and "'eso-arise-tuned'" in err and "'bp-pid'" in err
+    assert "module:factory" in err and ".zip" in err
+
+
+def test_a_bad_reference_is_refused_before_any_policy_runs(workdir, capsys):
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json", "--reference", "qa_policies:missing")
+    assert (code, err) == (1, "error: SubmissionError: entry point 'qa_policies:missing': module 'qa_policies' "
+                              "has no callable 'missing'")
+    assert not (workdir / "out").exists()  # neither the policy nor the score's references ran
+
+
+def test_evaluate_without_out_writes_to_the_user_cache_and_says_where(workdir, monkeypatch, capsys):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(workdir / "cache"))
+    capsys.readouterr()
+    assert main(["evaluate", "--quiet", "--policy", "pi", "--suite", "tiny.json"]) == 0
+    path = workdir / "cache" / "ehss-gym" / "eval" / "tiny" / "pi.json"
+    assert path.is_file() and not (workdir / "results").exists()
+    assert capsys.readouterr().out.splitlines()[-1] == f"  wrote {path}"
+
+
+def test_an_unreachable_ray_address_fails_at_once_with_the_address(workdir, capsys):
+    import socket
+
+    with socket.socket() as probe:  # a port nothing listens on once this socket is closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    code, err = _evaluate(capsys, "--policy", "pi", "--suite", "tiny.json", "--backend", "ray",
+                          "--ray-address", f"127.0.0.1:{port}")
+    assert code == 1 and err.startswith(f"error: RuntimeError: Ray cluster at '127.0.0.1:{port}' not reachable (")
+
+
+def test_a_ray_head_that_never_answers_times_out(monkeypatch):
+    import socket
+
+    from ehss_gym.benchmark import backends
+
+    def silent(address, timeout):
+        assert timeout == 0.5
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(socket, "create_connection", silent)
+    with pytest.raises(RuntimeError, match=r"'ray://10\.1\.2\.3:10001' not reachable \(timed out within 0\.5 s\)"):
+        backends.check_reachable("ray://10.1.2.3:10001", timeout=0.5)
+    backends.check_reachable("auto", timeout=0.5)  # Ray's own forms are Ray's to resolve
+
+
+def test_output_into_a_closed_pipe_ends_quietly_after_the_compile_notice(workdir):
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-m", "ehss_gym.cli", "evaluate", "--policy", "pi", "--suite",
+                             "tiny.json", "--out", "out"], cwd=workdir, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # the reader is gone before the first line, as `| head` is after its lines
+    err = proc.stderr.read()
+    assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipeError" not in err
+    # numba's wait is announced before the first bar
+    assert err.startswith("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...\n")
+
+
+def test_leaderboard_reports_each_suite_as_it_finishes_and_keeps_the_bars(workdir, capsys):
+    from ehss_gym.benchmark.leaderboard import leaderboard
+
+    for name in ("first", "second"):
+        (workdir / f"{name}.json").write_text(suite_text(tiny_suite(n=2, t1=0.3, name=name).to_dict()))
+    seen = []
+
+    def on_board(board):
+        seen.append((board["suite"], sorted(p.name for p in (workdir / "lb").glob("*.json"))))
+
+    leaderboard(["first.json", "second.json"], out=workdir / "lb", on_board=on_board)
+    assert seen == [("first", ["first.json"]), ("second", ["first.json", "second.json"])]
+    # every finished bar stays as a line of its own, named with the suite counter
+    done = [line.rsplit("\r", 1)[-1] for line in capsys.readouterr().err.split("\n")]
+    for counter, suite in (("1/2", "first"), ("2/2", "second")):
+        for policy in ("eso-arise", "arise", "pi", "bp-pid"):
+            assert any(line.startswith(f"[suite {counter}] {suite}: {policy}: 100%") for line in done), policy

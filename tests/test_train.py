@@ -11,7 +11,7 @@ import yaml
 
 import ehss_gym
 from agents import train as T
-from ehss_gym.submissions import load_policy
+from ehss_gym.benchmark.submissions import load_policy
 
 TASK = "ehss_gym/EHSS-Robust-v0"
 
@@ -148,3 +148,16 @@ def test_caps_key_trains_caps_sac_and_exports_as_sac(hyperparams, tmp_path):
     assert load_policy(str(out), env).actor.algo == "SAC"
     with pytest.raises(ValueError, match="caps"):
         T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
+
+
+def test_a_budget_below_the_warm_start_or_the_burn_in_is_warned_about(hyperparams, tmp_path, capsys):
+    assert T.budget_warnings(T.resolve_config("sac", TASK, "eso-arise", 0, None)) == []
+    short = T.budget_warnings(T.resolve_config("td3", TASK, "eso-arise", 0, 1500))
+    assert short == ["the warm start (10000 base-only transitions) exceeds the 1500 training steps: the agent "
+                     "learns mostly from the base controller's data",
+                     "the critic burn-in (2000 critic-only gradient steps) exceeds the 1500 training steps"]
+    assert T.budget_warnings(T.resolve_config("ppo", TASK, "eso-arise", 0, 1500)) == []  # neither applies
+    T.train("sac", TASK, "eso-arise", 32, 0, tmp_path / "run", progress=False, hyperparams=hyperparams("sac"))
+    assert capsys.readouterr().err == ("warning: the warm start (64 base-only transitions) exceeds the 32 training "
+                                       "steps: the agent learns mostly from the base controller's data; raise "
+                                       "--timesteps or lower it in the hyperparameter file\n")
