@@ -1,0 +1,22 @@
+# Pure RL (base "none": the action is the whole command) with PPO over 256 native envs and a 5 ms low-pass on
+# the command (the smoothing that kept pure PPO free of limit cycles in results/agents/ablations/residual.md,
+# variant pure-ppo-lp5).
+ehss_gym/EHSS-Residual-v0:
+  n_timesteps: 1000000
+  n_envs: 256
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 2048
+  n_epochs: 5
+  learning_rate: 3.0e-4
+  gamma: 0.995           # a 0.2 s horizon at 1000 decisions/s
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+  ehss_gym:
+    residual: {decision_rate: 1000, tau: 0.005}
+    eval_envs: 16
+    checkpoint_freq: 500000
