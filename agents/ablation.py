@@ -13,7 +13,8 @@ scenarios of the training distribution (never a suite), beside the base controll
 | seeds         | training seeds (the same for every variant)                                             |
 | scenarios     | scenarios scored per run                                                                |
 | scenario_seed | seed of the scored scenarios (env i gets scenario_seed + i), away from `agents.train`'s |
-| variants      | name -> {algo, hyperparams (a file in agents/hyperparams), base (optional), set}        |
+| variants      | name -> {algo, hyperparams (a file in agents/hyperparams), base (optional), set}, or    |
+|               | name -> {algo, runs, base (optional)}: trained runs (`runs`/s<seed>/model.zip) to score |
 
 `set` maps dotted keys of the hyperparameter file's entry to values (e.g. `ehss_gym.residual.tau: 0.005`,
 `n_envs: 64`); the resolved file is written into the run folder and recorded in its `config.json`.
@@ -56,8 +57,11 @@ def load_plan(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path}: a plan needs exactly the keys {sorted(_PLAN_KEYS)}, got "
                          f"{sorted(plan) if isinstance(plan, dict) else plan!r}")
     for name, v in plan["variants"].items():
-        if not isinstance(v, dict) or not {"algo", "hyperparams"} <= set(v) <= {"algo", "hyperparams", "base", "set"}:
-            raise ValueError(f"{path}: variant {name!r} needs algo and hyperparams (optional: base, set), got {v!r}")
+        trained = isinstance(v, dict) and {"algo", "runs"} <= set(v) <= {"algo", "runs", "base"}
+        if not trained and not (isinstance(v, dict) and {"algo", "hyperparams"} <= set(v) <= {"algo", "hyperparams",
+                                                                                               "base", "set"}):
+            raise ValueError(f"{path}: variant {name!r} needs algo and hyperparams (optional: base, set), or algo "
+                             f"and runs (optional: base), got {v!r}")
     return plan
 
 
@@ -75,14 +79,20 @@ def variant_hyperparams(variant: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_variant(plan: dict[str, Any], name: str, seed: int, runs: Path) -> dict[str, Any]:
-    """Train (or resume, or reuse) one variant's run for `seed` and score it."""
+    """Train (or resume, or reuse) one variant's run for `seed` and score it; a variant with `runs` is scored
+    from its existing run folder."""
     from ehss_gym.benchmark.submissions import load_policy
 
     variant = plan["variants"][name]
-    out = runs / name / f"s{seed}"
     base = variant.get("base", plan["base"])
-    hp_file = runs / name / "hyperparams.yml"
-    write_atomic(hp_file, yaml.safe_dump(variant_hyperparams(variant), sort_keys=False))
+    if "runs" in variant:
+        out = Path(variant["runs"]) / f"s{seed}"
+        if not (out / "model.zip").is_file():
+            raise FileNotFoundError(f"variant {name!r}: {out} holds no model.zip to score")
+    else:
+        out = runs / name / f"s{seed}"
+        hp_file = runs / name / "hyperparams.yml"
+        write_atomic(hp_file, yaml.safe_dump(variant_hyperparams(variant), sort_keys=False))
     if not (out / "model.zip").is_file():
         resume = (out / "checkpoint" / "state.json").is_file()
         if (out / "config.json").exists() and not resume:
@@ -156,7 +166,8 @@ def table(result: dict[str, Any]) -> str:
                  f"{ref['median_u_tv_per_s']:.2f} | {ref['limit_cycle_rate']:.0%} | {ref['failures']:.0%} | - | - |")
     for name, s in result["summary"].items():
         v = plan["variants"][name]
-        settings = ", ".join(f"{k.rsplit('.', 1)[-1]}={val}" for k, val in (v.get("set") or {}).items()) or "-"
+        settings = ", ".join(f"{k.rsplit('.', 1)[-1]}={val}" for k, val in (v.get("set") or {}).items()) or \
+            v.get("runs", "-")
         lines.append(f"| {name} | {v['algo']} | {v.get('base', plan['base'])} | {settings} | {s['iqm'] * 1e6:.1f} | "
                      f"{s['median_u_hf_rms']:.4f} | {s['median_u_tv_per_s']:.2f} | {s['limit_cycle_rate']:.0%} | "
                      f"{s['failures']:.0%} | {s['decisions_per_s']:,.0f} | {s['wall_s']:.0f} |")

@@ -50,6 +50,11 @@ def test_plan_overrides_reach_the_hyperparameters(tmp_path):
     with pytest.raises(ValueError, match="seeds"):
         ablation.load_plan(bad)
     assert ablation.load_plan("agents/ablations/residual.yml")["variants"]
+    # a variant of trained runs is scored from its folder, never trained
+    plan = ablation.load_plan("agents/ablations/final-realistic.yml")
+    plan["variants"]["residual-ppo-realistic"]["runs"] = str(tmp_path / "nothing")
+    with pytest.raises(FileNotFoundError, match="no model.zip"):
+        ablation.run_variant(plan, "residual-ppo-realistic", 0, tmp_path)
 
 
 def test_summary_pools_seeds_and_scenarios():
