@@ -42,21 +42,22 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 |           | [-1, 1]                                          |       |                            |
 
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0` (the error entry's slope at e = 0 is
-0.434 / e0: with e0 = 1 um, position noise of 0.2-1 um moves it by 0.1-0.4, a tenth of that with
-e0 = 10 um); v_hat, a_hat are the ESO's estimates (the measured rates with sensors "full"), w0 its
-bandwidth. A = 10 mm and w = 4 pi rad/s are the largest reference amplitude and the article's fast case, so
-the reference entries stay O(1). Other bases contribute no internal
-signals.
+0.434 / e0: near zero, position noise of 0.2-1 um moves it by 0.1-0.4 with e0 = 1 um and by a tenth of that
+with e0 = 10 um; far from zero the slope is 0.434 / abs(e) whatever e0); v_hat, a_hat are the ESO's
+estimates (the measured rates with sensors "full"), w0 its bandwidth. A = 10 mm and w = 4 pi rad/s are the
+largest reference amplitude and the article's fast case, so the reference entries stay O(1). Other bases
+contribute no internal signals.
 
 ## Rewards
-Per decision, the mean over its plant steps of the tracking term, minus penalties on the residual:
+Per decision, the mean over its plant steps of the tracking term, minus penalties on the command's changes and
+on the residual:
 
     r = mean_k [max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_du ((u_k - u_(k-1)) / du_ref)^2]
         - c_a a^2 - c_da (a - a_prev)^2
 
 with e the true tracking error and u the command sent to the valve (u_(k-1) = 0 at an episode's start): the
 c_du term prices the command's change per plant step, the quantity a chattering loop makes large (a 0.02 RMS
-oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by about 0.009 per 1 ms step), whereas
+oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by up to 0.009 per 1 ms step), whereas
 c_da only sees the decisions' changes, which the low-pass hides and which the default weight 0.01 prices at
 a few hundredths of a decade. Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor
 eps = 0.1 um, 4 at e0 = 1 um, 1 at 1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that

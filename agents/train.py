@@ -21,7 +21,7 @@ evaluate). The keys of this package are under `ehss_gym`:
 
 | key             | meaning                                                                            |
 |-----------------|------------------------------------------------------------------------------------|
-| residual        | `ResidualConfig` fields (decision rate, scale, reward weights); `--base` sets base |
+| residual        | `ResidualConfig` fields but base (`--base`): decision_rate, scale, tau, c_du, ...  |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
 | action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
 | caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.caps.CapsSAC`)    |
