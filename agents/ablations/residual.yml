@@ -22,3 +22,4 @@ variants:
   ppo-e0:         {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.0, ehss_gym.residual.e0: 1.0e-5}}
   ppo-e0-du02:    {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.0, ehss_gym.residual.e0: 1.0e-5, ehss_gym.residual.c_du: 0.02}}
   ppo-dr250-lp10: {algo: ppo, hyperparams: ppo-many.yml, set: {ehss_gym.residual.tau: 0.01, ehss_gym.residual.decision_rate: 250}}
+  pure-sac-lp5:   {algo: sac, hyperparams: sac-many.yml, base: none, set: {ehss_gym.residual.tau: 0.005}}
