@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ehss_gym.benchmark.runner import drive
+from ehss_gym.benchmark.runner import drive, episode_metrics
 from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, iqm
 from ehss_gym.benchmark.suite import TRANSIENT
 
@@ -28,7 +28,9 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     `env_id` (env i seeded `seed + i`), for one episode each.
 
     Returns "mean_abs_error", "max_abs_error" (per scenario, after `TRANSIENT`) [m], "failed" (per scenario),
-    and "iqm", "median" [m], "mean_log10" (mean of log10 of the scored error in m), "failures" (share).
+    "u_hf_rms", "u_tv_per_s", "limit_cycle" (per scenario, the evaluator's `episode_metrics` over the same
+    window), and "iqm", "median" [m], "mean_log10" (mean of log10 of the scored error in m), "failures"
+    (share), "limit_cycle_rate" (share), "median_u_hf_rms", "median_u_tv_per_s".
     """
     from ehss_gym import EHSSVectorEnv
 
@@ -46,6 +48,12 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(len(window), 1))
     peak = np.where(failed, FAIL_ERROR, window.max(axis=0, initial=0.0))
     scored = np.clip(mean_abs, FLOOR_ERROR, FAIL_ERROR)
+    command = [episode_metrics(t[:m + 1], trace.error[:m + 1, j], trace.action[:m + 1, j], str(trace.failure[j]),
+                               (TRANSIENT, t[-1]), trace.dt) for j, m in enumerate(trace.length)]
+    hf, tv, cycles = (np.array([ep[key] for ep in command]) for key in ("u_hf_rms", "u_tv_per_s", "limit_cycle"))
     return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(),
-            "failed": failed.tolist(), "iqm": float(iqm(scored)), "median": float(np.median(scored)),
-            "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean())}
+            "failed": failed.tolist(), "u_hf_rms": hf.tolist(), "u_tv_per_s": tv.tolist(),
+            "limit_cycle": cycles.tolist(), "iqm": float(iqm(scored)), "median": float(np.median(scored)),
+            "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean()),
+            "limit_cycle_rate": float(cycles.mean()), "median_u_hf_rms": float(np.median(hf)),
+            "median_u_tv_per_s": float(np.median(tv))}
