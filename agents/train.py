@@ -24,10 +24,11 @@ is a YAML mapping (never a string to evaluate). The keys of this package are und
 
 | key             | meaning                                                                            |
 |-----------------|------------------------------------------------------------------------------------|
-| residual        | `ResidualConfig` fields (decision rate, scale, reward weights); `--base` sets base |
+| residual        | `ResidualConfig` fields but base (`--base`): decision_rate, scale, tau, c_du, ...  |
 | gains           | `GainScheduleConfig` fields (gain-scheduling task; `--base` sets base)             |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
 | action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
+| caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.caps.CapsSAC`)    |
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
 | critic_burn_in  | gradient steps on the critic alone after the warm start                            |
 | eval_envs       | scenarios of each periodic evaluation                                              |
@@ -55,6 +56,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -74,6 +76,7 @@ from ehss_gym.benchmark.submissions import SubmittedPolicy, export_sb3_model, no
 from ehss_gym.io import write_atomic, write_json
 
 from . import gains, residual
+from .caps import CapsSAC
 from .episodes import run_scenarios
 from .sb3_vecenv import make_sb3_vec_env
 
@@ -134,6 +137,7 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "policy_kwargs": dict(hp.pop("policy_kwargs", {})), "env_kwargs": dict(hp.pop("env_kwargs", {})),
             "algo_kwargs": hp, **task,
             "initial_log_std": ours.pop("initial_log_std", None), "action_noise": ours.pop("action_noise", None),
+            "caps": _caps(algo, ours.pop("caps", None)),
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
             "normalize": _normalize_kwargs(ours.pop("normalize", False)),
@@ -149,6 +153,33 @@ def _normalize_kwargs(value: Any) -> dict[str, Any] | None:
     if not isinstance(value, dict):
         raise ValueError(f"{_OURS}.normalize must be true, false or a mapping of VecNormalize kwargs, got {value!r}")
     return {"norm_obs": True, "norm_reward": False, **value}
+
+
+def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
+    """The CAPS weights of the `caps` key ({lambda_t, lambda_s, sigma}), checked; SAC only."""
+    if caps is None:
+        return None
+    if algo != "sac":
+        raise ValueError(f"the {_OURS} key 'caps' is for SAC (agents.caps.CapsSAC), not {algo!r}")
+    if not isinstance(caps, dict) or set(caps) != {"lambda_t", "lambda_s", "sigma"}:
+        raise ValueError(f"{_OURS}.caps must be a mapping with lambda_t, lambda_s and sigma, got {caps!r}")
+    return {k: float(v) for k, v in caps.items()}
+
+
+def budget_warnings(config: dict[str, Any]) -> list[str]:
+    """What of an off-policy run's preparation its budget of `n_timesteps` cannot hold: a warm start larger than
+    the run (the replay buffer then holds more base-only transitions than the agent ever adds) or a critic
+    burn-in of more gradient steps than the run has steps."""
+    if not issubclass(ALGOS[config["algo"]], OffPolicyAlgorithm):
+        return []
+    n, out = config["n_timesteps"], []
+    if config["warm_start"] > n:
+        out.append(f"the warm start ({config['warm_start']} base-only transitions) exceeds the {n} training steps: "
+                   "the agent learns mostly from the base controller's data")
+    if config["critic_burn_in"] > n:
+        out.append(f"the critic burn-in ({config['critic_burn_in']} critic-only gradient steps) exceeds the {n} "
+                   "training steps")
+    return out
 
 
 def _no_leftovers(ours: dict[str, Any]) -> dict[str, Any]:
@@ -184,8 +215,13 @@ def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None)
     if config["action_noise"] is not None:
         dim = env.action_space.shape[0]
         kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, float(config["action_noise"])))
-    model = ALGOS[algo](config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
-                        tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
+    cls = ALGOS[algo]
+    caps = config.get("caps")  # absent from configs written before CAPS
+    if caps is not None:
+        cls = CapsSAC
+        kwargs.update(lambda_t=caps["lambda_t"], lambda_s=caps["lambda_s"], caps_sigma=caps["sigma"])
+    model = cls(config["policy"], env, seed=config["seed"], device="cpu", verbose=0,
+                tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
     zero_residual(model, config["initial_log_std"])
     return model
 
@@ -418,6 +454,8 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
         if (out / "config.json").exists():
             raise FileExistsError(f"{out} already holds a run; use --resume to continue it or another --out")
         config = resolve_config(algo, env_id, base, seed, timesteps, hyperparams)
+        for message in budget_warnings(config):
+            print(f"warning: {message}; raise --timesteps or lower it in the hyperparameter file", file=sys.stderr)
         write_json(out / "config.json", config)
     env = make_env(config, config["seed"])
     model = make_model(config, env, str(out / "tb"))

@@ -4,16 +4,27 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def _bench(args: argparse.Namespace) -> int:
     from .io import write_atomic, write_json
-    from .throughput import format_markdown, run_bench
+    from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda
 
-    sizes = tuple(args.sizes)
-    result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
+    if args.device == "cuda":
+        from .cuda import gpu_available
+
+        reason = gpu_available()
+        if reason is not None:
+            print(f"ehss-gym bench --device cuda: {reason}", file=sys.stderr)
+            return 1
+        result = run_bench_cuda(seconds=args.seconds, sizes=tuple(args.sizes or CUDA_SIZES),
+                                progress=not args.quiet)
+    else:
+        result = run_bench(seconds=args.seconds, sizes=tuple(args.sizes or VECTOR_SIZES), progress=not args.quiet)
     print(format_markdown(result))
     if args.json:
         write_json(args.json, result)
@@ -106,21 +117,73 @@ def _tune(args: argparse.Namespace) -> int:
     from .extras import require
 
     require("tqdm", "tools", "ehss-gym tune")
+    if args.method == "tpe":
+        return _tune_tpe(args)
     from agents.tune import tune, write_tuned
 
-    result = tune(args.env, n=args.scenarios, progress=not args.quiet)
+    result = tune(args.env, n=args.scenarios or 64, progress=not args.quiet)
     path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
     print(f"{args.env}: {result['gains']} mean log10 error {result['mean_log10']:.3f} (article gains "
           f"{result['article_mean_log10']:.3f}), IQM {result['iqm'] * 1e6:.3g} um; wrote {path}")
     return 0
 
 
+def _tune_tpe(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("optuna", "tune", "ehss-gym tune --method tpe")
+    require("matplotlib", "plot", "ehss-gym tune --method tpe")
+    from agents.rival import TRIAL_SCENARIOS, default_out, report, run_study
+    from baselines.tuned import TPE_GAINS_FILE
+
+    out = args.out or default_out(args.env)
+    _kernel_notice(args.quiet)
+    rows = run_study(args.env, out, trials=args.trials, scenarios=args.scenarios or TRIAL_SCENARIOS,
+                     seed=args.seed, progress=not args.quiet)
+    summary = report(args.env, out, rows, gains_file=args.gains_file or TPE_GAINS_FILE)
+    held = summary["holdout"]
+    print(f"{args.env}: TPE trial {summary['winner']['number']} of {len(rows)}; held-back IQM "
+          f"{held['tpe']['iqm'] * 1e6:.3g} um, {100 * held['tpe']['limit_cycles']:.1f} % limit cycles (grid "
+          f"winner {held['grid']['iqm'] * 1e6:.3g} um, {100 * held['grid']['limit_cycles']:.1f} %); "
+          + (f"rival {summary['rival']}" if summary["tpe_better"] else "not better than the grid: no rival")
+          + f"; wrote {out}/summary.md")
+    return 0
+
+
+def _oracle(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("tqdm", "tools", "ehss-gym oracle")
+    require("scipy", "tools", "ehss-gym oracle")
+    from agents.oracle import SUITES, oracle, write
+
+    _kernel_notice(args.quiet)
+    for name in SUITES if args.suite == "all" else [args.suite]:
+        result = oracle(name, progress=not args.quiet)
+        path = write(result, args.out)
+        o = result["oracle"]
+        print(f"{name}: ORACLE IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
+              f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
+    return 0
+
+
+def _kernel_notice(quiet: bool) -> None:
+    """A line before this process's first episode, which waits for numba (about 15 s compiling the plant kernel
+    on a fresh checkout, a second or two loading it from numba's cache afterwards) with no bar moving yet."""
+    from . import kernel
+
+    if not quiet and not kernel.run.signatures:
+        print("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...", file=sys.stderr,
+              flush=True)
+
+
 def _evaluate(args: argparse.Namespace) -> int:
-    from .benchmark.evaluate import evaluate, format_summary
+    from .benchmark.evaluate import evaluate, format_summary, result_folder
     from .extras import require
 
     require("scipy", "tools", "ehss-gym evaluate")
 
+    _kernel_notice(args.quiet)
     try:
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
@@ -130,27 +193,56 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
         return 1
     print(format_summary(result))
+    print(f"  wrote {result_folder(args.out, result['suite']['name']) / (result['policy_key'] + '.json')}")
     return 0
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
     from .benchmark.leaderboard import leaderboard
+    from .benchmark.site import build_site, site_page
     from .benchmark.suite import list_suites
     from .extras import require
 
+    if args.site_only:
+        try:
+            page = build_site(args.out)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {page}")
+        return _screenshot(page, args.screenshot, args.suite)
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
 
     suites = list_suites() if args.suite == "all" else [args.suite]
+
+    def done(board: dict) -> None:
+        # each suite's result as soon as it is written: a full run takes minutes
+        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)", flush=True)
+
+    _kernel_notice(args.quiet)
     try:
-        boards = leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers,
-                             backend=args.backend, progress=not args.quiet, address=args.ray_address)
+        leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers, backend=args.backend,
+                    progress=not args.quiet, address=args.ray_address, on_board=done)
+    except BrokenPipeError:
+        raise  # an OSError, but no failure of the leaderboard: `main` ends quietly
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
-    for board in boards:
-        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)")
-    print(f"wrote {args.out}/<suite>.md, .csv, .json and figures/")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json, figures/ and site/index.html")
+    return _screenshot(site_page(args.out), args.screenshot, args.suite)
+
+
+def _screenshot(page: Path, png: str | None, suite: str) -> int:
+    if png is not None:
+        from .benchmark.site import take_screenshot
+
+        try:
+            take_screenshot(page, png, None if suite == "all" else suite)
+        except OSError as exc:  # no browser, or the PNG cannot be written
+            print(f"error: {exc}".splitlines()[0], file=sys.stderr)
+            return 1
+        print(f"wrote {png}")
     return 0
 
 
@@ -189,8 +281,8 @@ def _seed(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
-def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
-    parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
+def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, out_help: str) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default {out_help})")
     parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
                         help="local processes, or Ray (extra 'ray')")
@@ -202,10 +294,14 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1")
+    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1, or on the GPU")
     bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
-    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=[1, 64, 1024, 4096],
-                       help="vector env sizes to measure (1024 is needed for the target ratio)")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=None,
+                       help="vector env sizes to measure (default: 1 64 1024 4096 16384 on the CPU, 1024 and 4096 "
+                            "needed for the target ratios; 65536 262144 1048576 on CUDA)")
+    bench.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                       help="cpu: the env and vector env on 1 thread and on all, against CartPole-v1; cuda: "
+                            "ehss_gym.cuda.CudaVectorEnv on the GPU (says so in one line when there is none)")
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -252,18 +348,36 @@ def build_parser() -> argparse.ArgumentParser:
                     help="processes per evaluation (default 1: in this process)")
     sw.add_argument("--quiet", action="store_true", help="no progress bars")
     sw.set_defaults(func=_sweep)
-    tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
-                                       "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
+    tune = sub.add_parser("tune", help="tune ESO-ARISE on a training distribution: the 60-point grid over "
+                                       "omega0, k3, kr (baselines/tuned_gains.json, the eso-arise-tuned rivals) "
+                                       "or optuna's TPE over all its gains (the eso-arise-tpe rivals)")
     tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
-    tune.add_argument("--scenarios", type=_positive_int, default=64, help="scenarios per gain set")
-    tune.add_argument("--out", default=None, help="gains file (default: the package's baselines/tuned_gains.json)")
+    tune.add_argument("--method", choices=["grid", "tpe"], default="grid",
+                      help="grid (default) or tpe (needs the 'tune' extra; resumable)")
+    tune.add_argument("--scenarios", type=_positive_int, default=None,
+                      help="scenarios per gain set (default: grid 64, tpe 32)")
+    tune.add_argument("--trials", type=_positive_int, default=300, help="TPE trials (default 300)")
+    tune.add_argument("--seed", type=int, default=0, help="TPE sampler seed (trial t uses seed + t)")
+    tune.add_argument("--out", default=None,
+                      help="grid: the gains file (default: the package's baselines/tuned_gains.json); tpe: the run "
+                           "folder (default: results/agents/rivals/<robust|wide|realistic>)")
+    tune.add_argument("--gains-file", default=None,
+                      help="tpe: where a winning TPE rival's gains go (default: baselines/tpe_gains.json)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=_tune)
+    orc = sub.add_parser("oracle", help="ORACLE reference (a bound, not a policy): per scenario of a suite the best "
+                                        "of the tune grid's 60 gain sets (results/agents/oracle)")
+    orc.add_argument("--suite", choices=["robust", "wide", "realistic", "all"], default="all",
+                     help="suite (default all three)")
+    orc.add_argument("--out", default="results/agents/oracle", help="output folder")
+    orc.add_argument("--quiet", action="store_true", help="no progress bar")
+    orc.set_defaults(func=_oracle)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
-                    help="a baseline name (eso-arise, arise, pi, bp-pid), module:factory, or an SB3 .zip")
+                    help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "
+                         "eso-arise-tuned-realistic, eso-arise-tuned-wide), module:factory, or an SB3 .zip")
     ev.add_argument("--suite", required=True, help="a suite name (ehss-gym suites) or a suite file")
-    _add_run_options(ev, default_out="results/eval")
+    _add_run_options(ev, default_out=None, out_help="$XDG_CACHE_HOME or ~/.cache, under ehss-gym/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,
                     help="scenarios per batch (default: one batch per worker); smaller batches checkpoint more often")
     ev.add_argument("--resample", type=_seed, default=None, metavar="SEED",
@@ -271,10 +385,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--reference", default="eso-arise", help="policy of the paired comparison (default eso-arise)")
     ev.set_defaults(func=_evaluate)
     lb = sub.add_parser("leaderboard", help="baselines and submissions on the suites (results/leaderboard)")
-    lb.add_argument("--suite", default="all", help="a suite name, or all (default)")
-    _add_run_options(lb, default_out="results/leaderboard")
+    lb.add_argument("--suite", default="all", help="a suite name, or all (default); with --screenshot, the suite shown")
+    _add_run_options(lb, default_out="results/leaderboard", out_help="results/leaderboard")
     lb.add_argument("--submissions", default=None,
                     help="JSON list of submissions (default: OUT/submissions.json; none if missing)")
+    lb.add_argument("--site-only", action="store_true",
+                    help="only rebuild OUT/site/index.html from the OUT/<suite>.json files (evaluates nothing)")
+    lb.add_argument("--screenshot", metavar="PNG", default=None,
+                    help="also save a screenshot of the page (headless Chromium; the 'test' extra)")
     lb.set_defaults(func=_leaderboard)
     return parser
 
@@ -284,7 +402,14 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # inside the try: a reader gone (`| head`) shows here, not as a traceback at exit
+        return status
+    except BrokenPipeError:
+        # the reader closed the pipe: stop quietly, with the status of a process ended by SIGPIPE (128 + 13);
+        # stdout goes to devnull so that the interpreter's final flush does not raise again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
