@@ -110,7 +110,7 @@ def study(runs: Sequence[str | Path], seed: int, scenarios: int) -> dict[str, An
 
 
 def _um(mm: float) -> str:
-    return f"{mm * 1e3:.1f}"
+    return f"{mm * 1e3:.3g}"
 
 
 def format_table(result: dict[str, Any], command: str) -> str:
