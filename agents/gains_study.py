@@ -12,6 +12,17 @@ bootstrap, the paired ratio to the rival and the probability of improvement over
 
     python -m agents.gains_study --name gains --seed 777001 --scenarios 64 RUN_DIR [RUN_DIR ...]
 
+The committed `results/agents/ablations/gains.{md,json}` are of the final groups (`agents/sweeps/gains.yml`,
+trained by `ehss-gym train --algo ppo --env E --base B --seed S --hyperparams agents/hyperparams/gains-ppo.yml
+--out results/agents/runs/gains-ppo-<dist>/s<S>`) and of the study's runs (not committed, like every
+`results/agents/ablations/*-runs/`), each `ehss-gym train --algo ppo --env ehss_gym/EHSS-Realistic-v0 --base
+eso-arise-tuned-realistic --seed 100 --hyperparams agents/hyperparams/gains-ppo-<variant>.yml --out
+results/agents/ablations/gains-runs/ppo-<variant>-realistic/s100` for the variants 10hz, 50hz, 200hz,
+50hz-logstd1, 50hz-logmean, 50hz-logmean-fast and 50hz-norm. The command
+
+    python -m agents.gains_study --name gains --seed 777001 --scenarios 64 \
+        results/agents/ablations/gains-runs/*/s100 results/agents/runs/gains-ppo-*/s*
+
 writes `results/agents/ablations/<name>.json` (the aggregates and, per episode, `EPISODE_KEYS`) and `<name>.md`
 (the tables).
 """
