@@ -162,13 +162,13 @@ def table(result: dict[str, Any]) -> str:
              "| limit cycles | failures | decisions/s | wall [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     ref = result["base_alone"]
-    lines.append(f"| base alone | - | {plan['base']} | - | {ref['iqm'] * 1e6:.1f} | {ref['median_u_hf_rms']:.4f} | "
+    lines.append(f"| base alone | - | {plan['base']} | - | {ref['iqm'] * 1e6:.3g} | {ref['median_u_hf_rms']:.4f} | "
                  f"{ref['median_u_tv_per_s']:.2f} | {ref['limit_cycle_rate']:.0%} | {ref['failures']:.0%} | - | - |")
     for name, s in result["summary"].items():
         v = plan["variants"][name]
         settings = ", ".join(f"{k.rsplit('.', 1)[-1]}={val}" for k, val in (v.get("set") or {}).items()) or \
             v.get("runs", "-")
-        lines.append(f"| {name} | {v['algo']} | {v.get('base', plan['base'])} | {settings} | {s['iqm'] * 1e6:.1f} | "
+        lines.append(f"| {name} | {v['algo']} | {v.get('base', plan['base'])} | {settings} | {s['iqm'] * 1e6:.3g} | "
                      f"{s['median_u_hf_rms']:.4f} | {s['median_u_tv_per_s']:.2f} | {s['limit_cycle_rate']:.0%} | "
                      f"{s['failures']:.0%} | {s['decisions_per_s']:,.0f} | {s['wall_s']:.0f} |")
     jitter = result.get("observation_jitter")
