@@ -12,10 +12,19 @@ from pathlib import Path
 
 def _bench(args: argparse.Namespace) -> int:
     from .io import write_atomic, write_json
-    from .throughput import format_markdown, run_bench
+    from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda
 
-    sizes = tuple(args.sizes)
-    result = run_bench(seconds=args.seconds, sizes=sizes, progress=not args.quiet)
+    if args.device == "cuda":
+        from .cuda import gpu_available
+
+        reason = gpu_available()
+        if reason is not None:
+            print(f"ehss-gym bench --device cuda: {reason}", file=sys.stderr)
+            return 1
+        result = run_bench_cuda(seconds=args.seconds, sizes=tuple(args.sizes or CUDA_SIZES),
+                                progress=not args.quiet)
+    else:
+        result = run_bench(seconds=args.seconds, sizes=tuple(args.sizes or VECTOR_SIZES), progress=not args.quiet)
     print(format_markdown(result))
     if args.json:
         write_json(args.json, result)
@@ -108,12 +117,53 @@ def _tune(args: argparse.Namespace) -> int:
     from .extras import require
 
     require("tqdm", "tools", "ehss-gym tune")
+    if args.method == "tpe":
+        return _tune_tpe(args)
     from agents.tune import tune, write_tuned
 
-    result = tune(args.env, n=args.scenarios, progress=not args.quiet)
+    result = tune(args.env, n=args.scenarios or 64, progress=not args.quiet)
     path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
     print(f"{args.env}: {result['gains']} mean log10 error {result['mean_log10']:.3f} (article gains "
           f"{result['article_mean_log10']:.3f}), IQM {result['iqm'] * 1e6:.3g} um; wrote {path}")
+    return 0
+
+
+def _tune_tpe(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("optuna", "tune", "ehss-gym tune --method tpe")
+    require("matplotlib", "plot", "ehss-gym tune --method tpe")
+    from agents.rival import TRIAL_SCENARIOS, default_out, report, run_study
+    from baselines.tuned import TPE_GAINS_FILE
+
+    out = args.out or default_out(args.env)
+    _kernel_notice(args.quiet)
+    rows = run_study(args.env, out, trials=args.trials, scenarios=args.scenarios or TRIAL_SCENARIOS,
+                     seed=args.seed, progress=not args.quiet)
+    summary = report(args.env, out, rows, gains_file=args.gains_file or TPE_GAINS_FILE)
+    held = summary["holdout"]
+    print(f"{args.env}: TPE trial {summary['winner']['number']} of {len(rows)}; held-back IQM "
+          f"{held['tpe']['iqm'] * 1e6:.3g} um, {100 * held['tpe']['limit_cycles']:.1f} % limit cycles (grid "
+          f"winner {held['grid']['iqm'] * 1e6:.3g} um, {100 * held['grid']['limit_cycles']:.1f} %); "
+          + (f"rival {summary['rival']}" if summary["tpe_better"] else "not better than the grid: no rival")
+          + f"; wrote {out}/summary.md")
+    return 0
+
+
+def _oracle(args: argparse.Namespace) -> int:
+    from .extras import require
+
+    require("tqdm", "tools", "ehss-gym oracle")
+    require("scipy", "tools", "ehss-gym oracle")
+    from agents.oracle import SUITES, oracle, write
+
+    _kernel_notice(args.quiet)
+    for name in SUITES if args.suite == "all" else [args.suite]:
+        result = oracle(name, progress=not args.quiet)
+        path = write(result, args.out)
+        o = result["oracle"]
+        print(f"{name}: ORACLE IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
+              f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
     return 0
 
 
@@ -244,10 +294,14 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, o
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1")
+    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1, or on the GPU")
     bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
-    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=[1, 64, 1024, 4096],
-                       help="vector env sizes to measure (1024 is needed for the target ratio)")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+", default=None,
+                       help="vector env sizes to measure (default: 1 64 1024 4096 16384 on the CPU, 1024 and 4096 "
+                            "needed for the target ratios; 65536 262144 1048576 on CUDA)")
+    bench.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                       help="cpu: the env and vector env on 1 thread and on all, against CartPole-v1; cuda: "
+                            "ehss_gym.cuda.CudaVectorEnv on the GPU (says so in one line when there is none)")
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -292,13 +346,30 @@ def build_parser() -> argparse.ArgumentParser:
                     help="processes per evaluation (default 1: in this process)")
     sw.add_argument("--quiet", action="store_true", help="no progress bars")
     sw.set_defaults(func=_sweep)
-    tune = sub.add_parser("tune", help="tune ESO-ARISE's omega0, k3, kr on a training distribution "
-                                       "(baselines/tuned_gains.json, the eso-arise-tuned policies)")
+    tune = sub.add_parser("tune", help="tune ESO-ARISE on a training distribution: the 60-point grid over "
+                                       "omega0, k3, kr (baselines/tuned_gains.json, the eso-arise-tuned rivals) "
+                                       "or optuna's TPE over all its gains (the eso-arise-tpe rivals)")
     tune.add_argument("--env", default="ehss_gym/EHSS-Robust-v0", help="training distribution (plant task id)")
-    tune.add_argument("--scenarios", type=_positive_int, default=64, help="scenarios per gain set")
-    tune.add_argument("--out", default=None, help="gains file (default: the package's baselines/tuned_gains.json)")
+    tune.add_argument("--method", choices=["grid", "tpe"], default="grid",
+                      help="grid (default) or tpe (needs the 'tune' extra; resumable)")
+    tune.add_argument("--scenarios", type=_positive_int, default=None,
+                      help="scenarios per gain set (default: grid 64, tpe 32)")
+    tune.add_argument("--trials", type=_positive_int, default=300, help="TPE trials (default 300)")
+    tune.add_argument("--seed", type=int, default=0, help="TPE sampler seed (trial t uses seed + t)")
+    tune.add_argument("--out", default=None,
+                      help="grid: the gains file (default: the package's baselines/tuned_gains.json); tpe: the run "
+                           "folder (default: results/agents/rivals/<robust|wide|realistic>)")
+    tune.add_argument("--gains-file", default=None,
+                      help="tpe: where a winning TPE rival's gains go (default: baselines/tpe_gains.json)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=_tune)
+    orc = sub.add_parser("oracle", help="ORACLE reference (a bound, not a policy): per scenario of a suite the best "
+                                        "of the tune grid's 60 gain sets (results/agents/oracle)")
+    orc.add_argument("--suite", choices=["robust", "wide", "realistic", "all"], default="all",
+                     help="suite (default all three)")
+    orc.add_argument("--out", default="results/agents/oracle", help="output folder")
+    orc.add_argument("--quiet", action="store_true", help="no progress bar")
+    orc.set_defaults(func=_oracle)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "

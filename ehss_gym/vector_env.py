@@ -8,10 +8,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import kernel as K
-from .task import INFO_KEYS, Batch, TaskConfig
+from . import layout as L
+from .task import Batch, TaskConfig
 
-_FAILURES = np.array(K.FAILURES, dtype=object)
+_FAILURES = np.array(L.FAILURES, dtype=object)
 
 
 class EHSSVectorEnv(VectorEnv):
@@ -30,12 +30,16 @@ class EHSSVectorEnv(VectorEnv):
     that autoresets some envs adds "scenario" (None for the others) with mask "_scenario".
     `reset(options=...)` accepts "scenario" (one scenario for all envs, or a list of N) and "reset_mask"
     (bool array: reset only those envs).
+
+    Threads: `num_threads` (1 .. NUMBA_NUM_THREADS) runs this env's kernel calls on that many threads, in blocks
+    of `kernel.BLOCK` envs; None (default) on numba's current count, all cores unless `ehss_gym.set_num_threads`
+    said otherwise. Results are bit-identical whatever the count.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
+                 num_threads: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
@@ -54,7 +58,7 @@ class EHSSVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
-        self._batch = Batch(self.config, self.num_envs)
+        self._batch = Batch(self.config, self.num_envs, num_threads)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._no_failure = np.full(self.num_envs, "", dtype=object)
 
@@ -109,8 +113,7 @@ class EHSSVectorEnv(VectorEnv):
             b.load(i)
         b.run(0, reset=self._autoreset if len(resets) else None)
         out, info = self._outputs()
-        reward, terminated, truncated = out[K.O_REWARD - K.P_END], out[K.O_TERM - K.P_END] != 0, \
-            out[K.O_TRUNC - K.P_END] != 0
+        reward, terminated, truncated = out[L.Out.reward], out[L.Out.terminated] != 0, out[L.Out.truncated] != 0
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
@@ -135,11 +138,11 @@ class EHSSVectorEnv(VectorEnv):
 
     def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """One copy of the output rows, and the step info as views into it."""
-        out = self._batch.buf[K.P_END:K.O_END].copy()
+        out = self._batch.buf[:L.N_OUT].copy()
         info = self._info(out)
-        fail = out[K.O_FAIL - K.P_END]
+        fail = out[L.Out.failure]
         info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
-        info["clipped"] = out[K.O_CLIPPED - K.P_END] != 0
+        info["clipped"] = out[L.Out.clipped] != 0
         return out, info
 
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
@@ -151,7 +154,7 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self, out: np.ndarray | None = None) -> dict[str, Any]:
-        """The INFO_KEYS entries as views into `out` (a copy of the output rows; made here if not given)."""
+        """The layout.INFO_ROWS entries as views into `out` (a copy of the output rows; made here if not given)."""
         if out is None:
-            out = self._batch.buf[K.P_END:K.O_END].copy()
-        return {key: out[row - K.P_END] for key, row in INFO_KEYS.items()}
+            out = self._batch.buf[:L.N_OUT].copy()
+        return {key: out[row] for key, row in L.INFO_ROWS}

@@ -11,6 +11,7 @@ import ehss_gym
 from agents import aggregate as A
 from agents import sweep as S
 from agents import train as T
+from baselines.tuned import strongest
 from ehss_gym.cli import main
 
 
@@ -69,8 +70,9 @@ def test_sweep_trains_each_run_once_and_restarts_a_run_that_died_before_its_chec
 
 def test_references_are_the_bases_and_the_rivals_of_groups_and_suites(tmp_path, tiny_hp):
     sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["realistic"]))
-    assert S.references(sweep) == {"eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned",
-                                   "eso-arise-tuned-realistic": "baselines.tuned:eso_arise_tuned_realistic"}
+    # the rivals are the distributions' strongest (TPE's where it beat the grid; tests/test_rival.py)
+    rivals = [strongest(env) for env in ("ehss_gym/EHSS-Robust-v0", "ehss_gym/EHSS-Realistic-v0")]
+    assert S.references(sweep) == {"eso-arise": "eso-arise", **{cls.name: cls.entry_point for cls in rivals}}
 
 
 def test_stratified_iqm_resamples_seeds_within_scenarios():
