@@ -12,7 +12,7 @@ bootstrap, the paired ratio to the rival and the probability of improvement over
 
     python -m agents.gains_study --name gains --seed 777001 --scenarios 64 RUN_DIR [RUN_DIR ...]
 
-The committed `results/agents/ablations/gains.{md,json}` are of the final groups (`agents/sweeps/gains.yml`,
+The committed `results/agents/ablations/gains.{md,json}` are of the final groups (`agents/sweeps/main.yml`,
 trained by `ehss-gym train --algo ppo --env E --base B --seed S --hyperparams agents/hyperparams/gains-ppo.yml
 --out results/agents/runs/gains-ppo-<dist>/s<S>`) and of the study's runs (not committed, like every
 `results/agents/ablations/*-runs/`), each `ehss-gym train --algo ppo --env ehss_gym/EHSS-Realistic-v0 --base

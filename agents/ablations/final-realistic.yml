@@ -1,4 +1,4 @@
-# The final groups trained by agents/sweeps/smooth.yml, scored on the ablation's 64 training scenarios of
+# The final groups trained by agents/sweeps/main.yml, scored on the ablation's 64 training scenarios of
 # EHSS-Realistic-v0 (not a suite), every seed:
 #   python -m agents.ablation agents/ablations/final-realistic.yml --out results/agents/ablations/final-realistic
 env_id: ehss_gym/EHSS-Realistic-v0

@@ -1,4 +1,4 @@
-# The robust group trained by agents/sweeps/smooth.yml, scored on 64 training scenarios of EHSS-Robust-v0
+# The robust group trained by agents/sweeps/main.yml, scored on 64 training scenarios of EHSS-Robust-v0
 # (not a suite), every seed:
 #   python -m agents.ablation agents/ablations/final-robust.yml --out results/agents/ablations/final-robust
 env_id: ehss_gym/EHSS-Robust-v0

@@ -1,4 +1,4 @@
-# PPO on the gain-scheduling task: the final groups of agents/sweeps/gains.yml (5 seeds per training distribution).
+# PPO on the gain-scheduling task: the final groups of agents/sweeps/main.yml (5 seeds per training distribution).
 # The settings of the decision-rate study's 200 Hz run (gains-ppo-200hz.yml), chosen on the training seeds: it tied
 # with 50 Hz at the end of its budget and makes a decision 4x cheaper (1M decisions = 5M plant steps), in
 # rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; 1M decisions per seed;
