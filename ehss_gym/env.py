@@ -8,12 +8,20 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from . import kernel as K
 from . import layout as L
 from .task import Batch, TaskConfig
 
 # the output rows a step reads, as plain ints (see layout.INFO_ROWS)
 _REWARD, _TERMINATED, _TRUNCATED = int(L.Out.reward), int(L.Out.terminated), int(L.Out.truncated)
-_FAILURE, _CLIPPED = int(L.Out.failure), int(L.Out.clipped)
+_FAILURE_NAMES = {float(code): name for code, name in enumerate(L.FAILURES)}  # keyed by the failure row's value
+_isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
+
+#: a step's info from the output rows (a list): one dict display generated from layout's names, since a dict
+#: built in a loop costs twice as long (~0.3 us more, a tenth of a step's Python work)
+_step_info = eval("lambda out: {" + "".join(f"{key!r}: out[{row}], " for key, row in L.INFO_ROWS)  # noqa: S307
+                  + f"'failure': _FAILURE_NAMES[out[{int(L.Out.failure)}]], "
+                  + f"'clipped': out[{int(L.Out.clipped)}] != 0.0}}", {"_FAILURE_NAMES": _FAILURE_NAMES})
 
 
 def check_action(action: Any) -> float:
@@ -124,9 +132,14 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self.config.observation_space()
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
-        self._batch = Batch(self.config, 1)
-        # views into the batch of one, so that a step reads and writes no more than it must
-        self._out = self._batch.buf[:L.N_OUT, 0]
+        self._batch = b = Batch(self.config, 1)
+        # views into the batch of one, and the kernel's machine code for its arrays, so that a step reads and
+        # writes no more than it must and skips numba's type dispatch
+        self._out = b.buf[:L.N_OUT, 0]
+        self._act = b.act
+        self._obs = b.obs[0]
+        self._step_args = (b.buf, b.sig, b.obs, 0)
+        self._step_kernel = K.compiled_for(K.run, *self._step_args)
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -155,16 +168,19 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         return b.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        b = self._batch
-        b.act[0] = check_action(action)
-        b.run(0)
+        if type(action) is _ndarray and action.shape == (1,):  # the usual case, checked here to save a call
+            a = action.item()
+            if not _isfinite(a):
+                raise ValueError(f"action must be finite, got {action!r}")
+        else:
+            a = check_action(action)
+        self._act[0] = a
+        self._step_kernel(*self._step_args)
         out = self._out.tolist()
-        info = {key: out[row] for key, row in L.INFO_ROWS}
-        info["failure"] = L.FAILURES[int(out[_FAILURE])]
-        info["clipped"] = out[_CLIPPED] != 0.0
+        info = _step_info(out)
         if self.render_mode is not None:
             self._record(info)
-        return b.obs[0].copy(), out[_REWARD], out[_TERMINATED] != 0.0, out[_TRUNCATED] != 0.0, info
+        return self._obs.copy(), out[_REWARD], out[_TERMINATED] != 0.0, out[_TRUNCATED] != 0.0, info
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))

@@ -18,6 +18,7 @@ of substeps, so a batch result never depends on the others, nor on how many thre
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -62,3 +63,11 @@ def run_threads(buf, sig, obs, mode):
         w = np.empty((3, 6))
         for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             _run_env(buf, sig, obs, mode, i, ref, w)
+
+
+def compiled_for(dispatcher: numba.core.registry.CPUDispatcher, *args: object) -> Callable[..., None]:
+    """`dispatcher`'s machine code for exactly these arguments' types (compiled, or loaded from numba's cache, if
+    need be), to be called with arguments of those types only: it skips numba's type dispatch, which costs about
+    0.2 us a call, an eighth of a single env's step."""
+    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+
