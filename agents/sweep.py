@@ -25,7 +25,7 @@ Every option of a run lives in its hyperparameters file (`agents.train`), so a g
   processes (one torch thread each) or to Ray tasks (`--backend ray`, one CPU each).
 - **evaluate**: every finished model on every suite of the file (`ehss-gym evaluate`, resumable per episode
   chunk), and beside them the references each group is compared with: its base controller, the tuned rival of
-  its training distribution (`baselines.tuned.RIVALS`) and the article's ESO-ARISE, into `OUT/eval/`.
+  its training distribution (`baselines.tuned.strongest`) and the article's ESO-ARISE, into `OUT/eval/`.
 - **report**: `agents.aggregate.report` writes `OUT/tables.md`, `OUT/summary.json` and the learning curves.
 
 With `resample: SEED` every suite is replaced by a fresh draw of the same size from its distribution
@@ -248,13 +248,12 @@ def _execute(todo: list[tuple[Group, int]], out: Path, workers: int, backend: st
 
 
 def rival_of(env_id: str) -> tuple[str, str] | None:
-    """(name, policy spec) of the tuned rival of the training distribution `env_id`, None if it has none."""
-    from baselines.tuned import RIVALS
+    """(name, policy spec) of the strongest tuned rival of the training distribution `env_id`
+    (`baselines.tuned.strongest`: the TPE rival where it beat the grid's), None if it has none."""
+    from baselines.tuned import strongest
 
-    for cls in RIVALS.values():
-        if cls.distribution == env_id:
-            return cls.name, cls.entry_point
-    return None
+    cls = strongest(env_id)
+    return None if cls is None else (cls.name, cls.entry_point)
 
 
 def suite_rival(suite: str) -> tuple[str, str] | None:

@@ -133,6 +133,23 @@ def test_cli_train_smoke(hyperparams, tmp_path):
     assert main(["train", "--out", str(tmp_path / "nothing"), "--resume", "--quiet"]) == 1
 
 
+def test_caps_key_trains_caps_sac_and_exports_as_sac(hyperparams, tmp_path):
+    from agents.caps import CapsSAC
+
+    path = hyperparams("sac")
+    hp = yaml.safe_load(path.read_text())
+    hp[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["caps"] = {"lambda_t": 0.5, "lambda_s": 0.2, "sigma": 0.05}
+    path.write_text(yaml.safe_dump(hp))
+    config = T.resolve_config("sac", TASK, "eso-arise", 0, 64, path)
+    model = T.make_model(config, T.make_env(config, 0), None)
+    assert isinstance(model, CapsSAC) and (model.lambda_t, model.lambda_s, model.caps_sigma) == (0.5, 0.2, 0.05)
+    out = T.train("sac", TASK, "eso-arise", 64, 0, tmp_path / "run", progress=False, hyperparams=path)
+    env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
+    assert load_policy(str(out), env).actor.algo == "SAC"
+    with pytest.raises(ValueError, match="caps"):
+        T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
+
+
 def test_a_budget_below_the_warm_start_or_the_burn_in_is_warned_about(hyperparams, tmp_path, capsys):
     assert T.budget_warnings(T.resolve_config("sac", TASK, "eso-arise", 0, None)) == []
     short = T.budget_warnings(T.resolve_config("td3", TASK, "eso-arise", 0, 1500))
