@@ -166,11 +166,11 @@ def goals(sweep: Sweep, tables: dict[str, dict[str, Any]]) -> list[dict[str, Any
                 continue
             base = tables[suite]["references"].get(group.base)
             lc_max = LC_MARGIN + (base["limit_cycle_rate"] if base else 0.0)
-            checks.append({"goal": "no chatter: limit cycles", "group": group.name, "suite": suite,
+            checks.append({"goal": "no chatter: limit cycles", "group": group.name, "suite": suite, "unit": "share",
                            "value": row["limit_cycle_rate"], "bound": lc_max, "ok": row["limit_cycle_rate"] <= lc_max})
             if base is None or base["median_u_hf_rms"] <= HF_MAX:
                 checks.append({"goal": "no chatter: median u_hf_rms", "group": group.name, "suite": suite,
-                               "value": row["median_u_hf_rms"], "bound": HF_MAX,
+                               "unit": "u/u_max", "value": row["median_u_hf_rms"], "bound": HF_MAX,
                                "ok": row["median_u_hf_rms"] <= HF_MAX})
         if group.base != "none":
             for suite in NO_HARM_SUITES:
@@ -179,7 +179,7 @@ def goals(sweep: Sweep, tables: dict[str, dict[str, Any]]) -> list[dict[str, Any
                 if row is None or base is None:
                     continue
                 bound = NO_HARM * base["iqm_mm"]["value"]
-                checks.append({"goal": "no harm vs base", "group": group.name, "suite": suite,
+                checks.append({"goal": "no harm vs base", "group": group.name, "suite": suite, "unit": "mm",
                                "value": row["iqm_mm"]["value"], "bound": bound, "ok": row["iqm_mm"]["value"] <= bound})
     for suite in ("realistic", "wide", "robust"):
         table = tables.get(suite)
@@ -195,7 +195,8 @@ def goals(sweep: Sweep, tables: dict[str, dict[str, Any]]) -> list[dict[str, Any
             ok = ok and best["limit_cycle_rate"] <= ref["limit_cycle_rate"] and ratio["ci95"][1] < 1.0
         checks.append({"goal": f"beat {rival[0]} (IQM <= {BEAT}x" + (", limit cycles <= rival's, ratio CI < 1)"
                                                                     if suite == "realistic" else ")"),
-                       "group": best_name, "suite": suite, "value": best["iqm_mm"]["value"], "bound": bound,
+                       "group": best_name, "suite": suite, "unit": "mm", "value": best["iqm_mm"]["value"],
+                       "bound": bound,
                        "ratio": ratio, "limit_cycles": [best["limit_cycle_rate"], ref["limit_cycle_rate"]], "ok": ok})
     return checks
 
@@ -251,7 +252,7 @@ def format_tables(sweep: Sweep, tables: dict[str, dict[str, Any]], checks: list[
     lines += ["", "## Goals (issue 11)", "", "| goal | group | suite | value | bound | met |",
               "|---|---|---|---|---|---|"]
     for c in checks:
-        um = "limit cycles" not in c["goal"] and "u_hf" not in c["goal"]
+        um = c["unit"] == "mm"
         value, bound = (_um(c["value"]), _um(c["bound"])) if um else (f"{c['value']:.3g}", f"{c['bound']:.3g}")
         lines.append(f"| {c['goal']} | {labels.get(c['group'], c['group'])} | {c['suite']} | {value}"
                      f"{' um' if um else ''} | {bound}{' um' if um else ''} | {'yes' if c['ok'] else 'NO'} |")
