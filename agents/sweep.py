@@ -216,24 +216,10 @@ def train_all(sweep: Sweep, workers: int = 1, backend: str = "local", address: s
 
 def _execute(todo: list[tuple[Group, int]], out: Path, workers: int, backend: str, address: str | None):
     if backend == "ray":
-        from ehss_gym.extras import require
+        from ehss_gym.benchmark.backends import ray_imap
 
-        ray = require("ray", "ray", "ehss-gym sweep --backend ray")
-        started = not ray.is_initialized()
-        if started:
-            if address:
-                ray.init(address=address)
-            else:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        try:
-            task = ray.remote(num_cpus=1)(train_one)
-            pending = [task.remote(g, s, out) for g, s in todo]
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
-        finally:
-            if started:
-                ray.shutdown()
+        yield from ray_imap(train_one, (), [(g, s, out) for g, s in todo], workers, address,
+                            "ehss-gym sweep --backend ray")
     elif workers == 1:
         for g, s in todo:
             yield train_one(g, s, out)

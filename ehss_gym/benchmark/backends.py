@@ -62,7 +62,18 @@ def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int 
 
 def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, address: str | None
              ) -> Iterator[list[dict[str, Any]]]:
-    ray = require("ray", "ray", "--backend ray")
+    yield from ray_imap(run_episodes, (suite,), [(policy, part) for part in chunks], workers, address, "--backend ray")
+
+
+def ray_imap(fn: Callable[..., Any], shared: tuple[Any, ...], per_task: Sequence[tuple[Any, ...]], workers: int,
+             address: str | None, label: str) -> Iterator[Any]:
+    """Yield `fn(*shared, *args)` for every `args` of `per_task` as its Ray task (one CPU each) finishes.
+
+    `shared` is put in Ray's object store once; `ray.init(address=address)` (None: the RAY_ADDRESS environment
+    variable if set, else a local instance with `workers` CPUs, shut down afterwards); an address that accepts
+    no connection is refused first (`check_reachable`). `label` names the option in the missing-extra message.
+    """
+    ray = require("ray", "ray", label)
     started = not ray.is_initialized()
     if started:
         address = address or os.environ.get("RAY_ADDRESS")
@@ -72,9 +83,9 @@ def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, a
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(run_episodes)
-        suite_ref = ray.put(suite)
-        pending = [task.remote(suite_ref, policy, part) for part in chunks]
+        task = ray.remote(num_cpus=1)(fn)
+        refs = [ray.put(obj) for obj in shared]
+        pending = [task.remote(*refs, *args) for args in per_task]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
