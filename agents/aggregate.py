@@ -24,6 +24,7 @@ Resamples: `N_RESAMPLES` from `scoring.BOOTSTRAP_SEED`, as the leaderboard's int
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -40,21 +41,25 @@ def _ci(samples: np.ndarray) -> list[float]:
     return [float(np.percentile(samples, 2.5)), float(np.percentile(samples, 97.5))]
 
 
-def _seed_draws(rng: np.random.Generator, r: int, t: int) -> np.ndarray:
-    """(N_RESAMPLES, r, t) seed indices: r seeds with replacement for every scenario (stratified)."""
-    return rng.integers(0, r, size=(N_RESAMPLES, r, t))
+def _stratified(x: np.ndarray, statistic: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
+    """`statistic` of the (R, T) values `x` and its stratified-bootstrap 95 % interval: each of the N_RESAMPLES
+    resamples draws R seeds with replacement for every scenario; `statistic` maps (..., R, T) to (...)."""
+    r, t = x.shape
+    value = float(statistic(x))
+    if r == 1:
+        return {"value": value, "ci95": [value, value]}
+    idx = np.random.default_rng(BOOTSTRAP_SEED).integers(0, r, size=(N_RESAMPLES, r, t))
+    return {"value": value, "ci95": _ci(statistic(x[idx, np.arange(t)]))}
+
+
+def _iqm_all(x: np.ndarray) -> np.ndarray:
+    """IQM over the last two axes together (seeds x scenarios)."""
+    return iqm(x.reshape(*x.shape[:-2], -1), axis=-1)
 
 
 def stratified_iqm(x: np.ndarray) -> dict[str, Any]:
     """IQM of the (R, T) scores with its stratified-bootstrap 95 % interval (module docstring)."""
-    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    r, t = x.shape
-    value = float(iqm(x.reshape(-1)))
-    if r == 1:
-        return {"value": value, "ci95": [value, value]}
-    idx = _seed_draws(np.random.default_rng(BOOTSTRAP_SEED), r, t)
-    boot = iqm(x[idx, np.arange(t)].reshape(N_RESAMPLES, -1), axis=-1)
-    return {"value": value, "ci95": _ci(boot)}
+    return _stratified(np.atleast_2d(np.asarray(x, dtype=np.float64)), _iqm_all)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
@@ -64,13 +69,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"the group has {x.shape[1]} scenarios, the reference {y.shape[1]}")
     wins = (x < y) + 0.5 * (x == y)
-    r, t = x.shape
-    value = float(wins.mean())
-    if r == 1:
-        return {"value": value, "ci95": [value, value]}
-    idx = _seed_draws(np.random.default_rng(BOOTSTRAP_SEED), r, t)
-    boot = wins[idx, np.arange(t)].mean(axis=(1, 2))
-    return {"value": value, "ci95": _ci(boot)}
+    return _stratified(wins, lambda w: w.mean(axis=(-2, -1)))
 
 
 def paired_ratio(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
