@@ -81,6 +81,10 @@ def test_stratified_iqm_resamples_seeds_within_scenarios():
     res = A.stratified_iqm(x)
     assert res["value"] == pytest.approx(A.iqm(x.reshape(-1)))
     assert res["ci95"][0] < res["value"] < res["ci95"][1]
+    # one seed all 1s, the other all 2s: drawn per scenario, every resample mixes both about half and half; a
+    # bootstrap that drew the seeds once for all scenarios would also give all 1s or all 2s, an interval [1, 2]
+    ci = A.stratified_iqm(np.array([[1.0] * 200, [2.0] * 200]))["ci95"]
+    assert 1.2 < ci[0] <= ci[1] < 1.8
     # identical seeds: nothing to resample, the interval collapses
     same = A.stratified_iqm(np.tile(x[:1], (5, 1)))
     assert same["ci95"] == pytest.approx([same["value"]] * 2)
