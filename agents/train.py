@@ -17,7 +17,8 @@ Stable-Baselines3, read top to bottom:
 
 ## Hyperparameter files
 `<env id>: {...}` mappings as in rl-baselines3-zoo (`n_timesteps`, `n_envs`, `policy`, `policy_kwargs`,
-`env_kwargs` (plant kwargs over the task's, e.g. `duration`) and the algorithm's keyword arguments), looked up
+`env_kwargs` (plant kwargs over the task's, e.g. `duration`) and the algorithm's keyword arguments, where
+`learning_rate` and `clip_range` may be the Zoo's `lin_<initial value>`: a linear decay to 0), looked up
 by the task's env id: the residual task (`ehss_gym.RESIDUAL_ENV_ID`) or the gain-scheduling task
 (`ehss_gym.GAIN_SCHEDULE_ENV_ID`); a file holds exactly one of them, which says what is trained. `policy_kwargs`
 is a YAML mapping (never a string to evaluate). The keys of this package are under `ehss_gym`:
@@ -68,6 +69,7 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from tqdm import tqdm
 
@@ -130,6 +132,9 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             residual_kw["scale"] = 1.0  # pure RL: the agent's action is the whole command
         residual.ResidualConfig.from_dict(residual_kw)
         task = {"residual": residual_kw}
+    for key in _SCHEDULED:
+        if isinstance(hp.get(key), str):
+            linear_schedule(hp[key], key)  # refused here, before anything runs
     n_timesteps = int(hp.pop("n_timesteps")) if timesteps is None else int(timesteps)
     hp.pop("n_timesteps", None)
     return {"algo": algo, "env_id": env_id, "seed": int(seed), "n_timesteps": n_timesteps,
@@ -211,7 +216,8 @@ def actor(model: Any) -> Any:
 def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None) -> Any:
     """The SB3 model of `config`, with the residual at exactly zero and small exploration."""
     algo = config["algo"]
-    kwargs = dict(config["algo_kwargs"])
+    kwargs = {k: linear_schedule(v, k) if isinstance(v, str) and k in _SCHEDULED else v
+              for k, v in config["algo_kwargs"].items()}
     if config["action_noise"] is not None:
         dim = env.action_space.shape[0]
         kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, float(config["action_noise"])))
@@ -224,6 +230,26 @@ def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None)
                 tensorboard_log=tensorboard_log, policy_kwargs=dict(config["policy_kwargs"]), **kwargs)
     zero_residual(model, config["initial_log_std"])
     return model
+
+
+#: algorithm arguments that may be given as the RL Zoo's "lin_<initial value>" schedule strings
+_SCHEDULED = ("learning_rate", "clip_range")
+
+
+def linear_schedule(spec: str, key: str = "learning_rate") -> LinearSchedule:
+    """The RL Zoo's "lin_<initial value>" (e.g. "lin_3e-4"): the value decays linearly to 0 over the run.
+
+    Kept as the string in `config.json`, so that a resumed run rebuilds the same schedule; SB3 evaluates it at
+    the fraction of the run's steps remaining."""
+    try:
+        if not spec.startswith("lin_"):
+            raise ValueError
+        initial = float(spec[len("lin_"):])
+    except ValueError:
+        raise ValueError(f"{key} must be a number or 'lin_<initial value>' (e.g. 'lin_3e-4'), got {spec!r}") from None
+    if not initial > 0:
+        raise ValueError(f"{key}: the initial value of {spec!r} must be > 0")
+    return LinearSchedule(initial, 0.0, 1.0)
 
 
 def zero_residual(model: Any, initial_log_std: float | None = None) -> None:

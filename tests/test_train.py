@@ -187,3 +187,25 @@ def test_a_budget_below_the_warm_start_or_the_burn_in_is_warned_about(hyperparam
     assert capsys.readouterr().err == ("warning: the warm start (64 base-only transitions) exceeds the 32 training "
                                        "steps: the agent learns mostly from the base controller's data; raise "
                                        "--timesteps or lower it in the hyperparameter file\n")
+
+
+def test_lin_schedule_strings_decay_the_learning_rate_to_zero(hyperparams, tmp_path):
+    path = hyperparams("ppo")
+    table = yaml.safe_load(path.read_text())
+    table[ehss_gym.RESIDUAL_ENV_ID].update(learning_rate="lin_3e-4", clip_range="lin_0.2")
+    path.write_text(yaml.safe_dump(table))
+    config = T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
+    assert config["algo_kwargs"]["learning_rate"] == "lin_3e-4"  # config.json keeps the string
+    model = T.make_model(config, T.make_env(config, 0), None)
+    assert [model.lr_schedule(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([3e-4, 1.5e-4, 0.0])
+    assert model.clip_range(0.25) == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("bad", ["lin3e-4", "exp_3e-4", "lin_fast", "lin_0", "lin_-1e-3"])
+def test_a_bad_schedule_string_is_refused_before_anything_runs(hyperparams, bad):
+    path = hyperparams("ppo")
+    table = yaml.safe_load(path.read_text())
+    table[ehss_gym.RESIDUAL_ENV_ID]["learning_rate"] = bad
+    path.write_text(yaml.safe_dump(table))
+    with pytest.raises(ValueError, match="learning_rate"):
+        T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
