@@ -36,12 +36,17 @@ is a YAML mapping (never a string to evaluate). The keys of this package are und
 | normalize       | observation normalisation: false (default), true, or `VecNormalize` kwargs; the    |
 |                 | statistics go into the zip's `obs_normalization` and the checkpoints (npz)         |
 | checkpoint_freq | steps between evaluations and checkpoints                                          |
+| select          | which policy `model.zip` holds: "last" (default) or "best", the evaluated one with |
+|                 | the fewest limit cycles beyond the base's, then the lowest mean log error          |
+|                 | (`select_evaluation`; evaluation scenarios only, never a suite)                    |
 
 ## Run folder
 `config.json` (the resolved settings), `evaluations.json` (the learning curve: per evaluation the steps, the
-wall time since the run began and the scores of `agents.episodes`, and those of the base controller alone),
+wall time since the run began and the scores of `agents.episodes`, and those of the base controller alone;
+with `select: best`, "selected": the index of the evaluation whose policy `model.zip` holds),
 `tb/` (TensorBoard), `checkpoint/` (`params-<k>.pt`: the torch state dicts of the networks and optimizers,
-`replay-<k>.npz`: the replay buffer, `state.json`: counters; nothing pickled), `model.zip`.
+`replay-<k>.npz`: the replay buffer, `state.json`: counters, `best.pt`: the selected policy with `select: best`;
+nothing pickled), `model.zip`.
 `--resume` rebuilds the model from `config.json` and the latest checkpoint (tensors only, `torch.load` with
 `weights_only=True`) and continues to the total number of steps: the weights, optimizer states, replay
 buffer, counters, learning curve and TensorBoard run continue; the envs start new episodes (reseeded from the
@@ -146,6 +151,7 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
             "normalize": _normalize_kwargs(ours.pop("normalize", False)),
+            "select": _select(ours.pop("select", "last")),
             **_no_leftovers(ours)}
 
 
@@ -158,6 +164,28 @@ def _normalize_kwargs(value: Any) -> dict[str, Any] | None:
     if not isinstance(value, dict):
         raise ValueError(f"{_OURS}.normalize must be true, false or a mapping of VecNormalize kwargs, got {value!r}")
     return {"norm_obs": True, "norm_reward": False, **value}
+
+
+def _steps_text(selected: int, total: int) -> str:
+    return f"{total} steps" if selected == total else f"the policy of step {selected} of {total}"
+
+
+def _select(value: Any) -> str:
+    if value not in SELECT:
+        raise ValueError(f"{_OURS}.select must be one of {list(SELECT)}, got {value!r}")
+    return value
+
+
+def select_evaluation(evaluations: dict[str, Any]) -> int:
+    """Index of the evaluation whose policy a run with `select: best` exports: the fewest limit cycles beyond
+    the base controller's alone on the same scenarios (chatter disqualifies before error counts), then the
+    lowest mean log10 error (the evaluator's L); ties go to the earlier one."""
+    base_rate = evaluations["base"]["limit_cycle_rate"]
+    results = evaluations["results"]
+    if not results:
+        raise ValueError("no evaluation to select from")
+    return min(range(len(results)),
+               key=lambda i: (max(0.0, results[i]["limit_cycle_rate"] - base_rate), results[i]["mean_log10"]))
 
 
 def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
@@ -231,6 +259,9 @@ def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None)
     zero_residual(model, config["initial_log_std"])
     return model
 
+
+#: what `model.zip` holds (the `select` key)
+SELECT = ("last", "best")
 
 #: algorithm arguments that may be given as the RL Zoo's "lin_<initial value>" schedule strings
 _SCHEDULED = ("learning_rate", "clip_range")
@@ -384,9 +415,39 @@ class Run:
         result["wall_s"] = self.elapsed()
         self.evaluations["timesteps"].append(int(self.model.num_timesteps))
         self.evaluations["results"].append(result)
+        if self.config.get("select", "last") == "best" and \
+                select_evaluation(self.evaluations) == len(self.evaluations["results"]) - 1:
+            self.save_best()
         write_json(self.out / "evaluations.json", self.evaluations)
         self.save_checkpoint()
         return result
+
+    def save_best(self) -> None:
+        """The policy just evaluated, as the best so far (`checkpoint/best.pt`: tensors only)."""
+        saved = {"timesteps": th.tensor(int(self.model.num_timesteps)), "policy": self.model.policy.state_dict()}
+        venv = self.model.get_env()
+        if isinstance(venv, VecNormalize):
+            rms = venv.obs_rms
+            saved["obs_rms"] = {"mean": th.as_tensor(rms.mean), "var": th.as_tensor(rms.var),
+                                "count": th.tensor(float(rms.count))}
+        buf = io.BytesIO()
+        th.save(saved, buf)
+        write_atomic(self.checkpoints / "best.pt", buf.getvalue())
+
+    def restore_best(self) -> int:
+        """Load the selected evaluation's policy (`save_best`) into the model; returns its index."""
+        index = select_evaluation(self.evaluations)
+        saved = th.load(self.checkpoints / "best.pt", weights_only=True)
+        if int(saved["timesteps"]) != self.evaluations["timesteps"][index]:
+            raise RuntimeError(f"{self.checkpoints / 'best.pt'} holds the policy of step {int(saved['timesteps'])}, "
+                               f"but the evaluation selected is that of step {self.evaluations['timesteps'][index]}")
+        self.model.policy.load_state_dict(saved["policy"])
+        venv = self.model.get_env()
+        if isinstance(venv, VecNormalize):
+            rms = saved["obs_rms"]
+            venv.obs_rms.mean, venv.obs_rms.var = rms["mean"].numpy(), rms["var"].numpy()
+            venv.obs_rms.count = float(rms["count"])
+        return index
 
     def save_checkpoint(self) -> None:
         """Write checkpoint k + 1 (tensors and arrays only), then `state.json` pointing at it; older files go."""
@@ -506,10 +567,17 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
         run.evaluate_and_checkpoint()
     key = _task(config)[0]
     kind = "residual" if key == "residual" else "gain scheduler"
+    steps, info = model.num_timesteps, {"config": config}
+    if config.get("select", "last") == "best":
+        index = run.restore_best()
+        steps = run.evaluations["timesteps"][index]
+        info["selected"] = {"evaluation": index, "timesteps": steps}
+        run.evaluations["selected"] = index
+        write_json(out / "evaluations.json", run.evaluations)
     meta = {"wrapper": key, "wrapper_kwargs": config[key], "env_id": config["env_id"],
             "description": f"{config['algo'].upper()} {kind} on {config[key]['base']} "
-                           f"({model.num_timesteps} steps, seed {config['seed']})",
-            "info": {"config": config}}
+                           f"({_steps_text(steps, model.num_timesteps)}, seed {config['seed']})",
+            "info": info}
     venv = model.get_env()
     if isinstance(venv, VecNormalize):
         meta["obs_normalization"] = normalization_metadata(venv)

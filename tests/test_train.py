@@ -209,3 +209,44 @@ def test_a_bad_schedule_string_is_refused_before_anything_runs(hyperparams, bad)
     path.write_text(yaml.safe_dump(table))
     with pytest.raises(ValueError, match="learning_rate"):
         T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
+
+
+def _evaluation(rate, log10):
+    return {"limit_cycle_rate": rate, "mean_log10": log10}
+
+
+def test_select_evaluation_puts_chatter_beyond_the_base_before_error():
+    evaluations = {"base": _evaluation(0.125, -3.6),
+                   "results": [_evaluation(0.25, -4.0), _evaluation(0.125, -3.5), _evaluation(0.0, -3.4),
+                               _evaluation(0.125, -3.5)]}
+    # index 0 has the lowest error but more limit cycles than the base; 1, 2 and 3 have none beyond it
+    assert T.select_evaluation(evaluations) == 1
+    evaluations["results"][2]["mean_log10"] = -3.55
+    assert T.select_evaluation(evaluations) == 2
+    with pytest.raises(ValueError, match="no evaluation"):
+        T.select_evaluation({"base": _evaluation(0.0, -3.0), "results": []})
+
+
+def test_select_best_exports_the_selected_evaluations_policy(hyperparams, tmp_path, monkeypatch):
+    path = hyperparams("ppo")
+    table = yaml.safe_load(path.read_text())
+    table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["select"] = "best"
+    path.write_text(yaml.safe_dump(table))
+    monkeypatch.setattr(T, "select_evaluation", lambda evaluations: 0)  # the first evaluation, not the last
+    out = tmp_path / "run"
+    model = T.train("ppo", TASK, "eso-arise", 256, 1, out, progress=False, hyperparams=path)
+    curve = json.loads((out / "evaluations.json").read_text())
+    assert curve["selected"] == 0 and len(curve["results"]) == 4
+    env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
+    again = T.evaluate(load_policy(str(model), env).actor, json.loads((out / "config.json").read_text()))
+    assert again["mean_abs_error"] == curve["results"][0]["mean_abs_error"]
+    assert again["mean_abs_error"] != curve["results"][-1]["mean_abs_error"]
+
+
+def test_a_bad_select_is_refused(hyperparams):
+    path = hyperparams("ppo")
+    table = yaml.safe_load(path.read_text())
+    table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["select"] = "best-ever"
+    path.write_text(yaml.safe_dump(table))
+    with pytest.raises(ValueError, match=r"select must be one of \['last', 'best'\], got 'best-ever'"):
+        T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
