@@ -221,11 +221,12 @@ def format_tables(sweep: Sweep, tables: dict[str, dict[str, Any]], checks: list[
              "better); P(better): probability of improvement over the rival; LC: limit-cycle rate; u_hf: median "
              "RMS of the command above 10 Hz [u/u_max]; u_tv: median command travel [u/u_max per s].", "",
              "## Training runs", "", "| group | seeds | decisions per seed | wall per seed [s] | decisions/s | "
-             "final eval IQM [um], per seed | base alone [um] |", "|---|---|---|---|---|---|---|"]
+             "eval IQM of the zip's policy [um], per seed | base alone [um] |", "|---|---|---|---|---|---|---|"]
     for name, runs in curves.items():
         steps = [r["curve"]["timesteps"][-1] for r in runs]
         walls = [r["curve"]["results"][-1]["wall_s"] for r in runs]
-        finals = ", ".join(_um(r["curve"]["results"][-1]["iqm"] * 1e3) for r in runs)
+        # the evaluation whose policy the zip holds: the last, or the one `select: best` picked
+        finals = ", ".join(_um(r["curve"]["results"][r["curve"].get("selected", -1)]["iqm"] * 1e3) for r in runs)
         base = runs[0]["curve"].get("base")
         lines.append(f"| {labels[name]} | {len(runs)} | {int(np.median(steps))} | {np.median(walls):.0f} | "
                      f"{np.median(steps) / np.median(walls):.0f} | {finals} | "

@@ -143,3 +143,12 @@ def test_a_resampled_sweep_never_reads_a_suites_own_scenarios(tmp_path, tiny_hp)
         S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["robust"], resample=20262))
     with pytest.raises(ValueError, match=re.escape("the suites ['paper'] are the article's fixed cases")):
         S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["paper"], resample=5))
+
+
+def test_the_runs_table_shows_the_evaluation_whose_policy_the_zip_holds(tmp_path, tiny_hp):
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp))
+    curve = {"base": {"iqm": 2e-6}, "timesteps": [64, 128],
+             "results": [{"iqm": 1e-6, "wall_s": 1.0}, {"iqm": 9e-6, "wall_s": 2.0}]}
+    row = "| tiny | 1 | 128 | 2 | 64 | {} | 2 |"
+    assert row.format(9) in A.format_tables(sweep, {}, [], {"tiny": [{"curve": curve}]})
+    assert row.format(1) in A.format_tables(sweep, {}, [], {"tiny": [{"curve": {**curve, "selected": 0}}]})
