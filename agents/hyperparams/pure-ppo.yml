@@ -1,6 +1,9 @@
 # Pure RL (base "none": the action is the whole command) with PPO over 256 native envs and a 5 ms low-pass on
 # the command (the smoothing that kept pure PPO free of limit cycles in results/agents/ablations/residual.md,
-# variant pure-ppo-lp5).
+# variant pure-ppo-lp5). One seed in five of this setting chattered at the end of its run (42 % of the
+# training scenarios; the price c_du = 0.02 did not cure it, ablations/round3-pure.md), so the zip holds the
+# evaluated policy with the fewest limit cycles, then the lowest error, on the run's own evaluation scenarios
+# (select: best, every 250k decisions; training distribution, never a suite).
 ehss_gym/EHSS-Residual-v0:
   n_timesteps: 1000000
   n_envs: 256
@@ -19,4 +22,5 @@ ehss_gym/EHSS-Residual-v0:
   ehss_gym:
     residual: {decision_rate: 1000, tau: 0.005}
     eval_envs: 16
-    checkpoint_freq: 500000
+    checkpoint_freq: 250000
+    select: best

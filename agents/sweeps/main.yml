@@ -43,3 +43,15 @@ groups:
     base: eso-arise-tuned
     hyperparams: agents/hyperparams/gains-ppo.yml
     label: gain-scheduling PPO on eso-arise-tuned (robust)
+  residual-ppo-250hz-wide:
+    algo: ppo
+    env: ehss_gym/EHSS-v0
+    base: eso-arise-tpe-wide
+    hyperparams: agents/hyperparams/residual-ppo-250hz.yml
+    label: residual PPO at 250 Hz on eso-arise-tpe-wide
+  residual-ppo-250hz-realistic:
+    algo: ppo
+    env: ehss_gym/EHSS-Realistic-v0
+    base: eso-arise-tuned-realistic
+    hyperparams: agents/hyperparams/residual-ppo-250hz.yml
+    label: residual PPO at 250 Hz on eso-arise-tuned-realistic
