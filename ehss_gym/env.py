@@ -17,7 +17,7 @@ _REWARD, _TERMINATED, _TRUNCATED = int(L.Out.reward), int(L.Out.terminated), int
 _FAILURE_NAMES = {float(code): name for code, name in enumerate(L.FAILURES)}  # keyed by the failure row's value
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
-#: a step's info from the output rows (a list): one dict display generated from layout's names, since a dict
+#: a step's info from the output rows (a tuple): one dict display generated from layout's names, since a dict
 #: built in a loop costs twice as long (~0.3 us more, a tenth of a step's Python work)
 _step_info = eval("lambda out: {" + "".join(f"{key!r}: out[{row}], " for key, row in L.INFO_ROWS)  # noqa: S307
                   + f"'failure': _FAILURE_NAMES[out[{int(L.Out.failure)}]], "
@@ -133,13 +133,12 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = b = Batch(self.config, 1)
-        # views into the batch of one, and the kernel's machine code for its arrays, so that a step reads and
-        # writes no more than it must and skips numba's type dispatch
+        # the kernel's machine code for the batch's arrays and a float action, so that a step skips numba's type
+        # dispatch, and a view of the observation it writes
         self._out = b.buf[:L.N_OUT, 0]
-        self._act = b.act
         self._obs = b.obs[0]
-        self._step_args = (b.buf, b.sig, b.obs, 0)
-        self._step_kernel = K.compiled_for(K.run, *self._step_args)
+        self._step_args = (b.buf, b.sig, b.obs, b.scratch)
+        self._step_kernel = K.compiled_for(K.step_one, *self._step_args, 0.0)
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -174,9 +173,7 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise ValueError(f"action must be finite, got {action!r}")
         else:
             a = check_action(action)
-        self._act[0] = a
-        self._step_kernel(*self._step_args)
-        out = self._out.tolist()
+        out = self._step_kernel(*self._step_args, a)
         info = _step_info(out)
         if self.render_mode is not None:
             self._record(info)

@@ -13,6 +13,11 @@ RK4 stage; in numpy, per-step dispatch of small arrays costs ~20x CartPole's ste
 envs (env-outer, substeps inner, each env in registers) costs about a microsecond per env-step on the article's
 task, Python side included (results/benchmarks.md). Each env is integrated independently, with its own number
 of substeps, so a batch result never depends on the others, nor on how many threads share the batch.
+
+The kernels and the physics they inline are compiled without numba's reference counting (`_nrt=False`): they
+allocate nothing (the caller hands in the scratch, `scratch`), and the counting of every array view they take
+(a signal, a scratch row) cost an atomic increment and decrement each, about a quarter of a single env's kernel
+call on 2 shared cores (a perf profile: 23 % of its samples in NRT_incref/NRT_decref).
 """
 
 from __future__ import annotations
@@ -22,8 +27,10 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import physics, signals
+from .layout import N_OUT, In
 from .targets import compile_for, cpu_jit
 
 # numba's own choice would be OpenMP where libgomp is found, whose threads spin while they wait: on a busy machine
@@ -35,34 +42,48 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 _run_env = compile_for(physics.SOURCE, cpu_jit(physics.INLINE), signals.CPU)["_run_env"]
 
-#: envs per block of the threaded driver: enough to amortise a block's scratch and scheduling
+#: envs per block of the threaded driver: enough to amortise a block's scheduling
 BLOCK = 64
 
 
-@numba.njit(cache=True)
-def run(buf, sig, obs, mode):
+@numba.njit(cache=True, _nrt=False)
+def run(buf, sig, obs, mode, scr):
     """Reset the envs with buf[In.reset, i] != 0; if mode == 0 also step every other env by one control period
     with the normalised valve command buf[In.action, i] (finite; outside [-1, 1] it is clipped and counted).
 
     Writes the outputs rows of buf and obs[i] (float32) of every env it touched; mode == 1 resets the flagged
-    envs and leaves the others alone. One thread; `run_threads` is the same on numba's threads.
+    envs and leaves the others alone; `scr` is scratch (`scratch`). One thread; `run_threads` is the same on
+    numba's threads.
     """
-    ref = np.empty(5)
-    w = np.empty((3, 6))
     for i in range(buf.shape[1]):
-        _run_env(buf, sig, obs, mode, i, ref, w)
+        _run_env(buf, sig, obs, mode, i, scr[0, 3, :5], scr[0, :3])
 
 
-@numba.njit(cache=True, parallel=True)
-def run_threads(buf, sig, obs, mode):
+@numba.njit(cache=True, parallel=True, _nrt=False)
+def run_threads(buf, sig, obs, mode, scr):
     """`run` with blocks of BLOCK envs spread over numba's threads (`numba.set_num_threads`); bit for bit the
     same per env."""
     n = buf.shape[1]
     for block in numba.prange((n + BLOCK - 1) // BLOCK):
-        ref = np.empty(5)
-        w = np.empty((3, 6))
         for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
-            _run_env(buf, sig, obs, mode, i, ref, w)
+            _run_env(buf, sig, obs, mode, i, scr[block, 3, :5], scr[block, :3])
+
+
+@numba.njit(cache=True, _nrt=False)
+def step_one(buf, sig, obs, scr, action):
+    """Step env 0 (`run` with mode 0 on a batch of one, whose reset flag is clear) with the normalised valve
+    command `action`; returns its output rows buf[:N_OUT, 0] as a tuple (in `layout.Out` order). The single env's
+    step: the action as an argument and the outputs as Python floats spare it writing the one and reading the
+    others through numpy calls of their own."""
+    buf[In.action, 0] = action
+    _run_env(buf, sig, obs, 0, 0, scr[0, 3, :5], scr[0, :3])
+    return to_fixed_tuple(buf[:N_OUT, 0], N_OUT)
+
+
+def scratch(n: int) -> np.ndarray:
+    """The kernels' scratch for a batch of `n` envs: per block of BLOCK envs, the work rows of the signal jets
+    (rows 0-2) and the reference jet (row 3)."""
+    return np.empty(((n + BLOCK - 1) // BLOCK, 4, 6))
 
 
 def compiled_for(dispatcher: numba.core.registry.CPUDispatcher, *args: object) -> Callable[..., None]:

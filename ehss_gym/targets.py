@@ -37,9 +37,10 @@ def compile_for(functions: Iterable[Callable], jit: Callable[[FunctionType], Any
 
 
 def cpu_jit(inline: Iterable[str] = ()) -> Callable[[FunctionType], Any]:
-    """`numba.njit` (cached) for `compile_for`, inlining the functions named in `inline` into their callers
-    (numba's IR inlining: the hot path stays one function with its values in registers)."""
+    """`numba.njit` (cached, without reference counting: the physics allocates nothing, see `ehss_gym.kernel`)
+    for `compile_for`, inlining the functions named in `inline` into their callers (numba's IR inlining: the hot
+    path stays one function with its values in registers)."""
     import numba
 
     names = set(inline)
-    return lambda f: numba.njit(cache=True, inline="always" if f.__name__ in names else "never")(f)
+    return lambda f: numba.njit(cache=True, _nrt=False, inline="always" if f.__name__ in names else "never")(f)

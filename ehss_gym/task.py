@@ -139,6 +139,7 @@ class Batch:
         self.buf = np.zeros((L.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
+        self.scratch = K.scratch(n)
         self.act = self.buf[L.In.action]
         # set only inside `run`, so that a step never resets an env by accident
         self.reset_flags = self.buf[L.In.reset]
@@ -180,7 +181,7 @@ class Batch:
         """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
         mode == 0 step the others; with mode == 1 only the resets happen."""
         if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
-            self._kernel(self.buf, self.sig, self.obs, mode)
+            self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
             return
         if reset is not None:
             self.reset_flags[:] = reset
@@ -188,7 +189,7 @@ class Batch:
         try:
             if self._threads is not None:
                 numba.set_num_threads(self._threads)
-            self._kernel(self.buf, self.sig, self.obs, mode)
+            self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
         finally:
             numba.set_num_threads(before)
             if reset is not None:
