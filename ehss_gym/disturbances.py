@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .signals import AtanSine, Constant, MultiSine, Signal, SmoothSteps, random_multisine, signal_from_dict
-from .trajectories import smooth_level_steps
+from .trajectories import smooth_level_steps, uniform, uniform_in
 
 #: Sampling ranges of the random classes, as (low, high) for uniform draws (integers inclusive).
 #: Units: amplitudes/levels/peaks in N, frequencies and cutoffs in Hz, times in s.
@@ -36,13 +36,9 @@ def paper_force() -> AtanSine:
     return AtanSine(amplitude=20.0, omega=0.8 * np.pi, ramp_tau=1.0)
 
 
-def _uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:
-    return float(rng.uniform(r[0], r[1]))
-
-
 def _sample_constant(rng: np.random.Generator) -> Constant:
     r = FORCE_RANGES["constant"]
-    return Constant(_uniform(rng, r["amplitude"]), ramp_tau=_uniform(rng, r["ramp_tau"]))
+    return Constant(uniform_in(rng, r["amplitude"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_step(rng: np.random.Generator) -> SmoothSteps:
@@ -52,19 +48,19 @@ def _sample_step(rng: np.random.Generator) -> SmoothSteps:
 def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     r = FORCE_RANGES["multisine"]
     n = int(rng.integers(int(r["n_components"][0]), int(r["n_components"][1]), endpoint=True))
-    amps = rng.uniform(0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
+    amps = uniform(rng, 0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
     # Scaling the sum of |amplitudes| bounds |f| by the peak whatever the phases.
-    amps *= _uniform(rng, r["peak"]) / np.sum(np.abs(amps))
-    omegas = 2.0 * np.pi * rng.uniform(*r["frequency"], n)
-    return MultiSine(tuple(amps), tuple(omegas), tuple(rng.uniform(0.0, 2.0 * np.pi, n)),
-                     ramp_tau=_uniform(rng, r["ramp_tau"]))
+    amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
+    omegas = 2.0 * np.pi * uniform(rng, *r["frequency"], n)
+    return MultiSine(tuple(amps), tuple(omegas), tuple(uniform(rng, 0.0, 2.0 * np.pi, n)),
+                     ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_random(rng: np.random.Generator) -> MultiSine:
     r = FORCE_RANGES["random"]
     n = int(rng.integers(int(r["n_components"][0]), int(r["n_components"][1]), endpoint=True))
-    return random_multisine(rng, n, _uniform(rng, r["cutoff"]), _uniform(rng, r["peak"]),
-                            ramp_tau=_uniform(rng, r["ramp_tau"]))
+    return random_multisine(rng, n, uniform_in(rng, r["cutoff"]), uniform_in(rng, r["peak"]),
+                            ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 _MIXED = ("paper", "none", "constant", "step", "multisine", "random")

@@ -25,6 +25,12 @@ P_S_NOMINAL = 7.43e6
 
 VALVE_SIGNS = ("sign", "atan")
 
+# the real-valued fields of PlantParams and their sign conditions
+_POSITIVE = frozenset(("m_p", "A_p", "V_01", "V_02", "beta_e", "k_t", "x_stroke", "valve_tau", "valve_omega",
+                       "valve_zeta", "valve_K", "u_sat", "v_s", "v_eps"))
+_NON_NEGATIVE = frozenset(("k", "f_v", "C_t", "u_dead", "F_c", "F_s", "noise_x", "quant_x", "noise_P", "quant_P"))
+_REAL_SET = _POSITIVE | _NON_NEGATIVE | {"P_s", "P_r", "q_1", "q_2", "P_min"}
+
 #: Largest RK4 step, as h * omega_max [rad], that `PlantParams.substeps` allows. Measured against DOP853
 #: over 3 s (tests/test_kernel.py, README): a 0.08 V square-wave command (valve reversals as steps, the worst
 #: case for the hydraulic mode) gives 5.4e-9 m at h*omega = 0.22 and 3.3e-10 m at 0.11 (beta_e = 2e8), 1.3e-8 m
@@ -124,22 +130,12 @@ class PlantParams:
     n_substeps: int | None = field(default=None)
 
     def __post_init__(self) -> None:
-        positive = ("m_p", "A_p", "V_01", "V_02", "beta_e", "k_t", "x_stroke", "valve_tau", "valve_omega",
-                    "valve_zeta", "valve_K", "u_sat", "v_s", "v_eps")
-        non_negative = ("k", "f_v", "C_t", "u_dead", "F_c", "F_s", "noise_x", "quant_x", "noise_P", "quant_P")
-        for name in positive + non_negative + ("P_s", "P_r", "q_1", "q_2", "P_min"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise TypeError(f"PlantParams.{name} must be a real number, got {value!r}")
-            if math.isnan(value) or (math.isinf(value) and name != "u_sat"):
-                raise ValueError(f"PlantParams.{name} must be finite, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PlantParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in non_negative:
-            if getattr(self, name) < 0:
-                raise ValueError(f"PlantParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in _REAL_FIELDS:
+            object.__setattr__(self, name, _real_field(name, getattr(self, name)))
+        self._check_joint()
+
+    def _check_joint(self) -> None:
+        """The checks that involve more than one real field, or a field that is not real."""
         if not self.P_s > self.P_r:
             raise ValueError(f"PlantParams.P_s must exceed P_r, got P_s={self.P_s!r}, P_r={self.P_r!r}")
         if not self.P_min <= self.P_r:
@@ -169,7 +165,17 @@ class PlantParams:
         unknown = set(changes) - set(_FIELD_NAMES)
         if unknown:
             raise TypeError(f"PlantParams has no field(s) {sorted(unknown)}")
-        return dataclasses.replace(self, **changes)
+        if not changes.keys() <= _REAL_SET:
+            return dataclasses.replace(self, **changes)
+        # real fields only (a scenario draw, at every reset): check just those and the joint conditions, rather
+        # than every field again through __init__ (a third of the cost of drawing a scenario)
+        new = object.__new__(PlantParams)
+        fields = new.__dict__
+        fields.update(self.__dict__)
+        for name, value in changes.items():
+            fields[name] = _real_field(name, value)
+        new._check_joint()
+        return new
 
     def to_dict(self) -> dict[str, Any]:
         """All fields as a plain dict (JSON-serialisable, with u_sat = inf as the float inf)."""
@@ -219,6 +225,21 @@ class PlantParams:
 
 
 _FIELD_NAMES = tuple(f.name for f in dataclasses.fields(PlantParams))
+_REAL_FIELDS = tuple(name for name in _FIELD_NAMES if name in _REAL_SET)
+
+
+def _real_field(name: str, value: Any) -> float:
+    """`value` of the real-valued field `name` as a float, or the error saying what it must be."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise TypeError(f"PlantParams.{name} must be a real number, got {value!r}")
+    if math.isnan(value) or (math.isinf(value) and name != "u_sat"):
+        raise ValueError(f"PlantParams.{name} must be finite, got {value!r}")
+    value = float(value)
+    if name in _POSITIVE and not value > 0:
+        raise ValueError(f"PlantParams.{name} must be > 0, got {value!r}")
+    if name in _NON_NEGATIVE and value < 0:
+        raise ValueError(f"PlantParams.{name} must be >= 0, got {value!r}")
+    return value
 
 
 def theta(p: PlantParams, x: float = 0.0, P1: float | None = None, P2: float | None = None,

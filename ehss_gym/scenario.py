@@ -19,7 +19,7 @@ import numpy as np
 from .disturbances import make_force
 from .params import PlantParams
 from .signals import Signal, signal_from_dict
-from .trajectories import make_trajectory
+from .trajectories import make_trajectory, uniform
 
 #: Default randomisation ranges: name -> (low, high, "uniform" | "log"), over PlantParams fields, in SI units.
 #: The article's alpha bounds (alpha_max/alpha_min = 1.4 on alpha1) imply about +-15 % on theta1; mass, spring,
@@ -128,8 +128,8 @@ class ScenarioSampler:
             changes = {}
             for name, (low, high, dist) in self.ranges.items():
                 if dist == "log":
-                    changes[name] = float(math.exp(rng.uniform(math.log(low), math.log(high))))
+                    changes[name] = math.exp(uniform(rng, math.log(low), math.log(high)))
                 else:
-                    changes[name] = float(rng.uniform(low, high))
+                    changes[name] = uniform(rng, low, high)
             params = params.replace(**changes)
         return Scenario(params, make_trajectory(self.trajectory, rng), make_force(self.force, rng))

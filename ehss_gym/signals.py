@@ -25,6 +25,7 @@ the :class:`Signal` dataclasses are the user-facing, validated, serialisable des
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterable
@@ -269,7 +270,22 @@ def _as_float_tuple(owner: str, name: str, values: Any) -> tuple[float, ...]:
     if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
         # ValueError like every other bad field value, so callers handle one exception type.
         raise ValueError(f"{owner}.{name} must be a sequence of real numbers, got {values!r}")  # noqa: TRY004
-    return tuple(_as_float(owner, f"{name}[{i}]", v) for i, v in enumerate(values))
+    values = tuple(values)
+    try:
+        floats = tuple(map(float, values))
+    except (TypeError, ValueError):
+        floats = ()
+    if len(floats) != len(values) or not all(map(math.isfinite, floats)):
+        # only now name each entry: formatting the names of valid ones cost most of drawing a random signal
+        return tuple(_as_float(owner, f"{name}[{i}]", v) for i, v in enumerate(values))
+    return floats
+
+
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...]:
+    """The field names of a signal dataclass (dataclasses.fields costs a microsecond a call; every reset reports
+    two signals)."""
+    return tuple(f.name for f in fields(cls))
 
 
 class Signal(ABC):
@@ -318,9 +334,9 @@ class Signal(ABC):
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable description (plain floats and lists) with a ``"kind"`` key."""
         d: dict[str, Any] = {"kind": self.kind}
-        for f in fields(self):  # type: ignore[arg-type]
-            v = getattr(self, f.name)
-            d[f.name] = list(v) if isinstance(v, tuple) else v
+        for name in _field_names(type(self)):
+            v = getattr(self, name)
+            d[name] = list(v) if isinstance(v, tuple) else v
         return d
 
     def value(self, t: float | np.ndarray) -> float | np.ndarray:
@@ -436,9 +452,11 @@ class MultiSine(Signal):
                 raise ValueError(f"MultiSine.omegas[{i}] must be >= 0 rad/s, got {w!r}")
 
     def _pack_shape(self, p: np.ndarray) -> None:
-        p[3] = len(self.amplitudes)
-        for i, comp in enumerate(zip(self.amplitudes, self.omegas, self.phases, strict=True)):
-            p[4 + 3 * i : 7 + 3 * i] = comp
+        n = len(self.amplitudes)
+        p[3] = n
+        p[4 : 4 + 3 * n : 3] = self.amplitudes
+        p[5 : 5 + 3 * n : 3] = self.omegas
+        p[6 : 6 + 3 * n : 3] = self.phases
 
 
 @dataclass(frozen=True)
@@ -511,10 +529,11 @@ class SmoothSteps(Signal):
             raise ValueError(f"SmoothSteps.rise_time must be > 0 s, got {rise!r}")
 
     def _pack_shape(self, p: np.ndarray) -> None:
-        p[3] = len(self.times)
+        n = len(self.times)
+        p[3] = n
         p[4] = self.rise_time
-        for i, pair in enumerate(zip(self.times, self.heights, strict=True)):
-            p[5 + 2 * i : 7 + 2 * i] = pair
+        p[5 : 5 + 2 * n : 2] = self.times
+        p[6 : 6 + 2 * n : 2] = self.heights
 
 
 SIGNAL_KINDS: dict[str, type[Signal]] = {
@@ -557,6 +576,13 @@ def sine(
     return MultiSine((amplitude,), (omega,), (phase,), offset=offset, ramp_tau=ramp_tau)
 
 
+def uniform(rng: np.random.Generator, low: float, high: float, size: int | None = None) -> float | np.ndarray:
+    """`rng.uniform(low, high, size)` (finite low <= high) bit for bit, as a float when size is None: numpy
+    computes low + (high - low) * `rng.random()` in the same double operations, and its own call costs 4x this
+    one's ~0.4 us (for a float), a sizeable share of drawing a scenario at every reset."""
+    return low + (high - low) * rng.random(size)
+
+
 def random_multisine(
     rng: np.random.Generator, n_components: int, cutoff_hz: float, peak: float, ramp_tau: float = 0.0
 ) -> MultiSine:
@@ -573,7 +599,7 @@ def random_multisine(
     df = cutoff_hz / n_components
     omegas = 2.0 * np.pi * df * np.arange(1, n_components + 1)
     amps = rng.rayleigh(1.0, n_components)
-    phases = rng.uniform(0.0, 2.0 * np.pi, n_components)
+    phases = uniform(rng, 0.0, 2.0 * np.pi, n_components)
     # 64 samples per period of the highest component bound the missed peak by 1 - cos(pi/64) ~ 0.1 %.
     t = np.linspace(0.0, 1.0 / df, 64 * n_components, endpoint=False)
     shape = amps @ np.sin(np.outer(omegas, t) + phases[:, None])

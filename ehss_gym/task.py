@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -172,7 +173,7 @@ class Batch:
     def _pack(self, i: int, sc: Scenario) -> None:
         p, col = sc.params, self.buf[:, i]
         dt = self.config.dt
-        col[L.Plant.m_p:L.Task.dt] = [value(p, dt) for value in _PLANT_ROWS]
+        col[L.Plant.m_p:L.Task.dt] = _plant_rows(p, dt)
         col[L.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
@@ -200,16 +201,20 @@ class Batch:
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-def _plant_field(name: str) -> Any:
-    return lambda p, dt: getattr(p, name)
+#: the `layout.Plant` rows but substeps, in row order, as one getter of the PlantParams fields of their
+#: names: one C call, where a Python function per row cost ~10 us a load (a vector env under random actions loads
+#: dozens of scenarios per step)
+_PLANT_FIELDS = operator.attrgetter(*(row.name for row in L.Plant if row != L.Plant.substeps))
+_VALVE_SIGN, _SUBSTEPS = L.Plant.valve_sign - L.Plant.m_p, L.Plant.substeps - L.Plant.m_p
 
 
-#: per `layout.Plant` row, in row order, its value for plant `p` at control period `dt` [s]: the PlantParams
-#: field of the row's name, but for two coded rows. Built once: enum lookups cost ~0.2 us each, and a
-#: vector env under random actions loads dozens of scenarios per step.
-_PLANT_ROWS = tuple({"valve_sign": lambda p, dt: VALVE_SIGNS.index(p.valve_sign),
-                     "substeps": lambda p, dt: p.substeps(dt)}.get(row.name, _plant_field(row.name))
-                    for row in L.Plant)
+def _plant_rows(p: PlantParams, dt: float) -> list[float]:
+    """The `layout.Plant` rows of plant `p` at control period `dt` [s]: the PlantParams field of each row's name,
+    valve_sign as its index in VALVE_SIGNS, and substeps = `p.substeps(dt)`."""
+    values = list(_PLANT_FIELDS(p))
+    values[_VALVE_SIGN] = VALVE_SIGNS.index(values[_VALVE_SIGN])
+    values.insert(_SUBSTEPS, p.substeps(dt))
+    return values
 
 
 def _task_row(c: TaskConfig, row: L.Task) -> float:

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .signals import AtanSine, Chirp, MultiSine, Signal, SmoothSteps, random_multisine, signal_from_dict, sine
+from .signals import AtanSine, Chirp, MultiSine, Signal, SmoothSteps, random_multisine, signal_from_dict, sine, uniform
 
 #: Angular frequencies (rad/s) of the article's three reference cases.
 PAPER_CASES: dict[str, float] = {"normal": np.pi, "low": 0.2 * np.pi, "fast": 4.0 * np.pi}
@@ -45,8 +45,9 @@ def paper_trajectory(case: str) -> AtanSine:
     return AtanSine(amplitude=0.01, omega=PAPER_CASES[case], ramp_tau=1.0)
 
 
-def _uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:
-    return float(rng.uniform(r[0], r[1]))
+def uniform_in(rng: np.random.Generator, r: tuple[float, float]) -> float:
+    """A uniform draw over the range r = (low, high)."""
+    return uniform(rng, r[0], r[1])
 
 
 def _integer(rng: np.random.Generator, r: tuple[float, float]) -> int:
@@ -61,39 +62,39 @@ def smooth_level_steps(
     Heights are level differences, so the signal settles on the drawn levels. The first step is delayed to at
     least 4 rise times, which makes the value at t = 0 smaller than 0.04 % of the first level.
     """
-    rise = _uniform(rng, ranges["rise_time"])
+    rise = uniform_in(rng, ranges["rise_time"])
     n = _integer(rng, ranges["n_steps"])
-    first = max(_uniform(rng, ranges["first_time"]), 4.0 * rise)
-    times = first + np.concatenate(([0.0], np.cumsum(rng.uniform(*ranges["spacing"], n - 1))))
-    levels = rng.uniform(*ranges["level"], n)
+    first = max(uniform_in(rng, ranges["first_time"]), 4.0 * rise)
+    times = first + np.concatenate(([0.0], np.cumsum(uniform(rng, *ranges["spacing"], n - 1))))
+    levels = uniform(rng, *ranges["level"], n)
     heights = np.diff(levels, prepend=0.0)
     return SmoothSteps(tuple(times), tuple(heights), rise, ramp_tau=ramp_tau)
 
 
 def _sample_sine(rng: np.random.Generator) -> MultiSine:
     r = TRAJECTORY_RANGES["sine"]
-    return sine(_uniform(rng, r["amplitude"]), 2.0 * np.pi * _uniform(rng, r["frequency"]),
-                _uniform(rng, (0.0, 2.0 * np.pi)), ramp_tau=_uniform(rng, r["ramp_tau"]))
+    return sine(uniform_in(rng, r["amplitude"]), 2.0 * np.pi * uniform_in(rng, r["frequency"]),
+                uniform_in(rng, (0.0, 2.0 * np.pi)), ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     r = TRAJECTORY_RANGES["multisine"]
-    f1 = _uniform(rng, r["fundamental"])
-    n_max = max(1, int(_uniform(rng, r["max_frequency"]) // f1))
+    f1 = uniform_in(rng, r["fundamental"])
+    n_max = max(1, int(uniform_in(rng, r["max_frequency"]) // f1))
     n = min(_integer(rng, r["n_components"]), n_max)
     harmonics = np.sort(rng.choice(np.arange(1, n_max + 1), size=n, replace=False))
-    amps = rng.uniform(0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
+    amps = uniform(rng, 0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
     # Scaling the sum of |amplitudes| bounds |x_d| by the peak whatever the phases.
-    amps *= _uniform(rng, r["peak"]) / np.sum(np.abs(amps))
-    phases = rng.uniform(0.0, 2.0 * np.pi, n)
+    amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
+    phases = uniform(rng, 0.0, 2.0 * np.pi, n)
     return MultiSine(tuple(amps), tuple(2.0 * np.pi * f1 * harmonics), tuple(phases),
-                     ramp_tau=_uniform(rng, r["ramp_tau"]))
+                     ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_chirp(rng: np.random.Generator) -> Chirp:
     r = TRAJECTORY_RANGES["chirp"]
-    return Chirp(_uniform(rng, r["amplitude"]), _uniform(rng, r["f0"]), _uniform(rng, r["f1"]),
-                 _uniform(rng, r["duration"]), ramp_tau=_uniform(rng, r["ramp_tau"]))
+    return Chirp(uniform_in(rng, r["amplitude"]), uniform_in(rng, r["f0"]), uniform_in(rng, r["f1"]),
+                 uniform_in(rng, r["duration"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_steps(rng: np.random.Generator) -> SmoothSteps:
@@ -102,8 +103,8 @@ def _sample_steps(rng: np.random.Generator) -> SmoothSteps:
 
 def _sample_random(rng: np.random.Generator) -> MultiSine:
     r = TRAJECTORY_RANGES["random"]
-    return random_multisine(rng, _integer(rng, r["n_components"]), _uniform(rng, r["cutoff"]),
-                            _uniform(rng, r["peak"]), ramp_tau=_uniform(rng, r["ramp_tau"]))
+    return random_multisine(rng, _integer(rng, r["n_components"]), uniform_in(rng, r["cutoff"]),
+                            uniform_in(rng, r["peak"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_paper(rng: np.random.Generator) -> AtanSine:

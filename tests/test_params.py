@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
@@ -61,6 +62,16 @@ def test_substeps_follow_the_fastest_mode():
 def test_bad_parameters_name_themselves(changes, error, message):
     with pytest.raises(error, match=re.escape(message)):
         PlantParams(**changes)
+    with pytest.raises(error, match=re.escape(message)):  # replace checks only what changes, as strictly
+        PlantParams().replace(**changes)
+
+
+def test_replace_is_construction_with_the_changes():
+    p = PlantParams(valve_order=2, delay_steps=1)
+    changed = p.replace(m_p=0.7, k=10000, beta_e=np.float64(1e9))
+    assert changed == PlantParams(valve_order=2, delay_steps=1, m_p=0.7, k=10000, beta_e=1e9)
+    assert type(changed.k) is float and type(changed.beta_e) is float
+    assert p.m_p == PlantParams().m_p  # the original is left alone
 
 
 def test_dict_round_trip_and_unknown_keys():

@@ -28,6 +28,7 @@ from ehss_gym.signals import (
     signal_from_dict,
     signal_value,
     sine,
+    uniform,
 )
 from ehss_gym.trajectories import PAPER_CASES, TRAJECTORY_CLASSES, make_trajectory, paper_trajectory
 
@@ -278,3 +279,13 @@ def test_force_samplers_stay_in_range(name: str) -> None:
         assert abs(f[0]) < 0.1, sig
         if isinstance(sig, MultiSine):
             assert max(sig.omegas, default=0.0) <= 2 * math.pi * 5.0 + 1e-9, sig
+
+
+def test_uniform_draws_what_generator_uniform_draws():
+    """Bit for bit, scalars and arrays, so that the scenarios drawn with it are those drawn with numpy's."""
+    for low, high in [(0.65, 0.88), (-40.0, 40.0), (0.0, 2.0 * np.pi), (1e-300, 1e300), (0.1, 0.1), (0.0, 5e-12)]:
+        ours, numpys = np.random.default_rng(9), np.random.default_rng(9)
+        for _ in range(200):
+            a, b = uniform(ours, low, high), numpys.uniform(low, high)
+            assert type(a) is float and a == b
+        assert np.array_equal(uniform(ours, low, high, 50), numpys.uniform(low, high, 50))
