@@ -22,6 +22,7 @@ call on 2 shared cores (a perf profile: 23 % of its samples in NRT_incref/NRT_de
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 
@@ -78,6 +79,15 @@ def step_one(buf, sig, obs, scr, action):
     buf[In.action, 0] = action
     _run_env(buf, sig, obs, 0, 0, scr[0, 3, :5], scr[0, :3])
     return to_fixed_tuple(buf[:N_OUT, 0], N_OUT)
+
+
+@numba.njit(cache=True, _nrt=False)
+def all_finite(x):
+    """Whether every entry of the 1-D array `x` is finite (numpy's isfinite().all() costs 20x this call)."""
+    for value in x:
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 def scratch(n: int) -> np.ndarray:

@@ -8,10 +8,16 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from . import kernel as K
 from . import layout as L
 from .task import Batch, TaskConfig
 
 _FAILURES = np.array(L.FAILURES, dtype=object)
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+# output rows as plain ints (an IntEnum member costs a lookup each time), terminated to clipped consecutive
+_REWARD, _TERMINATED, _FAILURE, _CLIPPED, _T = (int(L.Out.reward), int(L.Out.terminated), int(L.Out.failure),
+                                                int(L.Out.clipped), int(L.Out.t))
+assert (L.Out.truncated, L.Out.failure) == (_TERMINATED + 1, _TERMINATED + 2) and _CLIPPED == _TERMINATED + 3
 
 
 class EHSSVectorEnv(VectorEnv):
@@ -50,6 +56,7 @@ class EHSSVectorEnv(VectorEnv):
         if autoreset_mode not in modes.values():
             raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
         self.metadata = {"autoreset_mode": autoreset_mode, "render_modes": []}
+        self._same_step = autoreset_mode == AutoresetMode.SAME_STEP
         self.render_mode = None
         self.num_envs = int(num_envs)
         self.config = TaskConfig(**kwargs)
@@ -100,24 +107,29 @@ class EHSSVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, b = self.num_envs, self._batch
-        a = np.asarray(actions, dtype=np.float64)
+        # every numpy call on these small arrays costs ~0.3-1.5 us, which is what a step of few envs costs: hence
+        # count_nonzero for any(), one comparison for all four flags, a compiled finiteness check
+        a = actions if type(actions) is np.ndarray and actions.dtype in _FLOATS else np.asarray(actions, np.float64)
         if a.shape != (n, 1) and a.shape != (n,):
             raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
-        a = a.reshape(n)
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a))
-            raise ValueError(f"actions must be finite; env(s) {bad.tolist()} got {a[bad].tolist()}")
-        b.act[:] = a
-        resets = np.flatnonzero(self._autoreset) if self._autoreset.any() else ()
+        b.act[:] = a.reshape(n)
+        if not K.all_finite(b.act):
+            bad = np.flatnonzero(~np.isfinite(b.act))
+            raise ValueError(f"actions must be finite; env(s) {bad.tolist()} got {b.act[bad].tolist()}")
+        resets = np.flatnonzero(self._autoreset) if np.count_nonzero(self._autoreset) else ()
         for i in resets:
             b.load(i)
         b.run(0, reset=self._autoreset if len(resets) else None)
-        out, info = self._outputs()
-        reward, terminated, truncated = out[L.Out.reward], out[L.Out.terminated] != 0, out[L.Out.truncated] != 0
+        out = b.buf[:L.N_OUT].copy()
+        terminated, truncated, failed, clipped = out[_TERMINATED:_CLIPPED + 1] != 0.0
+        info = self._info(out)
+        info["failure"] = _FAILURES[out[_FAILURE].astype(np.intp)] if np.count_nonzero(failed) \
+            else self._no_failure.copy()
+        info["clipped"] = clipped
         if len(resets):
             self._add_scenarios(info, resets)
         ended = terminated | truncated
-        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and ended.any():
+        if self._same_step and np.count_nonzero(ended):
             final_obs = b.obs.copy()
             info["final_obs"] = np.full(n, None, dtype=object)
             for i in np.flatnonzero(ended):
@@ -134,16 +146,7 @@ class EHSSVectorEnv(VectorEnv):
             self._autoreset[:] = False
         else:
             self._autoreset = ended
-        return b.obs.copy(), reward, terminated, truncated, info
-
-    def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
-        """One copy of the output rows, and the step info as views into it."""
-        out = self._batch.buf[:L.N_OUT].copy()
-        info = self._info(out)
-        fail = out[L.Out.failure]
-        info["failure"] = _FAILURES[fail.astype(np.intp)] if fail.any() else self._no_failure.copy()
-        info["clipped"] = out[L.Out.clipped] != 0
-        return out, info
+        return b.obs.copy(), out[_REWARD], terminated, truncated, info
 
     def _add_scenarios(self, info: dict[str, Any], idx: np.ndarray) -> None:
         scen = np.full(self.num_envs, None, dtype=object)
@@ -154,7 +157,7 @@ class EHSSVectorEnv(VectorEnv):
         info["scenario"], info["_scenario"] = scen, mask
 
     def _info(self, out: np.ndarray | None = None) -> dict[str, Any]:
-        """The layout.INFO_ROWS entries as views into `out` (a copy of the output rows; made here if not given)."""
+        """The layout.INFO_KEYS entries as views into `out` (a copy of the output rows; made here if not given)."""
         if out is None:
             out = self._batch.buf[:L.N_OUT].copy()
-        return {key: out[row] for key, row in L.INFO_ROWS}
+        return dict(zip(L.INFO_KEYS, out[_T:], strict=True))

@@ -208,6 +208,8 @@ def test_action_clipping_is_counted_and_nan_raises():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=re.escape("actions must be finite; env(s) [1] got [inf]")):
         vec.step(np.array([[0.0], [np.inf]]))
+    with pytest.raises(ValueError, match=re.escape("actions must be finite; env(s) [0] got [nan]")):
+        vec.step(np.array([np.nan, 0.5], dtype=np.float32))
     with pytest.raises(ValueError, match=re.escape("actions must have shape (2, 1), got (3, 1)")):
         vec.step(np.zeros((3, 1)))
 
