@@ -13,15 +13,14 @@ from . import layout as L
 from .task import Batch, TaskConfig
 
 # the output rows a step reads, as plain ints (see layout.INFO_ROWS)
-_REWARD, _TERMINATED, _TRUNCATED = int(L.Out.reward), int(L.Out.terminated), int(L.Out.truncated)
-_FAILURE_NAMES = {float(code): name for code, name in enumerate(L.FAILURES)}  # keyed by the failure row's value
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
-#: a step's info from the output rows (a tuple): one dict display generated from layout's names, since a dict
-#: built in a loop costs twice as long (~0.3 us more, a tenth of a step's Python work)
-_step_info = eval("lambda out: {" + "".join(f"{key!r}: out[{row}], " for key, row in L.INFO_ROWS)  # noqa: S307
-                  + f"'failure': _FAILURE_NAMES[out[{int(L.Out.failure)}]], "
-                  + f"'clipped': out[{int(L.Out.clipped)}] != 0.0}}", {"_FAILURE_NAMES": _FAILURE_NAMES})
+#: a step's info from the info rows (a tuple, in INFO_KEYS' order), the failure code and the clipped flag: one dict
+#: display generated from layout's names, since a dict built in a loop costs twice as long (~0.3 us more, a tenth
+#: of a step's Python work)
+_step_info = eval("lambda rows, failure, clipped: {"  # noqa: S307
+                  + "".join(f"{key!r}: rows[{j}], " for j, key in enumerate(L.INFO_KEYS))
+                  + "'failure': _FAILURES[failure], 'clipped': clipped}", {"_FAILURES": L.FAILURES})
 
 
 def check_action(action: Any) -> float:
@@ -173,11 +172,11 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise ValueError(f"action must be finite, got {action!r}")
         else:
             a = check_action(action)
-        out = self._step_kernel(*self._step_args, a)
-        info = _step_info(out)
+        reward, terminated, truncated, failure, clipped, rows = self._step_kernel(*self._step_args, a)
+        info = _step_info(rows, failure, clipped)
         if self.render_mode is not None:
             self._record(info)
-        return self._obs.copy(), out[_REWARD], out[_TERMINATED] != 0.0, out[_TRUNCATED] != 0.0, info
+        return self._obs.copy(), reward, terminated, truncated, info
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))

@@ -31,7 +31,7 @@ import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import physics, signals
-from .layout import N_OUT, In
+from .layout import N_OUT, In, Out
 from .targets import compile_for, cpu_jit
 
 # numba's own choice would be OpenMP where libgomp is found, whose threads spin while they wait: on a busy machine
@@ -42,6 +42,8 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 _run_env = compile_for(physics.SOURCE, cpu_jit(physics.INLINE), signals.CPU)["_run_env"]
+
+_N_INFO = N_OUT - Out.t
 
 #: envs per block of the threaded driver: enough to amortise a block's scheduling
 BLOCK = 64
@@ -73,12 +75,13 @@ def run_threads(buf, sig, obs, mode, scr):
 @numba.njit(cache=True, _nrt=False)
 def step_one(buf, sig, obs, scr, action):
     """Step env 0 (`run` with mode 0 on a batch of one, whose reset flag is clear) with the normalised valve
-    command `action`; returns its output rows buf[:N_OUT, 0] as a tuple (in `layout.Out` order). The single env's
-    step: the action as an argument and the outputs as Python floats spare it writing the one and reading the
-    others through numpy calls of their own."""
+    command `action`; returns its outputs as (reward, terminated, truncated, failure code, clipped, the info rows
+    buf[Out.t:N_OUT, 0] as a tuple), flags as bools. The single env's step: the action as an argument and the
+    outputs as Python objects spare it writing the one and reading and converting the others itself."""
     buf[In.action, 0] = action
     _run_env(buf, sig, obs, 0, 0, scr[0, 3, :5], scr[0, :3])
-    return to_fixed_tuple(buf[:N_OUT, 0], N_OUT)
+    return (buf[Out.reward, 0], buf[Out.terminated, 0] != 0.0, buf[Out.truncated, 0] != 0.0,
+            int(buf[Out.failure, 0]), buf[Out.clipped, 0] != 0.0, to_fixed_tuple(buf[Out.t:N_OUT, 0], _N_INFO))
 
 
 @numba.njit(cache=True, _nrt=False)
