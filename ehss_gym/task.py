@@ -186,13 +186,15 @@ class Batch:
             return
         if reset is not None:
             self.reset_flags[:] = reset
-        before = numba.get_num_threads()
+        # the thread count only where this batch sets its own: reading and setting it costs ~2-5 us a reset
+        before = None if self._threads is None else numba.get_num_threads()
         try:
-            if self._threads is not None:
+            if before is not None:
                 numba.set_num_threads(self._threads)
             self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
         finally:
-            numba.set_num_threads(before)
+            if before is not None:
+                numba.set_num_threads(before)
             if reset is not None:
                 self.reset_flags[:] = 0.0
 
