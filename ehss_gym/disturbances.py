@@ -11,7 +11,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .signals import AtanSine, Constant, MultiSine, Signal, SmoothSteps, random_multisine, signal_from_dict
+from .signals import (
+    AtanSine,
+    Constant,
+    MultiSine,
+    Signal,
+    SmoothSteps,
+    random_multisine,
+    random_signs,
+    signal_from_dict,
+)
 from .trajectories import smooth_level_steps, uniform, uniform_in
 
 #: Sampling ranges of the random classes, as (low, high) for uniform draws (integers inclusive).
@@ -48,7 +57,7 @@ def _sample_step(rng: np.random.Generator) -> SmoothSteps:
 def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     r = FORCE_RANGES["multisine"]
     n = int(rng.integers(int(r["n_components"][0]), int(r["n_components"][1]), endpoint=True))
-    amps = uniform(rng, 0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
+    amps = uniform(rng, 0.2, 1.0, n) * random_signs(rng, n)
     # Scaling the sum of |amplitudes| bounds |f| by the peak whatever the phases.
     amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
     omegas = 2.0 * np.pi * uniform(rng, *r["frequency"], n)

@@ -583,6 +583,15 @@ def uniform(rng: np.random.Generator, low: float, high: float, size: int | None 
     return low + (high - low) * rng.random(size)
 
 
+_SIGNS = np.array([-1.0, 1.0])
+
+
+def random_signs(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n signs -1.0 or +1.0 as `rng.choice([-1.0, 1.0], n)` draws them, bit for bit (it indexes by
+    `rng.integers(0, 2, n)`), at a fifth of its ~11 us."""
+    return _SIGNS[rng.integers(0, 2, n)]
+
+
 def random_multisine(
     rng: np.random.Generator, n_components: int, cutoff_hz: float, peak: float, ramp_tau: float = 0.0
 ) -> MultiSine:

@@ -13,7 +13,18 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .signals import AtanSine, Chirp, MultiSine, Signal, SmoothSteps, random_multisine, signal_from_dict, sine, uniform
+from .signals import (
+    AtanSine,
+    Chirp,
+    MultiSine,
+    Signal,
+    SmoothSteps,
+    random_multisine,
+    random_signs,
+    signal_from_dict,
+    sine,
+    uniform,
+)
 
 #: Angular frequencies (rad/s) of the article's three reference cases.
 PAPER_CASES: dict[str, float] = {"normal": np.pi, "low": 0.2 * np.pi, "fast": 4.0 * np.pi}
@@ -67,7 +78,8 @@ def smooth_level_steps(
     first = max(uniform_in(rng, ranges["first_time"]), 4.0 * rise)
     times = first + np.concatenate(([0.0], np.cumsum(uniform(rng, *ranges["spacing"], n - 1))))
     levels = uniform(rng, *ranges["level"], n)
-    heights = np.diff(levels, prepend=0.0)
+    # levels minus the levels before them: np.diff(levels, prepend=0.0), which costs 4x this
+    heights = levels - np.concatenate(([0.0], levels[:-1]))
     return SmoothSteps(tuple(times), tuple(heights), rise, ramp_tau=ramp_tau)
 
 
@@ -83,7 +95,7 @@ def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     n_max = max(1, int(uniform_in(rng, r["max_frequency"]) // f1))
     n = min(_integer(rng, r["n_components"]), n_max)
     harmonics = np.sort(rng.choice(np.arange(1, n_max + 1), size=n, replace=False))
-    amps = uniform(rng, 0.2, 1.0, n) * rng.choice([-1.0, 1.0], n)
+    amps = uniform(rng, 0.2, 1.0, n) * random_signs(rng, n)
     # Scaling the sum of |amplitudes| bounds |x_d| by the peak whatever the phases.
     amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
     phases = uniform(rng, 0.0, 2.0 * np.pi, n)

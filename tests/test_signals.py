@@ -24,6 +24,7 @@ from ehss_gym.signals import (
     MultiSine,
     Signal,
     SmoothSteps,
+    random_signs,
     signal_derivs,
     signal_from_dict,
     signal_value,
@@ -289,3 +290,10 @@ def test_uniform_draws_what_generator_uniform_draws():
             a, b = uniform(ours, low, high), numpys.uniform(low, high)
             assert type(a) is float and a == b
         assert np.array_equal(uniform(ours, low, high, 50), numpys.uniform(low, high, 50))
+
+
+def test_random_signs_draw_what_generator_choice_draws():
+    ours, numpys = np.random.default_rng(4), np.random.default_rng(4)
+    for n in (1, 2, 3, 7, 40):
+        assert np.array_equal(random_signs(ours, n), numpys.choice([-1.0, 1.0], n))
+    assert ours.random() == numpys.random()  # and leave the generator where it leaves it
