@@ -20,8 +20,9 @@ from .signals import (
     random_multisine,
     random_signs,
     signal_from_dict,
+    uniform,
 )
-from .trajectories import smooth_level_steps, uniform, uniform_in
+from .trajectories import smooth_level_steps, uniform_in
 
 #: Sampling ranges of the random classes, as (low, high) for uniform draws (integers inclusive).
 #: Units: amplitudes/levels/peaks in N, frequencies and cutoffs in Hz, times in s.
