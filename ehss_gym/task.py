@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -139,6 +140,7 @@ class Batch:
         self.buf = np.zeros((L.N_ROWS, n), order="F")
         self.sig = np.zeros((2, n, SIG_LEN))
         self.obs = np.zeros((n, self.n_obs), dtype=np.float32)
+        self.scratch = K.scratch(n)
         self.act = self.buf[L.In.action]
         # set only inside `run`, so that a step never resets an env by accident
         self.reset_flags = self.buf[L.In.reset]
@@ -171,7 +173,7 @@ class Batch:
     def _pack(self, i: int, sc: Scenario) -> None:
         p, col = sc.params, self.buf[:, i]
         dt = self.config.dt
-        col[L.Plant.m_p:L.Task.dt] = [value(p, dt) for value in _PLANT_ROWS]
+        col[L.Plant.m_p:L.Task.dt] = _plant_rows(p, dt)
         col[L.Task.dt:] = self._task_rows
         self.sig[0, i] = sc.trajectory.pack()
         self.sig[1, i] = sc.force.pack()
@@ -180,17 +182,19 @@ class Batch:
         """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
         mode == 0 step the others; with mode == 1 only the resets happen."""
         if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
-            self._kernel(self.buf, self.sig, self.obs, mode)
+            self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
             return
         if reset is not None:
             self.reset_flags[:] = reset
-        before = numba.get_num_threads()
+        # the thread count only where this batch sets its own: reading and setting it costs ~2-5 us a reset
+        before = None if self._threads is None else numba.get_num_threads()
         try:
-            if self._threads is not None:
+            if before is not None:
                 numba.set_num_threads(self._threads)
-            self._kernel(self.buf, self.sig, self.obs, mode)
+            self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
         finally:
-            numba.set_num_threads(before)
+            if before is not None:
+                numba.set_num_threads(before)
             if reset is not None:
                 self.reset_flags[:] = 0.0
 
@@ -199,16 +203,20 @@ class Batch:
         return {"params": sc.params.physical(), "scenario": sc.to_dict()}
 
 
-def _plant_field(name: str) -> Any:
-    return lambda p, dt: getattr(p, name)
+#: the `layout.Plant` rows but substeps, in row order, as one getter of the PlantParams fields of their
+#: names: one C call, where a Python function per row cost ~10 us a load (a vector env under random actions loads
+#: dozens of scenarios per step)
+_PLANT_FIELDS = operator.attrgetter(*(row.name for row in L.Plant if row != L.Plant.substeps))
+_VALVE_SIGN, _SUBSTEPS = L.Plant.valve_sign - L.Plant.m_p, L.Plant.substeps - L.Plant.m_p
 
 
-#: per `layout.Plant` row, in row order, its value for plant `p` at control period `dt` [s]: the PlantParams
-#: field of the row's name, but for two coded rows. Built once: enum lookups cost ~0.2 us each, and a
-#: vector env under random actions loads dozens of scenarios per step.
-_PLANT_ROWS = tuple({"valve_sign": lambda p, dt: VALVE_SIGNS.index(p.valve_sign),
-                     "substeps": lambda p, dt: p.substeps(dt)}.get(row.name, _plant_field(row.name))
-                    for row in L.Plant)
+def _plant_rows(p: PlantParams, dt: float) -> list[float]:
+    """The `layout.Plant` rows of plant `p` at control period `dt` [s]: the PlantParams field of each row's name,
+    valve_sign as its index in VALVE_SIGNS, and substeps = `p.substeps(dt)`."""
+    values = list(_PLANT_FIELDS(p))
+    values[_VALVE_SIGN] = VALVE_SIGNS.index(values[_VALVE_SIGN])
+    values.insert(_SUBSTEPS, p.substeps(dt))
+    return values
 
 
 def _task_row(c: TaskConfig, row: L.Task) -> float:

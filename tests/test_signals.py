@@ -24,10 +24,12 @@ from ehss_gym.signals import (
     MultiSine,
     Signal,
     SmoothSteps,
+    random_signs,
     signal_derivs,
     signal_from_dict,
     signal_value,
     sine,
+    uniform,
 )
 from ehss_gym.trajectories import PAPER_CASES, TRAJECTORY_CLASSES, make_trajectory, paper_trajectory
 
@@ -278,3 +280,20 @@ def test_force_samplers_stay_in_range(name: str) -> None:
         assert abs(f[0]) < 0.1, sig
         if isinstance(sig, MultiSine):
             assert max(sig.omegas, default=0.0) <= 2 * math.pi * 5.0 + 1e-9, sig
+
+
+def test_uniform_draws_what_generator_uniform_draws():
+    """Bit for bit, scalars and arrays, so that the scenarios drawn with it are those drawn with numpy's."""
+    for low, high in [(0.65, 0.88), (-40.0, 40.0), (0.0, 2.0 * np.pi), (1e-300, 1e300), (0.1, 0.1), (0.0, 5e-12)]:
+        ours, numpys = np.random.default_rng(9), np.random.default_rng(9)
+        for _ in range(200):
+            a, b = uniform(ours, low, high), numpys.uniform(low, high)
+            assert type(a) is float and a == b
+        assert np.array_equal(uniform(ours, low, high, 50), numpys.uniform(low, high, 50))
+
+
+def test_random_signs_draw_what_generator_choice_draws():
+    ours, numpys = np.random.default_rng(4), np.random.default_rng(4)
+    for n in (1, 2, 3, 7, 40):
+        assert np.array_equal(random_signs(ours, n), numpys.choice([-1.0, 1.0], n))
+    assert ours.random() == numpys.random()  # and leave the generator where it leaves it
