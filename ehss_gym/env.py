@@ -12,7 +12,6 @@ from . import kernel as K
 from . import layout as L
 from .task import Batch, TaskConfig
 
-# the output rows a step reads, as plain ints (see layout.INFO_ROWS)
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
 #: a step's info from the info rows (a tuple, in INFO_KEYS' order), the failure code and the clipped flag: one dict

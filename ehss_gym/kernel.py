@@ -14,7 +14,7 @@ envs (env-outer, substeps inner, each env in registers) costs about a microsecon
 task, Python side included (results/benchmarks.md). Each env is integrated independently, with its own number
 of substeps, so a batch result never depends on the others, nor on how many threads share the batch.
 
-The kernels and the physics they inline are compiled without numba's reference counting (`_nrt=False`): they
+The kernels and the physics they inline are compiled without numba's reference counting (`targets.NRT_OFF`): they
 allocate nothing (the caller hands in the scratch, `scratch`), and the counting of every array view they take
 (a signal, a scratch row) cost an atomic increment and decrement each, about a quarter of a single env's kernel
 call on 2 shared cores (a perf profile: 23 % of its samples in NRT_incref/NRT_decref).
@@ -32,7 +32,7 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import physics, signals
 from .layout import N_OUT, In, Out
-from .targets import compile_for, cpu_jit
+from .targets import NRT_OFF, compile_for, cpu_jit
 
 # numba's own choice would be OpenMP where libgomp is found, whose threads spin while they wait: on a busy machine
 # (measured on 2 shared cores) that made 2 threads 5x slower than one, where workqueue's gave 1.4x faster. Only if
@@ -49,7 +49,7 @@ _N_INFO = N_OUT - Out.t
 BLOCK = 64
 
 
-@numba.njit(cache=True, _nrt=False)
+@numba.njit(cache=True, **NRT_OFF)
 def run(buf, sig, obs, mode, scr):
     """Reset the envs with buf[In.reset, i] != 0; if mode == 0 also step every other env by one control period
     with the normalised valve command buf[In.action, i] (finite; outside [-1, 1] it is clipped and counted).
@@ -62,7 +62,7 @@ def run(buf, sig, obs, mode, scr):
         _run_env(buf, sig, obs, mode, i, scr[0, 3, :5], scr[0, :3])
 
 
-@numba.njit(cache=True, parallel=True, _nrt=False)
+@numba.njit(cache=True, parallel=True, **NRT_OFF)
 def run_threads(buf, sig, obs, mode, scr):
     """`run` with blocks of BLOCK envs spread over numba's threads (`numba.set_num_threads`); bit for bit the
     same per env."""
@@ -72,7 +72,7 @@ def run_threads(buf, sig, obs, mode, scr):
             _run_env(buf, sig, obs, mode, i, scr[block, 3, :5], scr[block, :3])
 
 
-@numba.njit(cache=True, _nrt=False)
+@numba.njit(cache=True, **NRT_OFF)
 def step_one(buf, sig, obs, scr, action):
     """Step env 0 (`run` with mode 0 on a batch of one, whose reset flag is clear) with the normalised valve
     command `action`; returns its outputs as (reward, terminated, truncated, failure code, clipped, the info rows
@@ -84,7 +84,7 @@ def step_one(buf, sig, obs, scr, action):
             int(buf[Out.failure, 0]), buf[Out.clipped, 0] != 0.0, to_fixed_tuple(buf[Out.t:N_OUT, 0], _N_INFO))
 
 
-@numba.njit(cache=True, _nrt=False)
+@numba.njit(cache=True, **NRT_OFF)
 def all_finite(x):
     """Whether every entry of the 1-D array `x` is finite (numpy's isfinite().all() costs 20x this call)."""
     for value in x:

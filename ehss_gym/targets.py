@@ -36,6 +36,20 @@ def compile_for(functions: Iterable[Callable], jit: Callable[[FunctionType], Any
     return result
 
 
+def _nrt_off() -> dict[str, bool]:
+    """numba's option to compile without reference counting, `_nrt=False`, where this numba has it: it is a
+    private option (numba 0.68 has it), so a numba without it compiles with counting: slower, the same numbers."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:
+        return {}
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+
+
+#: keyword arguments of `numba.njit` for the CPU kernels: no reference counting where numba offers it
+NRT_OFF = _nrt_off()
+
+
 def cpu_jit(inline: Iterable[str] = ()) -> Callable[[FunctionType], Any]:
     """`numba.njit` (cached, without reference counting: the physics allocates nothing, see `ehss_gym.kernel`)
     for `compile_for`, inlining the functions named in `inline` into their callers (numba's IR inlining: the hot
@@ -43,4 +57,4 @@ def cpu_jit(inline: Iterable[str] = ()) -> Callable[[FunctionType], Any]:
     import numba
 
     names = set(inline)
-    return lambda f: numba.njit(cache=True, _nrt=False, inline="always" if f.__name__ in names else "never")(f)
+    return lambda f: numba.njit(cache=True, **NRT_OFF, inline="always" if f.__name__ in names else "never")(f)

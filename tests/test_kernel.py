@@ -380,3 +380,13 @@ def test_cavitation_floor_holds_an_expanding_chamber():
     env.reset(seed=0)
     P1 = [env.step(np.zeros(1, dtype=np.float32))[4]["P1"] for _ in range(200)]
     assert min(P1) == 5e4 and sum(p == 5e4 for p in P1) >= 3
+
+
+def test_reference_counting_is_off_where_numba_offers_it_and_left_on_where_not(monkeypatch):
+    import numba.core.cpu
+
+    from ehss_gym import targets
+
+    assert targets._nrt_off() == {"_nrt": False}  # numba 0.68 has the private option
+    monkeypatch.setattr(numba.core.cpu, "CPUTargetOptions", type("WithoutNrt", (), {}))
+    assert targets._nrt_off() == {}
