@@ -56,6 +56,11 @@ def load_plan(path: str | Path) -> dict[str, Any]:
     if not isinstance(plan, dict) or set(plan) != _PLAN_KEYS:
         raise ValueError(f"{path}: a plan needs exactly the keys {sorted(_PLAN_KEYS)}, got "
                          f"{sorted(plan) if isinstance(plan, dict) else plan!r}")
+    from baselines import list_policies, list_rivals
+
+    if plan["base"] not in list_policies() + list_rivals():
+        raise ValueError(f"{path}: base must be a base controller {list_policies() + list_rivals()} (it is scored "
+                         f"alone beside the variants; a pure-RL variant sets base: none itself), got {plan['base']!r}")
     for name, v in plan["variants"].items():
         trained = isinstance(v, dict) and {"algo", "runs"} <= set(v) <= {"algo", "runs", "base"}
         if not trained and not (isinstance(v, dict) and {"algo", "hyperparams"} <= set(v) <= {"algo", "hyperparams",
@@ -186,6 +191,9 @@ def ablate(plan_path: str | Path, out: str | Path, runs: str | Path | None = Non
     from baselines import make_policy
 
     plan = load_plan(plan_path)
+    unknown = sorted(set(only or ()) - set(plan["variants"]))
+    if unknown:
+        raise ValueError(f"--only: no variant {unknown} in {plan_path}; its variants are {list(plan['variants'])}")
     out = Path(out)
     runs = Path(runs) if runs is not None else out.parent / f"{out.name}-runs"
     path = out.with_suffix(".json")
@@ -223,7 +231,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", default=None, help="folder of the run folders (default <out>-runs)")
     parser.add_argument("--only", nargs="+", default=None, help="run only these variants")
     args = parser.parse_args(argv)
-    ablate(args.plan, args.out, args.runs, args.only)
+    try:
+        ablate(args.plan, args.out, args.runs, args.only)
+    except (ValueError, FileNotFoundError) as err:  # a bad plan or a missing run: one line, not a traceback
+        parser.exit(2, f"python -m agents.ablation: error: {err}\n")
     return 0
 
 

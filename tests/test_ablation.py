@@ -72,3 +72,23 @@ def test_a_larger_e0_flattens_the_observed_noise():
     jitter = ablation.observation_jitter(TASK, "eso-arise", [1e-6, 1e-5], 2, 0, duration=1.3)
     for entry in ablation.E0_ENTRIES:
         assert 0 < jitter["1e-05"][entry] < jitter["1e-06"][entry], entry
+
+
+def test_a_plan_without_a_base_to_score_alone_or_an_unknown_variant_is_refused(tmp_path):
+    plan = yaml.safe_load(open("agents/ablations/round3-pure.yml"))
+    plan["base"] = "none"
+    bad = tmp_path / "plan.yml"
+    bad.write_text(yaml.safe_dump(plan))
+    with pytest.raises(ValueError, match=r"base must be a base controller .* got 'none'"):
+        ablation.load_plan(bad)
+    with pytest.raises(ValueError, match=r"--only: no variant \['nope'\] in .*round3-pure.yml"):
+        ablation.ablate("agents/ablations/round3-pure.yml", tmp_path / "out", only=["nope"])
+    assert not (tmp_path / "out.json").exists()  # refused before anything ran
+
+
+def test_the_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        ablation.main(["agents/ablations/round3-pure.yml", "--out", str(tmp_path / "out"), "--only", "nope"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("python -m agents.ablation: error: --only: no variant ['nope']") and err.count("\n") == 1
