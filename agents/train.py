@@ -427,9 +427,7 @@ class Run:
         saved = {"timesteps": th.tensor(int(self.model.num_timesteps)), "policy": self.model.policy.state_dict()}
         venv = self.model.get_env()
         if isinstance(venv, VecNormalize):
-            rms = venv.obs_rms
-            saved["obs_rms"] = {"mean": th.as_tensor(rms.mean), "var": th.as_tensor(rms.var),
-                                "count": th.tensor(float(rms.count))}
+            saved["obs_rms"] = {name: th.as_tensor(value) for name, value in _obs_rms(venv).items()}
         buf = io.BytesIO()
         th.save(saved, buf)
         write_atomic(self.checkpoints / "best.pt", buf.getvalue())
@@ -444,9 +442,7 @@ class Run:
         self.model.policy.load_state_dict(saved["policy"])
         venv = self.model.get_env()
         if isinstance(venv, VecNormalize):
-            rms = saved["obs_rms"]
-            venv.obs_rms.mean, venv.obs_rms.var = rms["mean"].numpy(), rms["var"].numpy()
-            venv.obs_rms.count = float(rms["count"])
+            _set_obs_rms(venv, {name: value.numpy() for name, value in saved["obs_rms"].items()})
         return index
 
     def save_checkpoint(self) -> None:
@@ -464,8 +460,7 @@ class Run:
         venv = model.get_env()
         if isinstance(venv, VecNormalize):
             buf = io.BytesIO()
-            rms = venv.obs_rms
-            np.savez(buf, mean=rms.mean, var=rms.var, count=np.array(rms.count))
+            np.savez(buf, **_obs_rms(venv))
             write_atomic(self.checkpoints / f"normalize-{k}.npz", buf.getvalue())
         self.state.update(checkpoint=k, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates),
                           episode_num=int(model._episode_num), wall_s=self.elapsed())
@@ -490,8 +485,7 @@ class Run:
         venv = model.get_env()
         if isinstance(venv, VecNormalize):
             with np.load(self.checkpoints / f"normalize-{k}.npz", allow_pickle=False) as data:
-                venv.obs_rms.mean, venv.obs_rms.var = data["mean"].copy(), data["var"].copy()
-                venv.obs_rms.count = float(data["count"])
+                _set_obs_rms(venv, data)
         model.num_timesteps = self.state["num_timesteps"]
         model._n_updates = self.state["n_updates"]
         model._episode_num = self.state["episode_num"]
@@ -499,6 +493,18 @@ class Run:
         keep = [i for i, t in enumerate(self.evaluations["timesteps"]) if t <= model.num_timesteps]
         self.evaluations["timesteps"] = [self.evaluations["timesteps"][i] for i in keep]
         self.evaluations["results"] = [self.evaluations["results"][i] for i in keep]
+
+
+def _obs_rms(venv: VecNormalize) -> dict[str, np.ndarray]:
+    """The observation normaliser's statistics as arrays (what the checkpoints and `best.pt` keep)."""
+    rms = venv.obs_rms
+    return {"mean": rms.mean, "var": rms.var, "count": np.array(rms.count)}
+
+
+def _set_obs_rms(venv: VecNormalize, saved: Any) -> None:
+    """Restore the statistics `_obs_rms` saved (a mapping of its three arrays), as copies."""
+    venv.obs_rms.mean, venv.obs_rms.var = np.array(saved["mean"]), np.array(saved["var"])
+    venv.obs_rms.count = float(saved["count"])
 
 
 _REPLAY_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")

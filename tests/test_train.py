@@ -227,19 +227,22 @@ def test_select_evaluation_puts_chatter_beyond_the_base_before_error():
         T.select_evaluation({"base": _evaluation(0.0, -3.0), "results": []})
 
 
-def test_select_best_exports_the_selected_evaluations_policy(hyperparams, tmp_path, monkeypatch):
+@pytest.mark.parametrize("normalize", [False, True])
+def test_select_best_exports_the_selected_evaluations_policy(hyperparams, tmp_path, monkeypatch, normalize):
     path = hyperparams("ppo")
     table = yaml.safe_load(path.read_text())
-    table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["select"] = "best"
+    table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"].update(select="best", normalize=normalize)
     path.write_text(yaml.safe_dump(table))
-    monkeypatch.setattr(T, "select_evaluation", lambda evaluations: 0)  # the first evaluation, not the last
+    # the second evaluation, not the last: the first comes before PPO's first update, when the residual is
+    # exactly zero whatever the weights and the normaliser's statistics
+    monkeypatch.setattr(T, "select_evaluation", lambda evaluations: min(1, len(evaluations["results"]) - 1))
     out = tmp_path / "run"
     model = T.train("ppo", TASK, "eso-arise", 256, 1, out, progress=False, hyperparams=path)
     curve = json.loads((out / "evaluations.json").read_text())
-    assert curve["selected"] == 0 and len(curve["results"]) == 4
+    assert curve["selected"] == 1 and len(curve["results"]) == 4
     env = gym.make_vec(TASK, num_envs=2, vectorization_mode="vector_entry_point", duration=1.2)
     again = T.evaluate(load_policy(str(model), env).actor, json.loads((out / "config.json").read_text()))
-    assert again["mean_abs_error"] == curve["results"][0]["mean_abs_error"]
+    assert again["mean_abs_error"] == curve["results"][1]["mean_abs_error"]
     assert again["mean_abs_error"] != curve["results"][-1]["mean_abs_error"]
 
 
