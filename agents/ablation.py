@@ -56,10 +56,10 @@ def load_plan(path: str | Path) -> dict[str, Any]:
     if not isinstance(plan, dict) or set(plan) != _PLAN_KEYS:
         raise ValueError(f"{path}: a plan needs exactly the keys {sorted(_PLAN_KEYS)}, got "
                          f"{sorted(plan) if isinstance(plan, dict) else plan!r}")
-    from baselines import list_policies, list_rivals
+    from baselines import list_controllers
 
-    if plan["base"] not in list_policies() + list_rivals():
-        raise ValueError(f"{path}: base must be a base controller {list_policies() + list_rivals()} (it is scored "
+    if plan["base"] not in list_controllers():
+        raise ValueError(f"{path}: base must be a base controller {list_controllers()} (it is scored "
                          f"alone beside the variants; a pure-RL variant sets base: none itself), got {plan['base']!r}")
     for name, v in plan["variants"].items():
         trained = isinstance(v, dict) and {"algo", "runs"} <= set(v) <= {"algo", "runs", "base"}

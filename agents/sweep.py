@@ -100,7 +100,7 @@ def _seeds(value: Any, where: str) -> tuple[int, ...]:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Parse and check a sweep file; every error names the file, the group and the bad value."""
-    from baselines import list_policies, list_rivals
+    from baselines import list_controllers
     from ehss_gym.benchmark.suite import list_suites
 
     from .train import ALGOS
@@ -131,7 +131,7 @@ def load_sweep(path: str | Path) -> Sweep:
             raise ValueError(f"{path}: the suites {fixed} are the article's fixed cases and cannot be redrawn "
                              "(resample)")
     default_seeds = _seeds(data["seeds"], str(path)) if "seeds" in data else None
-    bases = ["none", *list_policies(), *list_rivals()]
+    bases = ["none", *list_controllers()]
     groups = []
     for name, spec in data["groups"].items():
         where = f"{path}: group {name!r}"

@@ -120,10 +120,10 @@ def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any
 def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int | None,
                    hyperparams: str | Path | None = None) -> dict[str, Any]:
     """Everything a run is made of, as JSON-able data (what `config.json` holds)."""
-    from baselines import list_policies, list_rivals
+    from baselines import list_controllers
 
-    if base != "none" and base not in list_policies() + list_rivals():
-        raise ValueError(f"base must be 'none' or a baseline name {list_policies() + list_rivals()}, got {base!r}")
+    if base != "none" and base not in list_controllers():
+        raise ValueError(f"base must be 'none' or a baseline name {list_controllers()}, got {base!r}")
     hp = load_hyperparams(algo, hyperparams)
     task_id = hp.pop("task_id")
     ours = dict(hp.pop(_OURS, {}))

@@ -31,6 +31,11 @@ def list_rivals() -> list[str]:
     return list(RIVALS)
 
 
+def list_controllers() -> list[str]:
+    """Every name `make_policy` accepts: the article's controllers, then the tuned rivals."""
+    return list_policies() + list_rivals()
+
+
 def make_policy(name: str, env: Any, **kwargs: Any) -> BatchPolicy:
     """The controller `name` for `env`, with the article's gains unless overridden by `kwargs`.
 

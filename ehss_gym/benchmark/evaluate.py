@@ -57,9 +57,9 @@ def policy_key(policy: str) -> str:
     """A file-name-safe key of a policy spec; a model file's key (a .zip, or any file `load_policy` reads as
     one) carries the start of its sha256, so that a changed file is never mistaken for results already
     computed."""
-    from baselines import list_policies, list_rivals
+    from baselines import list_controllers
 
-    if policy not in list_policies() + list_rivals() and Path(policy).is_file():
+    if policy not in list_controllers() and Path(policy).is_file():
         digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
         key = f"{Path(policy).stem}-{digest}"
     else:

@@ -156,11 +156,11 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
         SubmissionError: unknown name, entry point that cannot be imported or gives no `predict`, or a zip
             refused (see the module docstring).
     """
-    from baselines import list_policies, list_rivals, make_policy
+    from baselines import list_controllers, list_policies, list_rivals, make_policy
 
     if not isinstance(spec, str) or not spec:
         raise SubmissionError(f"policy spec must be a non-empty string, got {spec!r}")
-    if spec in list_policies() + list_rivals():
+    if spec in list_controllers():
         return make_policy(spec, env)
     if spec.endswith(".zip") or os.path.isfile(spec):
         return load_sb3_zip(spec, env, algo=algo)
