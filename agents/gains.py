@@ -47,8 +47,9 @@ gains off, never inject a high-frequency signal of its own.
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`, hf0 = `hf0`; v_hat, a_hat are
 the ESO's estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so
 that the scale does not move with the action). u_hf is the command through a causal 2nd-order Butterworth
-high-pass at `HF_CUTOFF` = 10 Hz (the evaluator's limit-cycle band, `ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`,
-which filters the whole episode forwards and backwards), run over the episode from rest at its first command. The
+high-pass at 10 Hz (`agents.residual.CommandHighPass`; the evaluator's limit-cycle band,
+`ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`, which filters the whole episode forwards and backwards), run over the
+episode from rest at its first command. The
 statistics of an episode's first observation are 0 (no steps yet); the first difference of an episode's first
 command is 0.
 
@@ -101,6 +102,7 @@ from baselines.tuned import RIVALS, tuned_gains
 
 from .residual import (
     DEFAULT_TASK,
+    CommandHighPass,
     PlantObservation,
     SingleEnv,
     _merge_final_info,
@@ -119,19 +121,6 @@ ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 #: the tracking terms of the reward (`GainScheduleConfig.tracking`)
 TRACKING = ("mean_log", "log_mean")
-
-#: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]
-HF_CUTOFF = 10.0
-
-
-def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(b, a) of the 2nd-order Butterworth high-pass at `cutoff` [Hz] for the period `dt` [s] (bilinear
-    transform, prewarped; a[0] = 1): what `scipy.signal.butter(2, cutoff, "highpass", fs=1/dt)` returns."""
-    k = np.tan(np.pi * cutoff * dt)
-    norm = 1.0 / (1.0 + np.sqrt(2.0) * k + k * k)
-    return (np.array([norm, -2.0 * norm, norm]),
-            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - np.sqrt(2.0) * k + k * k) * norm]))
-
 
 def default_base(task: str) -> str:
     """The tuned rival of the plant task `task` (`baselines.tuned`), or "eso-arise" (the article's gains)."""
@@ -262,11 +251,9 @@ class DecisionWindow:
         n = num_envs
         self.n_e, self.abs_e, self.sq_e, self.max_e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
         self.n_u, self.sum_u, self.sq_u, self.sq_du, self.sq_hf, self.n_sat = (np.zeros(n) for _ in range(6))
-        # the last command, NaN at an episode's start (its first difference counts as 0; the high-pass starts)
+        # the last command, NaN at an episode's start (its first difference counts as 0)
         self.u_last = np.full(n, np.nan)
-        self._b, self._a = high_pass(HF_CUTOFF, dt)
-        # the high-pass's state (transposed direct form II)
-        self._s1, self._s2 = np.zeros(n), np.zeros(n)
+        self.high_pass = CommandHighPass(dt, n)
 
     def add_error(self, e: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Count the measured errors e [m] (N,) of the envs in `mask` (default all)."""
@@ -279,16 +266,8 @@ class DecisionWindow:
 
     def add_command(self, u: np.ndarray) -> None:
         """Count the commands u (N,) (action units) applied over the next plant step."""
-        fresh = np.isnan(self.u_last)
-        du = np.where(fresh, 0.0, u - self.u_last)
-        (b0, b1, b2), (_, a1, a2) = self._b, self._a
-        if fresh.any():
-            # at rest at the first command: its output 0
-            self._s1 = np.where(fresh, -b0 * u, self._s1)
-            self._s2 = np.where(fresh, b2 * u, self._s2)
-        hf = b0 * u + self._s1
-        self._s1 = b1 * u - a1 * hf + self._s2
-        self._s2 = b2 * u - a2 * hf
+        du = np.where(np.isnan(self.u_last), 0.0, u - self.u_last)
+        hf = self.high_pass.step(u)
         self.n_u += 1.0
         self.sum_u += u
         self.sq_u += u * u
@@ -322,6 +301,7 @@ class DecisionWindow:
         """Start a new episode for the envs in `mask`."""
         self.new_decision(mask)
         self.u_last[mask] = np.nan
+        self.high_pass.restart(mask)
 
 
 class GainObservation(PlantObservation):

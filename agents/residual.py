@@ -33,6 +33,8 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 | u_base    | the base's command for this step (action units)  | 1     | always                     |
 | a_prev    | the previous residual action                     | 1     | always                     |
 | r         | the applied residual r / s (the filter's state)  | 1     | tau > 0 or rate_limit > 0  |
+| hf_rms    | log10(1 + sqrt(m) / hf0): the command's running  | 10    | c_hf > 0                   |
+|           | RMS above 10 Hz (see Rewards)                    |       |                            |
 | z3        | symlog(z3 / (k1 k2 e0))                          | 10    | base eso-arise or arise    |
 | de_hat    | symlog((v_hat - x_d') / (e0 w0))                 | 10    | base eso-arise or arise    |
 | dde_hat   | symlog((a_hat - x_d'') / (e0 w0^2))              | 10    | base eso-arise or arise    |
@@ -52,14 +54,21 @@ contribute no internal signals.
 Per decision, the mean over its plant steps of the tracking term, minus penalties on the command's changes and
 on the residual:
 
-    r = mean_k [max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_du ((u_k - u_(k-1)) / du_ref)^2]
+    r = mean_k [max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_du ((u_k - u_(k-1)) / du_ref)^2
+                - c_hf max(0, sqrt(m_k) / hf0 - 1)^2]
         - c_a a^2 - c_da (a - a_prev)^2
 
 with e the true tracking error and u the command sent to the valve (u_(k-1) = 0 at an episode's start): the
 c_du term prices the command's change per plant step, the quantity a chattering loop makes large (a 0.02 RMS
 oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by up to 0.009 per 1 ms step), whereas
 c_da only sees the decisions' changes, which the low-pass hides and which the default weight 0.01 prices at
-a few hundredths of a decade. Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor
+a few hundredths of a decade. The c_hf term prices only a loop that starts to oscillate: m_k is the running mean
+square (time constant `hf_tau`, 50 ms by default) of u_hf, the command through a causal 2nd-order Butterworth
+high-pass at 10 Hz (`CommandHighPass`; the evaluator flags a limit cycle when the command's RMS above 10 Hz
+exceeds 0.02), and it costs nothing up to hf0 (0.01 by default, half the flag's threshold; a smooth loop's
+noise-driven command stays below it) and c_hf at 2 hf0. Unlike c_du, which prices every change of the command
+(the base's tracking and its answer to sensor noise included), it leaves a calm loop's error free to be
+traded. Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor
 eps = 0.1 um, 4 at e0 = 1 um, 1 at 1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that
 ending an episode early (a failure) never pays.
 
@@ -117,6 +126,10 @@ class ResidualConfig:
         rate_limit: largest rate of change of the applied residual [action units/s]; 0: none.
         c_du: weight of the command-change penalty ((u_k - u_(k-1)) / du_ref)^2 per plant step.
         du_ref: command change per plant step that costs c_du [action units].
+        c_hf: weight of the penalty max(0, RMS(u_hf) / hf0 - 1)^2 per plant step on the command's running
+            high-frequency RMS; 0: none (and no "hf_rms" entry in the observation).
+        hf0: the command's running RMS above 10 Hz that starts to cost [action units].
+        hf_tau: time constant of the running mean square of u_hf [s].
     """
 
     base: str = "eso-arise"
@@ -132,15 +145,18 @@ class ResidualConfig:
     rate_limit: float = 0.0
     c_du: float = 0.0
     du_ref: float = 0.01
+    c_hf: float = 0.0
+    hf0: float = 1e-2
+    hf_tau: float = 0.05
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str):
             raise TypeError(f"base must be a policy name (str), got {self.base!r}")
         if not isinstance(self.base_kwargs, dict):
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
-        for name in ("scale", "decision_rate", "e0", "eps", "e_max", "du_ref"):
+        for name in ("scale", "decision_rate", "e0", "eps", "e_max", "du_ref", "hf0", "hf_tau"):
             check_number(self, name, positive=True)
-        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du"):
+        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf"):
             check_number(self, name, positive=False)
         if self.e_max <= self.eps:
             raise ValueError(f"ResidualConfig.e_max must exceed eps, got e_max={self.e_max!r}, eps={self.eps!r}")
@@ -218,6 +234,64 @@ class AppliedResidual:
             target = self.value + np.clip(r - self.value, -self.max_step, self.max_step)
         self.value = np.where(active, target, 0.0)
         return self.value
+
+
+#: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]: the evaluator's
+#: limit-cycle band (`ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`)
+HF_CUTOFF = 10.0
+
+
+def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the 2nd-order Butterworth high-pass at `cutoff` [Hz] for the period `dt` [s] (bilinear
+    transform, prewarped; a[0] = 1): what `scipy.signal.butter(2, cutoff, "highpass", fs=1/dt)` returns."""
+    k = np.tan(np.pi * cutoff * dt)
+    norm = 1.0 / (1.0 + np.sqrt(2.0) * k + k * k)
+    return (np.array([norm, -2.0 * norm, norm]),
+            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - np.sqrt(2.0) * k + k * k) * norm]))
+
+
+class CommandHighPass:
+    """The command's high-frequency part u_hf over N envs at the plant rate: a causal 2nd-order Butterworth
+    high-pass at `HF_CUTOFF`, at rest at each episode's first command (its output 0 there), and the running
+    mean square m_k = lam m_(k-1) + (1 - lam) u_hf,k^2, lam = exp(-dt / tau) (m = 0 at an episode's start).
+    The residual env and `ResidualPolicy` (and the gain scheduler's `DecisionWindow`) each advance one with the
+    commands they send, so that they compute bit for bit the same numbers.
+
+    Args:
+        dt: plant period [s].
+        num_envs: N.
+        tau: time constant of the running mean square [s]; 0: m_k = u_hf,k^2.
+    """
+
+    def __init__(self, dt: float, num_envs: int, tau: float = 0.0) -> None:
+        self._b, self._a = high_pass(HF_CUTOFF, dt)
+        self.lam = float(np.exp(-dt / tau)) if tau > 0 else 0.0
+        # the filter's state (transposed direct form II)
+        self._s1, self._s2 = np.zeros(num_envs), np.zeros(num_envs)
+        self.fresh = np.ones(num_envs, dtype=bool)
+        self.mean_square = np.zeros(num_envs)
+
+    def restart(self, mask: np.ndarray) -> None:
+        """The envs in `mask` start a new episode at their next command."""
+        self.fresh = self.fresh | mask
+        self.mean_square = np.where(mask, 0.0, self.mean_square)
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """u_hf (N,) of the commands u (N,) [action units] applied over the next plant step."""
+        (b0, b1, b2), (_, a1, a2) = self._b, self._a
+        if self.fresh.any():
+            self._s1 = np.where(self.fresh, -b0 * u, self._s1)
+            self._s2 = np.where(self.fresh, b2 * u, self._s2)
+            self.fresh = np.zeros_like(self.fresh)
+        hf = b0 * u + self._s1
+        self._s1 = b1 * u - a1 * hf + self._s2
+        self._s2 = b2 * u - a2 * hf
+        self.mean_square = self.lam * self.mean_square + (1.0 - self.lam) * hf * hf
+        return hf
+
+    def hf_cost(self, hf0: float) -> np.ndarray:
+        """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it."""
+        return np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2
 
 
 class NoBase:
@@ -327,7 +401,11 @@ class ResidualObservation(PlantObservation):
         if self.shaped:
             names.append("r")
             bounds.append(1.0)
-        self.scale = config.scale
+        self.priced_hf = config.c_hf > 0
+        if self.priced_hf:
+            names.append("hf_rms")
+            bounds.append(10.0)
+        self.scale, self.hf0 = config.scale, config.hf0
         self.internal = isinstance(base, EsoArise)
         if self.internal:
             more, more_bounds = self._internal_names()
@@ -335,14 +413,17 @@ class ResidualObservation(PlantObservation):
             bounds += more_bounds
         self._finish(names, bounds)
 
-    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray, r: np.ndarray,
+              hf_mean_square: np.ndarray) -> np.ndarray:
         """(N, n) float32 observation from raw plant observations (N, n_raw), base commands, previous
-        residual actions and applied residuals r (N,); the base's internal signals are read from its current
-        state."""
+        residual actions, applied residuals r and the running mean squares of the command's high-frequency part
+        (`CommandHighPass.mean_square`) (N,); the base's internal signals are read from its current state."""
         raw = np.asarray(raw, dtype=np.float64)
         cols = self._plant_columns(raw) + [u_base, a_prev]
         if self.shaped:
             cols.append(r / self.scale)
+        if self.priced_hf:
+            cols.append(np.log10(1.0 + np.sqrt(hf_mean_square) / self.hf0))
         if self.internal:
             cols += self._internal_columns(raw)
         return self._clipped(cols)
@@ -429,6 +510,7 @@ class ResidualVectorEnv(VectorEnv):
         self._a_prev = np.zeros(n)
         self.applied = AppliedResidual(self.residual, self.config.dt, n)
         self._u_last = np.zeros(n)  # the command of the previous plant step (c_du)
+        self.high_pass = CommandHighPass(self.config.dt, n, self.residual.hf_tau)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -440,6 +522,7 @@ class ResidualVectorEnv(VectorEnv):
         self._a_prev[:] = 0.0
         self.applied.restart(start)
         self._u_last[:] = 0.0
+        self.high_pass.restart(start)
         return self._observe(), info
 
     def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -447,7 +530,8 @@ class ResidualVectorEnv(VectorEnv):
         return np.asarray(action, dtype=np.float64).reshape(self.num_envs)
 
     def _observe(self) -> np.ndarray:
-        return self.observer.build(self._raw, self._u_base, self._a_prev, self.applied.value)
+        return self.observer.build(self._raw, self._u_base, self._a_prev, self.applied.value,
+                                   self.high_pass.mean_square)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, c = self.num_envs, self.residual
@@ -461,6 +545,7 @@ class ResidualVectorEnv(VectorEnv):
         tracking = np.zeros(n)
         steps = np.zeros(n)
         du_cost = np.zeros(n)
+        hf_cost = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
         for _ in range(self.hold):
@@ -473,6 +558,9 @@ class ResidualVectorEnv(VectorEnv):
                 u_sent = u.astype(np.float64)
                 du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
                 self._u_last = np.where(term | trunc, 0.0, u_sent)
+            if c.c_hf > 0:
+                self.high_pass.step(u.astype(np.float64))
+                hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0), 0.0)
             steps += active
             ended = (term | trunc) & active
             if ended.any():
@@ -480,14 +568,16 @@ class ResidualVectorEnv(VectorEnv):
                 truncated |= trunc & active
                 last_raw = raw.copy()
                 last_raw[ended] = np.stack(list(info["final_obs"][ended]))
-                final = self.observer.build(last_raw, self._u_base, a, r)
+                final = self.observer.build(last_raw, self._u_base, a, r, self.high_pass.mean_square)
                 for i in np.flatnonzero(ended):
                     final_obs[i] = final[i]
                 final_info = _merge_final_info(final_info, info["final_info"], ended, n)
                 active &= ~ended
+            self.high_pass.restart(term | trunc)
             self._u_base = self._base_command(raw, term | trunc)
         self._raw = raw
-        reward = (tracking - c.c_du * du_cost) / steps - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2
+        reward = ((tracking - c.c_du * du_cost - c.c_hf * hf_cost) / steps
+                  - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2)
         ended = terminated | truncated
         self._a_prev = np.where(ended, 0.0, a)
         info = step_info(info, ended, final_obs, final_info)
@@ -589,6 +679,7 @@ class ResidualPolicy:
         self._phase = np.zeros(n, dtype=np.int64)
         self._a = np.zeros(n)
         self.applied = AppliedResidual(config, unwrapped.config.dt, n)
+        self.high_pass = CommandHighPass(unwrapped.config.dt, n, config.hf_tau)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restart all envs (or those in `mask`) at their next `predict` call."""
@@ -598,6 +689,7 @@ class ResidualPolicy:
         self._phase[mask] = 0
         self._a[mask] = 0.0
         self.applied.restart(mask)
+        self.high_pass.restart(mask)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -610,17 +702,20 @@ class ResidualPolicy:
         self._phase[start] = 0
         self._a[start] = 0.0
         self.applied.restart(start)
+        self.high_pass.restart(start)
         action, _ = self.base.predict(raw, episode_start=start)
         u_base = np.asarray(action, dtype=np.float64).reshape(n)
         decide = self._phase == 0
         if decide.any():
-            robs = self.observer.build(raw, u_base, self._a, self.applied.value)
+            robs = self.observer.build(raw, u_base, self._a, self.applied.value, self.high_pass.mean_square)
             a, _ = self.actor.predict(robs, deterministic=deterministic)
             a = np.clip(np.asarray(a, dtype=np.float64).reshape(n), -1.0, 1.0)
             self._a = np.where(decide, a, self._a)
         self._phase = (self._phase + 1) % self.hold
         r = self.applied.step(self._a, np.ones(n, dtype=bool))
         u = np.clip(u_base + r, -1.0, 1.0).astype(np.float32)
+        if self.residual.c_hf > 0:
+            self.high_pass.step(u.astype(np.float64))
         return (u.reshape(1) if single else u.reshape(n, 1)), state
 
 

@@ -136,7 +136,8 @@ def test_env_checkers_spaces_and_seeds():
 def test_high_pass_is_scipys_butterworth_and_measures_chatter():
     from scipy.signal import butter, sosfilt
 
-    from agents.gains import DecisionWindow, high_pass
+    from agents.gains import DecisionWindow
+    from agents.residual import high_pass
 
     b, a = high_pass(10.0, 1e-3)
     sos = butter(2, 10.0, "highpass", fs=1000.0, output="sos")[0]

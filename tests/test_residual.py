@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import ehss_gym
 from agents.residual import (
     AppliedResidual,
+    CommandHighPass,
     ResidualConfig,
     ResidualEnv,
     ResidualVectorEnv,
@@ -98,7 +99,8 @@ def test_bad_settings_are_rejected():
 
 
 @pytest.mark.parametrize(("base", "shaping"), [("eso-arise", {}), ("none", {}),
-                                               ("eso-arise", {"tau": 0.01, "rate_limit": 5.0})])
+                                               ("eso-arise", {"tau": 0.01, "rate_limit": 5.0}),
+                                               ("eso-arise", {"tau": 0.01, "c_hf": 1.0, "hf0": 1e-3})])
 def test_submission_policy_reproduces_the_env_commands(base, shaping):
     """An untrained (non-zero) actor on the randomised task (noise, two different plants): the policy on the raw
     plant sends the same commands as the residual env, bit for bit."""
@@ -170,14 +172,79 @@ def test_filter_state_is_observed_and_command_changes_are_priced():
     assert du_cost > 0.1 and reward[0] == pytest.approx(unpriced[0] - 0.5 * du_cost, rel=1e-9)
 
 
+def _scipy_high_frequency(u: np.ndarray, dt: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """u_hf of the commands u (steps,) through scipy's Butterworth high-pass, at rest at u[0], and its running
+    mean square with time constant tau."""
+    from scipy.signal import butter, lfilter
+
+    b, a = butter(2, 10.0, "highpass", fs=1.0 / dt)
+    hf = lfilter(b, a, u, zi=np.array([-b[0] * u[0], b[2] * u[0]]))[0]
+    lam = np.exp(-dt / tau)
+    m = lfilter([1.0 - lam], [1.0, -lam], hf * hf)
+    return hf, m
+
+
+def test_command_high_pass_is_butterworth_with_a_running_mean_square():
+    dt, tau, steps = 1e-3, 0.05, 400
+    t = dt * np.arange(steps)
+    u = np.stack([0.3 + 0.2 * np.sin(2 * np.pi * t), 0.1 + 0.05 * np.sin(2 * np.pi * 60.0 * t)], axis=1)
+    hp = CommandHighPass(dt, 2, tau)
+    hf, m = [], []
+    for k in range(steps):
+        if k == 200:  # env 1 starts a new episode at its next command
+            hp.restart(np.array([False, True]))
+            assert hp.mean_square[1] == 0.0 and hp.mean_square[0] > 0.0
+        hf.append(hp.step(u[k]))
+        m.append(hp.mean_square)
+    hf, m = np.array(hf), np.array(m)
+    ref_hf, ref_m = _scipy_high_frequency(u[:, 0], dt, tau)
+    np.testing.assert_allclose(hf[:, 0], ref_hf, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(m[:, 0], ref_m, rtol=1e-9, atol=1e-16)
+    ref_hf, ref_m = _scipy_high_frequency(u[200:, 1], dt, tau)
+    np.testing.assert_allclose(hf[200:, 1], ref_hf, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(m[200:, 1], ref_m, rtol=1e-9, atol=1e-16)
+    # the 60 Hz oscillation of RMS 0.05 / sqrt(2) passes, the 1 Hz one does not
+    assert np.sqrt(m[-1, 1]) == pytest.approx(0.05 / np.sqrt(2), rel=0.1) and np.sqrt(m[-1, 0]) < 0.005
+    hp.mean_square = np.array([0.005, 0.02]) ** 2
+    np.testing.assert_allclose(hp.hf_cost(0.01), [0.0, 1.0], rtol=1e-12)
+
+
+def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
+    """A residual flipping sign at every decision (a 500 Hz command oscillation): the reward differs from the
+    unpriced one by c_hf times the mean over the decision of max(0, sqrt(m) / hf0 - 1)^2, computed here from
+    the commands sent by scipy's filter, and the observation carries log10(1 + sqrt(m) / hf0)."""
+    c = ResidualConfig(scale=0.1, c_hf=0.5, hf0=0.01, hf_tau=0.02, c_residual=0.0, c_rate=0.0)
+    env = ResidualVectorEnv(1, task=TASK, residual=c)
+    assert env.observer.names[-9] == "hf_rms"  # before the base's 8 internal signals
+    sent = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
+    actions = np.where(np.arange(60) % 2 == 0, 1.0, -1.0)
+    rewards = {}
+    for c_hf in (0.5, 0.0):
+        env.residual = dataclasses.replace(c, c_hf=c_hf)
+        env.reset(seed=0)
+        sent.clear()
+        out = [env.step(np.full((1, 1), a)) for a in actions]
+        rewards[c_hf] = np.array([o[1][0] for o in out])
+        if c_hf:
+            obs = out[-1][0][0]
+    _, m = _scipy_high_frequency(np.array(sent, dtype=np.float64), 1e-3, 0.02)
+    cost = np.maximum(0.0, np.sqrt(m) / 0.01 - 1.0) ** 2
+    assert cost[-1] > 10.0
+    np.testing.assert_allclose(rewards[0.5], rewards[0.0] - 0.5 * cost, rtol=1e-9, atol=1e-12)
+    assert obs[env.observer.names.index("hf_rms")] == pytest.approx(np.log10(1.0 + np.sqrt(m[-1]) / 0.01), rel=1e-6)
+
+
 def test_old_configs_load_with_the_old_task():
     """A zip's wrapper_kwargs written before the smoothing options: no filter, no r entry, no c_du term."""
     old = {"base": "eso-arise", "base_kwargs": {}, "scale": 0.1, "decision_rate": 1000.0, "e0": 1e-6, "eps": 1e-7,
            "e_max": 1e-2, "c_residual": 0.01, "c_rate": 0.01}
     c = ResidualConfig.from_dict(old)
-    assert (c.tau, c.rate_limit, c.c_du) == (0.0, 0.0, 0.0)
+    assert (c.tau, c.rate_limit, c.c_du, c.c_hf) == (0.0, 0.0, 0.0, 0.0)
     env = ResidualVectorEnv(1, task=TASK, residual=old)
-    assert "r" not in env.observer.names and env.single_observation_space.shape == (19,)
+    assert "r" not in env.observer.names and "hf_rms" not in env.observer.names
+    assert env.single_observation_space.shape == (19,)
     with pytest.raises(ValueError, match="tau"):
         ResidualConfig(tau=-0.01)
     with pytest.raises(ValueError, match="du_ref"):
