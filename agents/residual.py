@@ -16,6 +16,13 @@ each period, and/or a rate limit R [action units/s] on r:
 
 r starts each episode at 0; its value is in the observation ("r"), so the task stays Markov.
 
+With a chatter guard (`ResidualConfig.hf_guard` > 0) the valve sees g_k r_k instead of r_k, where the
+authority g_k = clip((hf_guard - sqrt(m_(k-1))) / (hf_guard - hf0), 0, 1) falls from 1 to 0 as the running
+RMS of the command's part above 10 Hz (m, see Rewards) rises from hf0 to hf_guard: a supervisor of the kind
+an engineer puts beside a learned loop, which hands the valve back to the base controller when the loop starts
+to oscillate (the base alone is the fallback, so a residual cannot sustain a limit cycle the base would not
+have). m is observed ("hf_rms"), so the task stays Markov.
+
 ## Action space
 `Box(-1, 1, (1,), float32)`: the residual a; the valve sees s a on top of the base command.
 
@@ -33,7 +40,7 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 | u_base    | the base's command for this step (action units)  | 1     | always                     |
 | a_prev    | the previous residual action                     | 1     | always                     |
 | r         | the applied residual r / s (the filter's state)  | 1     | tau > 0 or rate_limit > 0  |
-| hf_rms    | log10(1 + sqrt(m) / hf0): the command's running  | 10    | c_hf > 0                   |
+| hf_rms    | log10(1 + sqrt(m) / hf0): the command's running  | 10    | c_hf > 0 or hf_guard > 0   |
 |           | RMS above 10 Hz (see Rewards)                    |       |                            |
 | z3        | symlog(z3 / (k1 k2 e0))                          | 10    | base eso-arise or arise    |
 | de_hat    | symlog((v_hat - x_d') / (e0 w0))                 | 10    | base eso-arise or arise    |
@@ -130,6 +137,8 @@ class ResidualConfig:
             high-frequency RMS; 0: none (and no "hf_rms" entry in the observation).
         hf0: the command's running RMS above 10 Hz that starts to cost [action units].
         hf_tau: time constant of the running mean square of u_hf [s].
+        hf_guard: the command's running RMS above 10 Hz at which the residual's authority has faded to 0
+            (from 1 at hf0) [action units]; 0: no guard. Must exceed hf0.
     """
 
     base: str = "eso-arise"
@@ -148,6 +157,7 @@ class ResidualConfig:
     c_hf: float = 0.0
     hf0: float = 1e-2
     hf_tau: float = 0.05
+    hf_guard: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str):
@@ -156,13 +166,21 @@ class ResidualConfig:
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
         for name in ("scale", "decision_rate", "e0", "eps", "e_max", "du_ref", "hf0", "hf_tau"):
             check_number(self, name, positive=True)
-        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf"):
+        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf", "hf_guard"):
             check_number(self, name, positive=False)
+        if 0 < self.hf_guard <= self.hf0:
+            raise ValueError(f"ResidualConfig.hf_guard must exceed hf0 (or be 0: no guard), got "
+                             f"hf_guard={self.hf_guard!r}, hf0={self.hf0!r}")
         if self.e_max <= self.eps:
             raise ValueError(f"ResidualConfig.e_max must exceed eps, got e_max={self.e_max!r}, eps={self.eps!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @property
+    def tracks_hf(self) -> bool:
+        """Whether the task needs the command's running high-frequency RMS (c_hf or hf_guard)."""
+        return self.c_hf > 0 or self.hf_guard > 0
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ResidualConfig:
@@ -289,6 +307,11 @@ class CommandHighPass:
         self.mean_square = self.lam * self.mean_square + (1.0 - self.lam) * hf * hf
         return hf
 
+    def authority(self, hf0: float, hf_guard: float) -> np.ndarray:
+        """clip((hf_guard - sqrt(m)) / (hf_guard - hf0), 0, 1) (N,): 1 up to a running RMS of hf0, 0 from
+        hf_guard [action units]."""
+        return np.clip((hf_guard - np.sqrt(self.mean_square)) / (hf_guard - hf0), 0.0, 1.0)
+
     def hf_cost(self, hf0: float) -> np.ndarray:
         """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it."""
         return np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2
@@ -401,7 +424,7 @@ class ResidualObservation(PlantObservation):
         if self.shaped:
             names.append("r")
             bounds.append(1.0)
-        self.priced_hf = config.c_hf > 0
+        self.priced_hf = config.tracks_hf
         if self.priced_hf:
             names.append("hf_rms")
             bounds.append(10.0)
@@ -551,14 +574,15 @@ class ResidualVectorEnv(VectorEnv):
         for _ in range(self.hold):
             # float32, as a policy's action reaching the plant env would be
             r = self.applied.step(a, active)
-            u = np.clip(self._u_base + r, -1.0, 1.0).astype(np.float32)
+            r_sent = r * self.high_pass.authority(c.hf0, c.hf_guard) if c.hf_guard > 0 else r
+            u = np.clip(self._u_base + r_sent, -1.0, 1.0).astype(np.float32)
             raw, _, term, trunc, info = self.plant.step(u.reshape(n, 1))
             tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
             if c.c_du > 0:
                 u_sent = u.astype(np.float64)
                 du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
                 self._u_last = np.where(term | trunc, 0.0, u_sent)
-            if c.c_hf > 0:
+            if c.tracks_hf:
                 self.high_pass.step(u.astype(np.float64))
                 hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0), 0.0)
             steps += active
@@ -582,7 +606,7 @@ class ResidualVectorEnv(VectorEnv):
         self._a_prev = np.where(ended, 0.0, a)
         info = step_info(info, ended, final_obs, final_info)
         info["u_base"] = self._u_base.copy()
-        info["residual"] = r
+        info["residual"] = r_sent
         return self._observe(), reward, terminated, truncated, info
 
 
@@ -713,8 +737,11 @@ class ResidualPolicy:
             self._a = np.where(decide, a, self._a)
         self._phase = (self._phase + 1) % self.hold
         r = self.applied.step(self._a, np.ones(n, dtype=bool))
+        c = self.residual
+        if c.hf_guard > 0:
+            r = r * self.high_pass.authority(c.hf0, c.hf_guard)
         u = np.clip(u_base + r, -1.0, 1.0).astype(np.float32)
-        if self.residual.c_hf > 0:
+        if c.tracks_hf:
             self.high_pass.step(u.astype(np.float64))
         return (u.reshape(1) if single else u.reshape(n, 1)), state
 

@@ -98,9 +98,13 @@ def test_bad_settings_are_rejected():
         ResidualConfig.from_dict({"hold": 3})
 
 
+# the guard on PI: ESO-ARISE's observer keeps its RK4 map across a restart while theta_hat stays within its
+# refresh_rtol, so its second episode may differ from a fresh one in the last bits, which the restart checked
+# here would blame on the policy (a guarded residual moves theta_hat differently from the others)
 @pytest.mark.parametrize(("base", "shaping"), [("eso-arise", {}), ("none", {}),
                                                ("eso-arise", {"tau": 0.01, "rate_limit": 5.0}),
-                                               ("eso-arise", {"tau": 0.01, "c_hf": 1.0, "hf0": 1e-3})])
+                                               ("eso-arise", {"tau": 0.01, "c_hf": 1.0, "hf0": 1e-3}),
+                                               ("pi", {"hf0": 5e-4, "hf_guard": 2e-3})])
 def test_submission_policy_reproduces_the_env_commands(base, shaping):
     """An untrained (non-zero) actor on the randomised task (noise, two different plants): the policy on the raw
     plant sends the same commands as the residual env, bit for bit."""
@@ -236,12 +240,41 @@ def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
     assert obs[env.observer.names.index("hf_rms")] == pytest.approx(np.log10(1.0 + np.sqrt(m[-1]) / 0.01), rel=1e-6)
 
 
+def test_chatter_guard_fades_the_residual_as_the_command_s_high_frequency_rises():
+    """The residual flipping sign at every decision: what reaches the valve is s a times the authority
+    clip((hf_guard - sqrt(m)) / (hf_guard - hf0), 0, 1) of the running mean square m after the previous command
+    (computed here from the commands sent, by scipy's filter); the guard holds the oscillation's RMS near
+    hf_guard where the unguarded one grows far beyond it."""
+    c = ResidualConfig(scale=0.1, hf0=0.01, hf_guard=0.02, hf_tau=0.02)
+    env = ResidualVectorEnv(1, task=TASK, residual=c)
+    assert "hf_rms" in env.observer.names
+    sent = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
+    actions = np.where(np.arange(200) % 2 == 0, 1.0, -1.0)
+    rms = {}
+    for guard in (0.02, 0.0):
+        env.residual = dataclasses.replace(c, hf_guard=guard)
+        env.reset(seed=0)
+        sent.clear()
+        applied = np.array([env.step(np.full((1, 1), a))[4]["residual"][0] for a in actions])
+        _, m = _scipy_high_frequency(np.array(sent, dtype=np.float64), 1e-3, 0.02)
+        rms[guard] = np.sqrt(m[-50:].mean())
+        if guard:
+            g = np.clip((0.02 - np.sqrt(np.r_[0.0, m[:-1]])) / 0.01, 0.0, 1.0)
+            np.testing.assert_allclose(applied, 0.1 * actions * g, rtol=1e-9, atol=1e-12)
+            assert g.min() < 0.5
+    assert rms[0.02] < 0.025 < 2 * rms[0.02] < rms[0.0]
+    with pytest.raises(ValueError, match="hf_guard must exceed hf0"):
+        ResidualConfig(hf0=0.01, hf_guard=0.01)
+
+
 def test_old_configs_load_with_the_old_task():
     """A zip's wrapper_kwargs written before the smoothing options: no filter, no r entry, no c_du term."""
     old = {"base": "eso-arise", "base_kwargs": {}, "scale": 0.1, "decision_rate": 1000.0, "e0": 1e-6, "eps": 1e-7,
            "e_max": 1e-2, "c_residual": 0.01, "c_rate": 0.01}
     c = ResidualConfig.from_dict(old)
-    assert (c.tau, c.rate_limit, c.c_du, c.c_hf) == (0.0, 0.0, 0.0, 0.0)
+    assert (c.tau, c.rate_limit, c.c_du, c.c_hf, c.hf_guard) == (0.0, 0.0, 0.0, 0.0, 0.0)
     env = ResidualVectorEnv(1, task=TASK, residual=old)
     assert "r" not in env.observer.names and "hf_rms" not in env.observer.names
     assert env.single_observation_space.shape == (19,)

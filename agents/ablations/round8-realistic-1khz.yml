@@ -15,3 +15,38 @@ variants:
     hyperparams: residual-ppo.yml
     set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 1.0, ehss_gym.checkpoint_freq: 250000,
           ehss_gym.select: best}
+  ppo-1khz-hf02:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.2, ehss_gym.checkpoint_freq: 250000,
+          ehss_gym.select: best}
+  ppo-1khz-hf02-e10:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5,
+          ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}
+  ppo-1khz-hf02-e10-h005:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5,
+          ehss_gym.residual.hf0: 0.005, ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}
+  ppo-1khz-hf05-e10:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.5, ehss_gym.residual.e0: 1.0e-5,
+          ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}
+  ppo-1khz-hf02-e10-std3:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5,
+          policy_kwargs.log_std_init: -3.0, ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}
+  ppo-1khz-hf1-h012-e10:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 1.0, ehss_gym.residual.hf0: 0.012,
+          ehss_gym.residual.e0: 1.0e-5, ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}
+  ppo-1khz-hf02-e10-guard:
+    algo: ppo
+    hyperparams: residual-ppo.yml
+    set: {ehss_gym.residual.c_du: 0.0, ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5,
+          ehss_gym.residual.hf_guard: 0.02, ehss_gym.checkpoint_freq: 250000, ehss_gym.select: best}

@@ -11,3 +11,7 @@ scenarios: 64
 scenario_seed: 3000017
 variants:
   ppo-250hz-hf1: {algo: ppo, hyperparams: residual-ppo-250hz.yml, set: {ehss_gym.residual.c_hf: 1.0}}
+  ppo-250hz-hf02-e10:
+    algo: ppo
+    hyperparams: residual-ppo-250hz.yml
+    set: {ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5}
