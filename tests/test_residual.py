@@ -161,9 +161,7 @@ def test_filter_state_is_observed_and_command_changes_are_priced():
     env = ResidualVectorEnv(1, task=TASK, residual=c)
     assert env.observer.names[-9] == "r"  # before the base's 8 internal signals
     env.reset(seed=0)
-    sent = []
-    plant_step = env.plant.step
-    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
+    sent = _record_commands(env)
     obs, reward, _, _, info = env.step(np.ones((1, 1)))
     r_expected = 0.1 * (1.0 - np.exp(-4e-3 / 0.01))
     assert info["residual"][0] == pytest.approx(r_expected, rel=1e-12)
@@ -174,6 +172,26 @@ def test_filter_state_is_observed_and_command_changes_are_priced():
     env.residual = dataclasses.replace(c, c_du=0.0)
     unpriced = env.step(np.ones((1, 1)))[1]
     assert du_cost > 0.1 and reward[0] == pytest.approx(unpriced[0] - 0.5 * du_cost, rel=1e-9)
+
+
+def _record_commands(env: ResidualVectorEnv) -> list[float]:
+    """The list that env 0's commands to the plant are appended to, step by step, from now on."""
+    sent: list[float] = []
+    plant_step = env.plant.step
+    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
+    return sent
+
+
+def _flipping_residual_run(env: ResidualVectorEnv, config: ResidualConfig, decisions: int, sent: list[float]
+                           ) -> tuple[list, np.ndarray, np.ndarray]:
+    """One episode start of `env` under `config` with the residual action flipping sign at every decision:
+    the step outputs, the actions, and the running mean square of the commands sent (scipy's filter)."""
+    env.residual = config
+    env.reset(seed=0)
+    sent.clear()
+    actions = np.where(np.arange(decisions) % 2 == 0, 1.0, -1.0)
+    out = [env.step(np.full((1, 1), a)) for a in actions]
+    return out, actions, _scipy_high_frequency(np.array(sent, dtype=np.float64), 1e-3, config.hf_tau)[1]
 
 
 def _scipy_high_frequency(u: np.ndarray, dt: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
@@ -220,20 +238,13 @@ def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
     c = ResidualConfig(scale=0.1, c_hf=0.5, hf0=0.01, hf_tau=0.02, c_residual=0.0, c_rate=0.0)
     env = ResidualVectorEnv(1, task=TASK, residual=c)
     assert env.observer.names[-9] == "hf_rms"  # before the base's 8 internal signals
-    sent = []
-    plant_step = env.plant.step
-    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
-    actions = np.where(np.arange(60) % 2 == 0, 1.0, -1.0)
+    sent = _record_commands(env)
     rewards = {}
     for c_hf in (0.5, 0.0):
-        env.residual = dataclasses.replace(c, c_hf=c_hf)
-        env.reset(seed=0)
-        sent.clear()
-        out = [env.step(np.full((1, 1), a)) for a in actions]
+        out, _, m = _flipping_residual_run(env, dataclasses.replace(c, c_hf=c_hf), 60, sent)
         rewards[c_hf] = np.array([o[1][0] for o in out])
         if c_hf:
             obs = out[-1][0][0]
-    _, m = _scipy_high_frequency(np.array(sent, dtype=np.float64), 1e-3, 0.02)
     cost = np.maximum(0.0, np.sqrt(m) / 0.01 - 1.0) ** 2
     assert cost[-1] > 10.0
     np.testing.assert_allclose(rewards[0.5], rewards[0.0] - 0.5 * cost, rtol=1e-9, atol=1e-12)
@@ -248,17 +259,11 @@ def test_chatter_guard_fades_the_residual_as_the_command_s_high_frequency_rises(
     c = ResidualConfig(scale=0.1, hf0=0.01, hf_guard=0.02, hf_tau=0.02)
     env = ResidualVectorEnv(1, task=TASK, residual=c)
     assert "hf_rms" in env.observer.names
-    sent = []
-    plant_step = env.plant.step
-    env.plant.step = lambda u: (sent.append(float(np.asarray(u).reshape(-1)[0])), plant_step(u))[1]
-    actions = np.where(np.arange(200) % 2 == 0, 1.0, -1.0)
+    sent = _record_commands(env)
     rms = {}
     for guard in (0.02, 0.0):
-        env.residual = dataclasses.replace(c, hf_guard=guard)
-        env.reset(seed=0)
-        sent.clear()
-        applied = np.array([env.step(np.full((1, 1), a))[4]["residual"][0] for a in actions])
-        _, m = _scipy_high_frequency(np.array(sent, dtype=np.float64), 1e-3, 0.02)
+        out, actions, m = _flipping_residual_run(env, dataclasses.replace(c, hf_guard=guard), 200, sent)
+        applied = np.array([o[4]["residual"][0] for o in out])
         rms[guard] = np.sqrt(m[-50:].mean())
         if guard:
             g = np.clip((0.02 - np.sqrt(np.r_[0.0, m[:-1]])) / 0.01, 0.0, 1.0)
