@@ -50,6 +50,12 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 | alpha_1..4| alpha_hat mapped from [alpha_min, alpha_max] to  | 1     | base eso-arise or arise    |
 |           | [-1, 1]                                          |       |                            |
 
+With `ResidualConfig.observation` = "feedforward" the agent sees the table without error, x, P1, P2, P_L,
+u_base, z3, de_hat and dde_hat (`FEEDBACK_ENTRIES`): the reference, its own state, the base's adaptive
+estimates alpha_1..4 and its disturbance estimate dist, which move at the observer's and the adaptation's
+pace, so that the residual acts as a feedforward (e.g. a friction or dead-zone compensation at the
+reference's reversals, whose size dist shows just before them) and cannot close a fast loop that chatters.
+
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0` (the error entry's slope at e = 0 is
 0.434 / e0: near zero, position noise of 0.2-1 um moves it by 0.1-0.4 with e0 = 1 um and by a tenth of that
 with e0 = 10 um; far from zero the slope is 0.434 / abs(e) whatever e0); v_hat, a_hat are the ESO's
@@ -139,6 +145,7 @@ class ResidualConfig:
         hf_tau: time constant of the running mean square of u_hf [s].
         hf_guard: the command's running RMS above 10 Hz at which the residual's authority has faded to 0
             (from 1 at hf0) [action units]; 0: no guard. Must exceed hf0.
+        observation: "full" (the module docstring's table) or "feedforward" (without `FEEDBACK_ENTRIES`).
     """
 
     base: str = "eso-arise"
@@ -158,6 +165,7 @@ class ResidualConfig:
     hf0: float = 1e-2
     hf_tau: float = 0.05
     hf_guard: float = 0.0
+    observation: str = "full"
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, str):
@@ -168,6 +176,8 @@ class ResidualConfig:
             check_number(self, name, positive=True)
         for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf", "hf_guard"):
             check_number(self, name, positive=False)
+        if self.observation not in ("full", "feedforward"):
+            raise ValueError(f"ResidualConfig.observation must be 'full' or 'feedforward', got {self.observation!r}")
         if 0 < self.hf_guard <= self.hf0:
             raise ValueError(f"ResidualConfig.hf_guard must exceed hf0 (or be 0: no guard), got "
                              f"hf_guard={self.hf_guard!r}, hf0={self.hf0!r}")
@@ -410,6 +420,11 @@ class PlantObservation:
         return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
 
 
+#: the entries a "feedforward" residual (`ResidualConfig.observation`) does not see: the measured and estimated
+#: tracking state and the base's command, through which a residual closes a fast loop of its own
+FEEDBACK_ENTRIES = ("error", "x", "P1", "P2", "P_L", "u_base", "z3", "de_hat", "dde_hat")
+
+
 class ResidualObservation(PlantObservation):
     """Builds the residual agent's observation (module docstring's table) from the plant's raw observation,
     the base controller's state, its command and the previous residual; shared by the env and by
@@ -434,6 +449,10 @@ class ResidualObservation(PlantObservation):
             more, more_bounds = self._internal_names()
             names += more
             bounds += more_bounds
+        self._keep = None
+        if config.observation == "feedforward":
+            self._keep = [i for i, name in enumerate(names) if name not in FEEDBACK_ENTRIES]
+            names, bounds = [names[i] for i in self._keep], [bounds[i] for i in self._keep]
         self._finish(names, bounds)
 
     def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray, r: np.ndarray,
@@ -449,6 +468,8 @@ class ResidualObservation(PlantObservation):
             cols.append(np.log10(1.0 + np.sqrt(hf_mean_square) / self.hf0))
         if self.internal:
             cols += self._internal_columns(raw)
+        if self._keep is not None:
+            cols = [cols[i] for i in self._keep]
         return self._clipped(cols)
 
 

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import ehss_gym
 from agents.residual import (
+    FEEDBACK_ENTRIES,
     AppliedResidual,
     CommandHighPass,
     ResidualConfig,
@@ -104,7 +105,8 @@ def test_bad_settings_are_rejected():
 @pytest.mark.parametrize(("base", "shaping"), [("eso-arise", {}), ("none", {}),
                                                ("eso-arise", {"tau": 0.01, "rate_limit": 5.0}),
                                                ("eso-arise", {"tau": 0.01, "c_hf": 1.0, "hf0": 1e-3}),
-                                               ("pi", {"hf0": 5e-4, "hf_guard": 2e-3})])
+                                               ("pi", {"hf0": 5e-4, "hf_guard": 2e-3}),
+                                               ("eso-arise", {"tau": 0.01, "observation": "feedforward"})])
 def test_submission_policy_reproduces_the_env_commands(base, shaping):
     """An untrained (non-zero) actor on the randomised task (noise, two different plants): the policy on the raw
     plant sends the same commands as the residual env, bit for bit."""
@@ -272,6 +274,23 @@ def test_chatter_guard_fades_the_residual_as_the_command_s_high_frequency_rises(
     assert rms[0.02] < 0.025 < 2 * rms[0.02] < rms[0.0]
     with pytest.raises(ValueError, match="hf_guard must exceed hf0"):
         ResidualConfig(hf0=0.01, hf_guard=0.01)
+
+
+def test_feedforward_observation_is_the_full_one_without_the_feedback_entries():
+    full, ff = (ResidualVectorEnv(2, task=RANDOM_TASK, residual={"tau": 0.01, "observation": kind})
+                for kind in ("full", "feedforward"))
+    kept = [name for name in full.observer.names if name not in FEEDBACK_ENTRIES]
+    assert ff.observer.names == kept and "dist" in kept and "error" in full.observer.names
+    assert len(kept) == len(full.observer.names) - len(FEEDBACK_ENTRIES)  # EHSS-v0 measures the pressures
+    cols = [full.observer.names.index(name) for name in kept]
+    np.testing.assert_array_equal(ff.single_observation_space.low, full.single_observation_space.low[cols])
+    obs = [env.reset(seed=5)[0] for env in (full, ff)]
+    for _ in range(30):
+        np.testing.assert_array_equal(obs[1], obs[0][:, cols])
+        obs = [env.step(np.full((2, 1), 0.5))[0] for env in (full, ff)]
+    assert np.ptp(obs[1][:, kept.index("dist")]) > 0
+    with pytest.raises(ValueError, match="observation must be 'full' or 'feedforward'"):
+        ResidualConfig(observation="ff")
 
 
 def test_old_configs_load_with_the_old_task():
