@@ -52,9 +52,11 @@ only) and the base controller's internal signals, by `ResidualObservation`:
 
 With `ResidualConfig.observation` = "feedforward" the agent sees the table without error, x, P1, P2, P_L,
 u_base, z3, de_hat and dde_hat (`FEEDBACK_ENTRIES`): the reference, its own state, the base's adaptive
-estimates alpha_1..4 and its disturbance estimate dist, which move at the observer's and the adaptation's
-pace, so that the residual acts as a feedforward (e.g. a friction or dead-zone compensation at the
-reference's reversals, whose size dist shows just before them) and cannot close a fast loop that chatters.
+estimates alpha_1..4 and its disturbance estimate dist: a residual meant as a feedforward (e.g. a friction
+or dead-zone compensation at the reference's reversals, whose size dist shows just before them), whose only
+way back from the plant is the observer's disturbance estimate and the adaptation. That loop can still
+oscillate: a 250 Hz feedforward residual on EHSS-Realistic-v0 chattered after 2M decisions
+(results/agents/ablations/round8-realistic-ff.md).
 
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `ResidualConfig.e0` (the error entry's slope at e = 0 is
 0.434 / e0: near zero, position noise of 0.2-1 um moves it by 0.1-0.4 with e0 = 1 um and by a tenth of that

@@ -1,7 +1,7 @@
 # Round 8 (issue 11): a feedforward residual (observation: feedforward, without the error, the position, the
-# base's command and the observer's tracking state), which cannot close a fast loop of its own. Under the base
-# alone, part of the realistic error has the reference velocity's sign (friction and dead zone at the
-# reversals, which the slow observer of the rival takes ~100 ms to catch). Scored on 64 training scenarios of
+# base's command and the observer's tracking state), whose only way back from the plant is the observer's
+# disturbance estimate and the adaptation: the friction and the dead zone of the realistic plants act at the
+# reference's reversals, which a feedforward can foresee from the reference. Scored on 64 training scenarios of
 # EHSS-Realistic-v0 (not a suite):
 #   python -m agents.ablation agents/ablations/round8-realistic-ff.yml --out results/agents/ablations/round8-realistic-ff
 env_id: ehss_gym/EHSS-Realistic-v0
