@@ -5,7 +5,8 @@
 # 0.55x its base's error and chattered on 84 % of the scenarios; c_du bought the smoothness with most of the
 # gain, because it prices every change of the command; the hinge prices only a loop that starts to oscillate.
 # Stronger hinges (c_hf 0.5, 1; hf0 0.005) or less exploration (log_std -3) learned little in 1M decisions;
-# 2M decisions (round8-realistic-2m.md) gained no error and more limit cycles. The zip holds the evaluated
+# 2M decisions with a decaying learning rate (round8-realistic-2m.md) chattered on more of its evaluation
+# scenarios as training went on (up to 31 %) and ended at 117 um with 6 %. The zip holds the evaluated
 # policy with the fewest limit cycles, then the lowest error, on the run's own evaluation scenarios (select:
 # best; training distribution, never a suite).
 ehss_gym/EHSS-Residual-v0:

@@ -55,3 +55,9 @@ groups:
     base: eso-arise-tuned-realistic
     hyperparams: agents/hyperparams/residual-ppo-250hz.yml
     label: residual PPO at 250 Hz on eso-arise-tuned-realistic
+  residual-ppo-hf-realistic:
+    algo: ppo
+    env: ehss_gym/EHSS-Realistic-v0
+    base: eso-arise-tuned-realistic
+    hyperparams: agents/hyperparams/residual-ppo-hf.yml
+    label: residual PPO with a high-frequency price on eso-arise-tuned-realistic
