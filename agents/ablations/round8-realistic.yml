@@ -15,3 +15,7 @@ variants:
     algo: ppo
     hyperparams: residual-ppo-250hz.yml
     set: {ehss_gym.residual.c_hf: 0.2, ehss_gym.residual.e0: 1.0e-5}
+  ppo-250hz-hf005:
+    algo: ppo
+    hyperparams: residual-ppo-250hz.yml
+    set: {ehss_gym.residual.c_hf: 0.05}

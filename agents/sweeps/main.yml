@@ -1,4 +1,4 @@
-# The committed learned agents (issue 11): every group 5 seeds x 1M decisions, run folders
+# The committed learned agents (issue 11): every group 5 seeds x the decisions of its hyperparameter file, run folders
 # results/agents/runs/<group>/s<seed>/ (config.json, evaluations.json, model.zip).
 #   ehss-gym sweep agents/sweeps/main.yml                   # train what is missing, evaluate, report
 #   ehss-gym sweep agents/sweeps/main.yml --stage report    # the tables again from the committed files
