@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, SupportsFloat
 
@@ -14,12 +15,17 @@ from .task import Batch, TaskConfig
 
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
-#: a step's info from the info rows (a tuple, in INFO_KEYS' order), the failure code and the clipped flag: one dict
-#: display generated from layout's names, since a dict built in a loop costs twice as long (~0.3 us more, a tenth
-#: of a step's Python work)
-_step_info = eval("lambda rows, failure, clipped: {"  # noqa: S307
-                  + "".join(f"{key!r}: rows[{j}], " for j, key in enumerate(L.INFO_KEYS))
-                  + "'failure': _FAILURES[failure], 'clipped': clipped}", {"_FAILURES": L.FAILURES})
+#: a step's info from the kernel's flat output tuple (`kernel.step_one`: reward, terminated, truncated, failure
+#: code, clipped, then the info rows in INFO_KEYS' order): one dict display generated from layout's names, since a
+#: dict built in a loop costs twice as long (~0.3 us more, a tenth of a step's Python work)
+_step_info = eval("lambda out: {"  # noqa: S307
+                  + "".join(f"{key!r}: out[{K.STEP_INFO + j}], " for j, key in enumerate(L.INFO_KEYS))
+                  + "'failure': _FAILURES[out[3]], 'clipped': out[4]}", {"_FAILURES": L.FAILURES})
+
+#: observations per block the single env allocates: a step's observation is a row of a block, written by the
+#: kernel and never again, so a step returns a fresh array without copying one (~0.1 us less); an observation kept
+#: keeps its block (a few kB) alive
+OBS_BLOCK = 256
 
 
 def check_action(action: Any) -> float:
@@ -131,12 +137,13 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = b = Batch(self.config, 1)
-        # the kernel's machine code for the batch's arrays and a float action, so that a step skips numba's type
-        # dispatch, and a view of the observation it writes
+        # the kernel's machine code for the batch's arrays, an observation row and a float action, so that a step
+        # skips numba's type dispatch, bound to the arrays that stay (a partial: one C call, where a Python call
+        # with *args builds its argument tuple in bytecode)
         self._out = b.buf[:L.N_OUT, 0]
-        self._obs = b.obs[0]
-        self._step_args = (b.buf, b.sig, b.obs, b.scratch)
-        self._step_kernel = K.compiled_for(K.step_one, *self._step_args, 0.0)
+        self._obs_rows = iter(())
+        kernel = K.compiled_for(K.step_one, b.buf, b.sig, b.scratch, b.obs[0], 0.0)
+        self._step_kernel = functools.partial(kernel, b.buf, b.sig, b.scratch)
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -165,17 +172,21 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         return b.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        if type(action) is _ndarray and action.shape == (1,):  # the usual case, checked here to save a call
+        if type(action) is _ndarray and action.size == 1:  # the usual case, checked here to save a call
             a = action.item()
             if not _isfinite(a):
                 raise ValueError(f"action must be finite, got {action!r}")
         else:
             a = check_action(action)
-        reward, terminated, truncated, failure, clipped, rows = self._step_kernel(*self._step_args, a)
-        info = _step_info(rows, failure, clipped)
+        obs = next(self._obs_rows, None)
+        if obs is None:
+            self._obs_rows = iter(np.empty((OBS_BLOCK, self._batch.n_obs), dtype=np.float32))
+            obs = next(self._obs_rows)
+        out = self._step_kernel(obs, a)
+        info = _step_info(out)
         if self.render_mode is not None:
             self._record(info)
-        return self._obs.copy(), reward, terminated, truncated, info
+        return obs, out[0], out[1], out[2], info
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))

@@ -44,6 +44,8 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 _run_env = compile_for(physics.SOURCE, cpu_jit(physics.INLINE), signals.CPU)["_run_env"]
 
 _N_INFO = N_OUT - Out.t
+#: where the info rows start in `step_one`'s output tuple
+STEP_INFO = 5
 
 #: envs per block of the threaded driver: enough to amortise a block's scheduling
 BLOCK = 64
@@ -73,15 +75,17 @@ def run_threads(buf, sig, obs, mode, scr):
 
 
 @numba.njit(cache=True, **NRT_OFF)
-def step_one(buf, sig, obs, scr, action):
+def step_one(buf, sig, scr, obs, action):
     """Step env 0 (`run` with mode 0 on a batch of one, whose reset flag is clear) with the normalised valve
-    command `action`; returns its outputs as (reward, terminated, truncated, failure code, clipped, the info rows
-    buf[Out.t:N_OUT, 0] as a tuple), flags as bools. The single env's step: the action as an argument and the
-    outputs as Python objects spare it writing the one and reading and converting the others itself."""
+    command `action`, writing its observation into the 1-D float32 array `obs`; returns its outputs as one flat
+    tuple: reward, terminated, truncated, failure code, clipped, then the info rows buf[Out.t:N_OUT, 0], flags as
+    bools. The single env's step: the action as an argument and the outputs as Python objects spare it writing
+    the one and reading and converting the others itself; the observation into an array of the caller's, so that
+    it hands out a fresh array without copying one; one flat tuple, since each tuple boxed costs about 30 ns."""
     buf[In.action, 0] = action
-    _run_env(buf, sig, obs, 0, 0, scr[0, 3, :5], scr[0, :3])
+    _run_env(buf, sig, obs[None, :], 0, 0, scr[0, 3, :5], scr[0, :3])
     return (buf[Out.reward, 0], buf[Out.terminated, 0] != 0.0, buf[Out.truncated, 0] != 0.0,
-            int(buf[Out.failure, 0]), buf[Out.clipped, 0] != 0.0, to_fixed_tuple(buf[Out.t:N_OUT, 0], _N_INFO))
+            int(buf[Out.failure, 0]), buf[Out.clipped, 0] != 0.0) + to_fixed_tuple(buf[Out.t:N_OUT, 0], _N_INFO)
 
 
 @numba.njit(cache=True, **NRT_OFF)

@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ehss_gym
 from ehss_gym import EHSSEnv, EHSSVectorEnv, PlantParams, Scenario, kernel, layout, task
+from ehss_gym import env as env_module
 
 INFO_KEYS = ("t", "x", "v", "P1", "P2", "x_ref", "error", "u")
 
@@ -231,6 +232,25 @@ def test_actions_in_every_accepted_form_act_alike():
     for vec in vectors:
         vec.reset(seed=0)
     assert vectors[0].step(np.full((2, 1), 0.25))[0].tobytes() == vectors[1].step(np.full(2, 0.25))[0].tobytes()
+
+
+def test_every_step_returns_fresh_observation_and_info():
+    """The single env hands out each step's observation as a row of a block it never writes again: over more
+    than a block, no two observations share memory, each keeps its values after later steps, and no info dict is
+    handed out twice."""
+    env = EHSSEnv()
+    obs, info = env.reset(seed=0)
+    kept, infos = [obs], [info]
+    for _ in range(env_module.OBS_BLOCK + 2):
+        obs, _, _, _, info = env.step(np.full(1, 0.1, dtype=np.float32))
+        kept.append(obs)
+        infos.append(info)
+    values = [o.copy() for o in kept]
+    for _ in range(3):
+        env.step(np.full(1, -0.1, dtype=np.float32))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(kept, values, strict=True))
+    assert not any(np.shares_memory(a, b) for a, b in zip(kept, kept[1:], strict=False))
+    assert len({id(i) for i in infos}) == len(infos)
 
 
 def test_stroke_end_terminates_with_failure():
