@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -15,12 +16,26 @@ from .task import Batch, TaskConfig
 
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
-#: a step's info from the kernel's flat output tuple (`kernel.step_one`: reward, terminated, truncated, failure
-#: code, clipped, then the info rows in INFO_KEYS' order): one dict display generated from layout's names, since a
-#: dict built in a loop costs twice as long (~0.3 us more, a tenth of a step's Python work)
-_step_info = eval("lambda out: {"  # noqa: S307
-                  + "".join(f"{key!r}: out[{K.STEP_INFO + j}], " for j, key in enumerate(L.INFO_KEYS))
-                  + "'failure': _FAILURES[out[3]], 'clipped': out[4]}", {"_FAILURES": L.FAILURES})
+class _StepInfo:
+    """A step's info as the attributes of an instance, whose __dict__ is the info dict handed out (`_step_info`)."""
+
+
+def _info_builder() -> Callable[[tuple], dict[str, Any]]:
+    """The function making a step's info from the kernel's flat output tuple (`kernel.step_one`: reward,
+    terminated, truncated, failure code, clipped, then the info rows in INFO_KEYS' order), generated from layout's
+    names: it sets the attributes of a fresh `_StepInfo` in one order and hands out its __dict__. Instance dicts of
+    a class share one key table (CPython's key-sharing dicts), so building one stores 11 values where a dict
+    display inserts 11 keys into a table of its own: ~0.3 us against ~0.4 us, a tenth of the step's Python work
+    (a dict built in a loop costs twice as long)."""
+    lines = [f"    info.{key} = out[{K.STEP_INFO + j}]\n" for j, key in enumerate(L.INFO_KEYS)]
+    source = ("def step_info(out):\n    info = _StepInfo()\n" + "".join(lines)
+              + "    info.failure = _FAILURES[out[3]]\n    info.clipped = out[4]\n    return info.__dict__\n")
+    namespace = {"_StepInfo": _StepInfo, "_FAILURES": L.FAILURES}
+    exec(source, namespace)  # noqa: S102
+    return namespace["step_info"]
+
+
+_step_info = _info_builder()
 
 #: observations per block the single env allocates: a step's observation is a row of a block, written by the
 #: kernel and never again, so a step returns a fresh array without copying one (~0.1 us less); an observation kept
@@ -172,8 +187,11 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         return b.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        if type(action) is _ndarray and action.size == 1:  # the usual case, checked here to save a call
-            a = action.item()
+        if type(action) is _ndarray:  # the usual case, checked here to save a call
+            try:
+                a = action.item()
+            except ValueError:  # not of one entry: check_action says so
+                a = check_action(action)
             if not _isfinite(a):
                 raise ValueError(f"action must be finite, got {action!r}")
         else:
