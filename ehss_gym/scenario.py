@@ -19,7 +19,7 @@ import numpy as np
 from .disturbances import make_force
 from .params import PlantParams
 from .signals import Signal, signal_from_dict
-from .trajectories import make_trajectory, uniform
+from .trajectories import make_trajectory
 
 #: Default randomisation ranges: name -> (low, high, "uniform" | "log"), over PlantParams fields, in SI units.
 #: The article's alpha bounds (alpha_max/alpha_min = 1.4 on alpha1) imply about +-15 % on theta1; mass, spring,
@@ -117,19 +117,28 @@ class ScenarioSampler:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ranges", validate_ranges(self.ranges))
+        # (name, low, high - low, log-uniform?) per range, a log range's bounds as logs: what each draw needs
+        plan = []
+        for name, (low, high, dist) in self.ranges.items():
+            if dist == "log":
+                low, high = math.log(low), math.log(high)
+            plan.append((name, low, high - low, dist == "log"))
+        object.__setattr__(self, "_plan", tuple(plan))
         # resolve once so that a bad class name fails at construction, not at the first reset
         rng = np.random.default_rng(0)
         make_trajectory(self.trajectory, rng)
         make_force(self.force, rng)
 
-    def sample(self, rng: np.random.Generator) -> Scenario:
+    def sample(self, rng: np.random.Generator, draw_noise_seed: bool = False) -> Scenario:
+        """A scenario drawn from `rng`: plant parameters, trajectory, force, and with `draw_noise_seed` its noise
+        seed last (else None)."""
         params = self.base
         if self.randomize:
+            # one draw per range, as uniform(rng, low, high) per range draws them bit for bit (a Generator's
+            # random(n) is n random() in a row), at one call's cost instead of one per range
             changes = {}
-            for name, (low, high, dist) in self.ranges.items():
-                if dist == "log":
-                    changes[name] = math.exp(uniform(rng, math.log(low), math.log(high)))
-                else:
-                    changes[name] = uniform(rng, low, high)
+            for (name, low, width, log), u in zip(self._plan, rng.random(len(self._plan)).tolist(), strict=True):
+                changes[name] = math.exp(low + width * u) if log else low + width * u
             params = params.replace(**changes)
-        return Scenario(params, make_trajectory(self.trajectory, rng), make_force(self.force, rng))
+        trajectory, force = make_trajectory(self.trajectory, rng), make_force(self.force, rng)
+        return Scenario(params, trajectory, force, int(rng.integers(0, 2**53)) if draw_noise_seed else None)

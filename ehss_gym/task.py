@@ -161,7 +161,7 @@ class Batch:
         if options and options.get("scenario") is not None:
             scenario = Scenario.from_dict(options["scenario"])
         else:
-            scenario = self.config.sampler.sample(rng)
+            scenario = self.config.sampler.sample(rng, draw_noise_seed=True)
         if scenario.noise_seed is None:
             # drawn from the env's generator, so one seed fixes the whole episode, noise included
             scenario = dataclasses.replace(scenario, noise_seed=int(rng.integers(0, 2**53)))
