@@ -237,14 +237,17 @@ def test_actions_in_every_accepted_form_act_alike():
 def test_every_step_returns_fresh_observation_and_info():
     """The single env hands out each step's observation as a row of a block it never writes again: over more
     than a block, no two observations share memory, each keeps its values after later steps, and no info dict is
-    handed out twice."""
+    handed out twice; a key a user adds to one step's info appears in no other (they share a key table)."""
     env = EHSSEnv()
     obs, info = env.reset(seed=0)
     kept, infos = [obs], [info]
     for _ in range(env_module.OBS_BLOCK + 2):
         obs, _, _, _, info = env.step(np.full(1, 0.1, dtype=np.float32))
+        assert list(info) == [*layout.INFO_KEYS, "failure", "clipped"]
+        info["added"] = len(infos)  # on a dict whose keys came from the shared table
         kept.append(obs)
         infos.append(info)
+    assert [i["added"] for i in infos[1:]] == list(range(1, len(infos)))
     values = [o.copy() for o in kept]
     for _ in range(3):
         env.step(np.full(1, -0.1, dtype=np.float32))
