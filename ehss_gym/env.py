@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -14,12 +16,31 @@ from .task import Batch, TaskConfig
 
 _isfinite, _ndarray = math.isfinite, np.ndarray  # module globals: a step looks them up once each
 
-#: a step's info from the info rows (a tuple, in INFO_KEYS' order), the failure code and the clipped flag: one dict
-#: display generated from layout's names, since a dict built in a loop costs twice as long (~0.3 us more, a tenth
-#: of a step's Python work)
-_step_info = eval("lambda rows, failure, clipped: {"  # noqa: S307
-                  + "".join(f"{key!r}: rows[{j}], " for j, key in enumerate(L.INFO_KEYS))
-                  + "'failure': _FAILURES[failure], 'clipped': clipped}", {"_FAILURES": L.FAILURES})
+class _StepInfo:
+    """A step's info as the attributes of an instance, whose __dict__ is the info dict handed out (`_step_info`)."""
+
+
+def _info_builder() -> Callable[[tuple], dict[str, Any]]:
+    """The function making a step's info from the kernel's flat output tuple (`kernel.step_one`: reward,
+    terminated, truncated, failure code, clipped, then the info rows in INFO_KEYS' order), generated from layout's
+    names: it sets the attributes of a fresh `_StepInfo` in one order and hands out its __dict__. Instance dicts of
+    a class share one key table (CPython's key-sharing dicts), so building one stores 11 values where a dict
+    display inserts 11 keys into a table of its own: ~0.3 us against ~0.4 us, a tenth of the step's Python work
+    (a dict built in a loop costs twice as long)."""
+    lines = [f"    info.{key} = out[{K.STEP_INFO + j}]\n" for j, key in enumerate(L.INFO_KEYS)]
+    source = ("def step_info(out):\n    info = _StepInfo()\n" + "".join(lines)
+              + "    info.failure = _FAILURES[out[3]]\n    info.clipped = out[4]\n    return info.__dict__\n")
+    namespace = {"_StepInfo": _StepInfo, "_FAILURES": L.FAILURES}
+    exec(source, namespace)  # noqa: S102
+    return namespace["step_info"]
+
+
+_step_info = _info_builder()
+
+#: observations per block the single env allocates: a step's observation is a row of a block, written by the
+#: kernel and never again, so a step returns a fresh array without copying one (~0.1 us less); an observation kept
+#: keeps its block (a few kB) alive
+OBS_BLOCK = 256
 
 
 def check_action(action: Any) -> float:
@@ -131,12 +152,13 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
         self._batch = b = Batch(self.config, 1)
-        # the kernel's machine code for the batch's arrays and a float action, so that a step skips numba's type
-        # dispatch, and a view of the observation it writes
+        # the kernel's machine code for the batch's arrays, an observation row and a float action, so that a step
+        # skips numba's type dispatch, bound to the arrays that stay (a partial: one C call, where a Python call
+        # with *args builds its argument tuple in bytecode)
         self._out = b.buf[:L.N_OUT, 0]
-        self._obs = b.obs[0]
-        self._step_args = (b.buf, b.sig, b.obs, b.scratch)
-        self._step_kernel = K.compiled_for(K.step_one, *self._step_args, 0.0)
+        self._obs_rows = iter(())
+        kernel = K.compiled_for(K.step_one, b.buf, b.sig, b.scratch, b.obs[0], 0.0)
+        self._step_kernel = functools.partial(kernel, b.buf, b.sig, b.scratch)
         self._history: list[tuple[float, ...]] = []
 
     @property
@@ -165,17 +187,24 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         return b.obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        if type(action) is _ndarray and action.shape == (1,):  # the usual case, checked here to save a call
-            a = action.item()
+        if type(action) is _ndarray:  # the usual case, checked here to save a call
+            try:
+                a = action.item()
+            except ValueError:  # not of one entry: check_action says so
+                a = check_action(action)
             if not _isfinite(a):
                 raise ValueError(f"action must be finite, got {action!r}")
         else:
             a = check_action(action)
-        reward, terminated, truncated, failure, clipped, rows = self._step_kernel(*self._step_args, a)
-        info = _step_info(rows, failure, clipped)
+        obs = next(self._obs_rows, None)
+        if obs is None:
+            self._obs_rows = iter(np.empty((OBS_BLOCK, self._batch.n_obs), dtype=np.float32))
+            obs = next(self._obs_rows)
+        out = self._step_kernel(obs, a)
+        info = _step_info(out)
         if self.render_mode is not None:
             self._record(info)
-        return self._obs.copy(), reward, terminated, truncated, info
+        return obs, out[0], out[1], out[2], info
 
     def _record(self, info: dict[str, Any]) -> None:
         self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))
