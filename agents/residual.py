@@ -20,8 +20,10 @@ With a chatter guard (`ResidualConfig.hf_guard` > 0) the valve sees g_k r_k inst
 authority g_k = clip((hf_guard - sqrt(m_(k-1))) / (hf_guard - hf0), 0, 1) falls from 1 to 0 as the running
 RMS of the command's part above 10 Hz (m, see Rewards) rises from hf0 to hf_guard: a supervisor of the kind
 an engineer puts beside a learned loop, which hands the valve back to the base controller when the loop starts
-to oscillate (the base alone is the fallback, so a residual cannot sustain a limit cycle the base would not
-have). m is observed ("hf_rms"), so the task stays Markov.
+to oscillate, the base alone being the fallback. It keeps the running RMS a residual can drive near hf_guard,
+not below the evaluator's limit-cycle threshold (0.02 over the whole episode, with a sharper filter): a
+guarded 250 Hz residual of round 8 was flagged on up to 31 % of its evaluation scenarios
+(results/agents/ablations/round8-realistic-guard.md). m is observed ("hf_rms"), so the task stays Markov.
 
 ## Action space
 `Box(-1, 1, (1,), float32)`: the residual a; the valve sees s a on top of the base command.
