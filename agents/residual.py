@@ -22,7 +22,7 @@ RMS of the command's part above 10 Hz (m, see Rewards) rises from hf0 to hf_guar
 an engineer puts beside a learned loop, which hands the valve back to the base controller when the loop starts
 to oscillate, the base alone being the fallback. It keeps the running RMS a residual can drive near hf_guard,
 not below the evaluator's limit-cycle threshold (0.02 over the whole episode, with a sharper filter): a
-guarded 250 Hz residual of round 8 was flagged on up to 31 % of its evaluation scenarios
+guarded 250 Hz residual of round 8 was flagged on up to 25 % of its evaluation scenarios
 (results/agents/ablations/round8-realistic-guard.md). m is observed ("hf_rms"), so the task stays Markov.
 
 ## Action space
