@@ -61,3 +61,9 @@ groups:
     base: eso-arise-tuned-realistic
     hyperparams: agents/hyperparams/residual-ppo-hf.yml
     label: residual PPO with a high-frequency price on eso-arise-tuned-realistic
+  residual-ppo-guard-realistic:
+    algo: ppo
+    env: ehss_gym/EHSS-Realistic-v0
+    base: eso-arise-tuned-realistic
+    hyperparams: agents/hyperparams/residual-ppo-guard.yml
+    label: residual PPO with a chatter guard on eso-arise-tuned-realistic
