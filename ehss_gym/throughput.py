@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import platform
 import time
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -20,34 +21,49 @@ TARGETS = {"single_vs_cartpole": 3.0, "vector1024_vs_cartpole_vector1024": 1.0,
            "vector1024_1thread_vs_cartpole_vector1024": 0.5, "vector4096_vs_vector1024_per_env": 1.0}
 
 
-def _rate_single(env: gym.Env, actions: np.ndarray, seconds: float) -> float:
-    """Env steps per second of a single env over about `seconds` of stepping (best of three rounds)."""
+def _single_round(env: gym.Env, actions: np.ndarray) -> Callable[[float], float]:
+    """A function stepping the single `env` for about `seconds` and returning its env steps per second."""
     env.reset(seed=0)
-    n = len(actions)
-    best = 0.0
-    for _ in range(3):
+    n, done = len(actions), [0]
+
+    def round_(seconds: float) -> float:
         steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds / 3:
+        while time.perf_counter() - start < seconds:
             for j in range(1000):
-                _, _, term, trunc, _ = env.step(actions[(steps + j) % n])
+                _, _, term, trunc, _ = env.step(actions[(done[0] + steps + j) % n])
                 if term or trunc:
                     env.reset()
             steps += 1000
-        best = max(best, steps / (time.perf_counter() - start))
-    return best
+        done[0] += steps
+        return steps / (time.perf_counter() - start)
+    return round_
 
 
-def _rate_vector(env: gym.vector.VectorEnv, actions: np.ndarray, seconds: float) -> float:
-    """Env steps per second (steps x num_envs) of a vector env, best of three rounds."""
+def _vector_round(env: gym.vector.VectorEnv, actions: np.ndarray) -> Callable[[float], float]:
+    """A function stepping the vector `env` for about `seconds` and returning its env steps per second (steps x
+    num_envs)."""
     env.reset(seed=0)
-    n, best = len(actions), 0.0
-    for _ in range(3):
+    n, done = len(actions), [0]
+
+    def round_(seconds: float) -> float:
         steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds / 3:
+        while time.perf_counter() - start < seconds:
             for j in range(20):
-                env.step(actions[(steps + j) % n])
+                env.step(actions[(done[0] + steps + j) % n])
             steps += 20
-        best = max(best, steps * env.num_envs / (time.perf_counter() - start))
+        done[0] += steps
+        return steps * env.num_envs / (time.perf_counter() - start)
+    return round_
+
+
+def _best_interleaved(rounds: dict[str, Callable[[float], float]], seconds: float) -> dict[str, float]:
+    """The best of three rounds of about seconds / 3 for each entry of `rounds`, the entries taking turns round
+    by round: the two sides of a ratio then see the same swings of a shared machine's load, where measuring one
+    after the other let a busy spell land on one side only."""
+    best = dict.fromkeys(rounds, 0.0)
+    for _ in range(3):
+        for name, round_ in rounds.items():
+            best[name] = max(best[name], round_(seconds / 3))
     return best
 
 
@@ -56,37 +72,49 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
     """Measure steps/s of EHSS-v0 (gym.make), EHSSVectorEnv of EHSS-v0 at each size in `sizes` on one thread
     and on all (`task.max_threads()`), of EHSS-Paper-Normal-v0 at 1024 envs on all threads (nominal plant, fixed
     signals: the cheapest task), and CartPole-v1 (gym.make and its native vector env at 1024 envs), each for
-    about `seconds`; returns the figures and ratios."""
+    about `seconds`; the measurements of a group take turns round by round (`_best_interleaved`): the single envs,
+    the envs at 1024 with CartPole's vector env, and each other size. Returns the figures and ratios."""
     rng = np.random.default_rng(0)
     threads = sorted({1, max_threads()})
-    jobs: list[tuple[str, Any, int]] = [("ehss_single", None, 1), ("cartpole_single", None, 1)]
-    jobs += [(f"ehss_vector_{n}_threads_{t}", n, t) for n in sizes for t in threads]
-    jobs += [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
-             ("cartpole_vector_1024", 1024, 1)]
+    groups: list[list[tuple[str, Any, int]]] = [[("ehss_single", None, 1), ("cartpole_single", None, 1)]]
+    for n in sizes:
+        group = [(f"ehss_vector_{n}_threads_{t}", n, t) for t in threads]
+        if n == 1024:
+            group += [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
+                      ("cartpole_vector_1024", 1024, 1)]
+        groups.append(group)
+    if 1024 not in sizes:
+        groups.append([(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
+                       ("cartpole_vector_1024", 1024, 1)])
     try:
         from tqdm.auto import tqdm
 
-        bar = tqdm(jobs, desc="bench", disable=not progress)
+        bar = tqdm(groups, desc="bench", disable=not progress)
     except ImportError:
-        bar = jobs
+        bar = groups
     rates: dict[str, float] = {}
-    for name, n, t in bar:
+    for group in bar:
         if hasattr(bar, "set_postfix_str"):
-            bar.set_postfix_str(name)
-        if name == "ehss_single":
-            env = gym.make("ehss_gym/EHSS-v0")
-            rates[name] = _rate_single(env, rng.uniform(-1, 1, (4096, 1)).astype(np.float32), seconds)
-        elif name == "cartpole_single":
-            env = gym.make("CartPole-v1")
-            rates[name] = _rate_single(env, rng.integers(0, 2, 4096), seconds)
-        elif name.startswith("ehss_"):
-            env_id = "ehss_gym/EHSS-Paper-Normal-v0" if "paper" in name else "ehss_gym/EHSS-v0"
-            env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=t)
-            rates[name] = _rate_vector(env, rng.uniform(-1, 1, (64, n, 1)).astype(np.float32), seconds)
-        else:
-            env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
-            rates[name] = _rate_vector(env, rng.integers(0, 2, (64, n)), seconds)
-        env.close()
+            bar.set_postfix_str(", ".join(name for name, _, _ in group))
+        envs, rounds = [], {}
+        for name, n, t in group:
+            if name == "ehss_single":
+                env = gym.make("ehss_gym/EHSS-v0")
+                rounds[name] = _single_round(env, rng.uniform(-1, 1, (4096, 1)).astype(np.float32))
+            elif name == "cartpole_single":
+                env = gym.make("CartPole-v1")
+                rounds[name] = _single_round(env, rng.integers(0, 2, 4096))
+            elif name.startswith("ehss_"):
+                env_id = "ehss_gym/EHSS-Paper-Normal-v0" if "paper" in name else "ehss_gym/EHSS-v0"
+                env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=t)
+                rounds[name] = _vector_round(env, rng.uniform(-1, 1, (64, n, 1)).astype(np.float32))
+            else:
+                env = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+                rounds[name] = _vector_round(env, rng.integers(0, 2, (64, n)))
+            envs.append(env)
+        rates.update(_best_interleaved(rounds, seconds))
+        for env in envs:
+            env.close()
     ratios = {"single_vs_cartpole": rates["ehss_single"] / rates["cartpole_single"]}
     top = f"threads_{threads[-1]}"
     if f"ehss_vector_1024_{top}" in rates:
@@ -172,6 +200,7 @@ def format_markdown(result: dict[str, Any]) -> str:
     m = result["machine"]
     lines += ["", f"Machine: Python {m['python']} on {m['processor']}, {m['threads']} threads, numpy "
               f"{m['numpy']}, gymnasium {m['gymnasium']}, ehss-gym {m['ehss_gym']}; "
-              f"{result['seconds_per_measurement']} s per measurement, best of three rounds. Timings on a shared "
-              "2-core machine vary from run to run; the ratios, measured in the same run, vary less.", ""]
+              f"{result['seconds_per_measurement']} s per measurement, best of three rounds, the two sides of each "
+              "ratio taking turns round by round. Timings on a shared 2-core machine vary from run to run; the "
+              "ratios, measured in the same run, vary less.", ""]
     return "\n".join(lines)
