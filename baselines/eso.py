@@ -23,7 +23,11 @@ between (a first-order hold), so the estimate at t_k already uses the measuremen
 system the RK4 step is a linear map z+ = R z + G0 b0 + G1 b1 (R, G0, G1 polynomials of Ts A), which is what
 is evaluated: with few numpy calls per step. A depends on theta3_hat, theta4_hat in the position-only case,
 so an env's maps are recomputed when either has moved by more than `refresh_rtol` (1e-6) relative since they
-were built (with the article's Gamma they move by about 1e-4 over a whole run). With w0 = 100 rad/s and the
+were built (with the article's Gamma they move by about 1e-4 over a whole run). `start` keeps the maps, so an
+env restarted inside a batch (a new episode) runs on the last episode's maps while its theta_hat is within
+refresh_rtol of theirs: its episode can differ in the last bits from the same episode on a fresh observer.
+(Rebuilding them at every start would remove that and change every committed training run that restarted
+episodes.) With w0 = 100 rad/s and the
 model modes near 220 rad/s, h |lambda| <= 0.25 at Ts = 1 ms, where RK4's local error is below 1e-5.
 
 The bandwidth can differ per env and change during an episode (`set_omega0`, used by gain scheduling): the
