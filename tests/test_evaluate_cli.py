@@ -288,3 +288,23 @@ def test_leaderboard_reports_each_suite_as_it_finishes_and_keeps_the_bars(workdi
     for counter, suite in (("1/2", "first"), ("2/2", "second")):
         for policy in ("eso-arise", "arise", "pi", "bp-pid"):
             assert any(line.startswith(f"[suite {counter}] {suite}: {policy}: 100%") for line in done), policy
+
+
+def test_a_finished_result_read_back_keeps_its_provenance(workdir, monkeypatch):
+    """Evaluating a finished result again (as a sweep does for its references) leaves the file as it was, so
+    that its provenance keeps naming the commit its episodes ran on; a call whose summary differs (another
+    reference) rewrites it."""
+    from ehss_gym.benchmark import evaluate as ev
+
+    suite = tiny_suite(n=2, t1=0.3)
+    first = ev.evaluate(suite, "pi", out="out", progress=False)
+    path = workdir / "out" / "tiny" / "pi.json"
+    text = path.read_text()
+    real = ev.provenance
+    monkeypatch.setattr(ev, "provenance", lambda: {**real(), "git_commit": "another-commit"})
+    again = ev.evaluate(suite, "pi", out="out", progress=False)
+    assert path.read_text() == text and again == first
+    other = ev.evaluate(suite, "pi", out="out", progress=False, reference="pi")
+    assert other["provenance"]["git_commit"] == "another-commit"
+    assert json.loads(path.read_text())["summary"]["vs_reference"] == other["summary"]["vs_reference"]
+    assert other["summary"]["vs_reference"] != first["summary"]["vs_reference"]

@@ -4,7 +4,9 @@ The result file holds the per-episode metrics (`ehss_gym.benchmark.runner`), the
 (`ehss_gym.benchmark.scoring`, against the references PI and ESO-ARISE run on the same scenarios into the same
 folder) and the provenance (suite hash, git commit, package versions, seeds, wall time). It is rewritten
 atomically after every finished chunk of scenarios, so an interrupted run resumes from the episodes already
-done; episodes are only reused when the file's suite hash and policy key match.
+done; episodes are only reused when the file's suite hash and policy key match. A finished result whose
+episodes and summary a new call would give unchanged is left as it is, provenance included: it records the
+commit and machine its episodes were computed on, not the last call that read them back.
 """
 
 from __future__ import annotations
@@ -202,8 +204,29 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
         "provenance": {**provenance(), "wall_s": walls[policy], "workers": workers, "backend": backend,
                        "resample": resample, "bootstrap_seed": BOOTSTRAP_SEED},
     }
-    write_json(folder / f"{keys[policy]}.json", result)
+    path = folder / f"{keys[policy]}.json"
+    old = _finished_result(path)
+    if old is not None and all(_same_json(old.get(k), result[k]) for k in ("suite", "policy_key", "summary",
+                                                                            "episodes")):
+        # read back, not recomputed: its provenance says where its episodes ran; a rewrite would claim this commit
+        return old
+    write_json(path, result)
     return result
+
+
+def _finished_result(path: Path) -> dict[str, Any] | None:
+    """The result file at `path` if it is a finished result of `evaluate` (with a summary), else None."""
+    import json
+
+    old = json.loads(path.read_text())  # `run_policy` has just read it: a valid result file
+    return old if isinstance(old, dict) and "summary" in old else None
+
+
+def _same_json(a: Any, b: Any) -> bool:
+    """Whether `a` and `b` are the same once written as JSON (tuples as lists, NaN equal to NaN)."""
+    import json
+
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
 def format_number(value: float, fmt: str) -> str:
