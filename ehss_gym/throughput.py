@@ -21,39 +21,44 @@ TARGETS = {"single_vs_cartpole": 3.0, "vector1024_vs_cartpole_vector1024": 1.0,
            "vector1024_1thread_vs_cartpole_vector1024": 0.5, "vector4096_vs_vector1024_per_env": 1.0}
 
 
-def _single_round(env: gym.Env, actions: np.ndarray) -> Callable[[float], float]:
-    """A function stepping the single `env` for about `seconds` and returning its env steps per second."""
-    env.reset(seed=0)
-    n, done = len(actions), [0]
+def _timed_round(run_block: Callable[[int], None], block: int, per_step: int) -> Callable[[float], float]:
+    """A function calling `run_block(k)` (the `block` steps from step k of the run on) for about `seconds` and
+    returning steps x `per_step` per second; the run goes on from round to round."""
+    done = 0
 
     def round_(seconds: float) -> float:
+        nonlocal done
         steps, start = 0, time.perf_counter()
         while time.perf_counter() - start < seconds:
-            for j in range(1000):
-                _, _, term, trunc, _ = env.step(actions[(done[0] + steps + j) % n])
-                if term or trunc:
-                    env.reset()
-            steps += 1000
-        done[0] += steps
-        return steps / (time.perf_counter() - start)
+            run_block(done + steps)
+            steps += block
+        done += steps
+        return steps * per_step / (time.perf_counter() - start)
     return round_
+
+
+def _single_round(env: gym.Env, actions: np.ndarray) -> Callable[[float], float]:
+    """`_timed_round` of the single `env` under `actions` in turn: env steps per second."""
+    env.reset(seed=0)
+    n = len(actions)
+
+    def run_block(k: int) -> None:
+        for j in range(1000):
+            _, _, term, trunc, _ = env.step(actions[(k + j) % n])
+            if term or trunc:
+                env.reset()
+    return _timed_round(run_block, 1000, 1)
 
 
 def _vector_round(env: gym.vector.VectorEnv, actions: np.ndarray) -> Callable[[float], float]:
-    """A function stepping the vector `env` for about `seconds` and returning its env steps per second (steps x
-    num_envs)."""
+    """`_timed_round` of the vector `env` under `actions` in turn: env steps per second (steps x num_envs)."""
     env.reset(seed=0)
-    n, done = len(actions), [0]
+    n = len(actions)
 
-    def round_(seconds: float) -> float:
-        steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            for j in range(20):
-                env.step(actions[(done[0] + steps + j) % n])
-            steps += 20
-        done[0] += steps
-        return steps * env.num_envs / (time.perf_counter() - start)
-    return round_
+    def run_block(k: int) -> None:
+        for j in range(20):
+            env.step(actions[(k + j) % n])
+    return _timed_round(run_block, 20, env.num_envs)
 
 
 def _best_interleaved(rounds: dict[str, Callable[[float], float]], seconds: float) -> dict[str, float]:
@@ -76,16 +81,12 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
     the envs at 1024 with CartPole's vector env, and each other size. Returns the figures and ratios."""
     rng = np.random.default_rng(0)
     threads = sorted({1, max_threads()})
+    at_1024 = [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]), ("cartpole_vector_1024", 1024, 1)]
     groups: list[list[tuple[str, Any, int]]] = [[("ehss_single", None, 1), ("cartpole_single", None, 1)]]
-    for n in sizes:
-        group = [(f"ehss_vector_{n}_threads_{t}", n, t) for t in threads]
-        if n == 1024:
-            group += [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
-                      ("cartpole_vector_1024", 1024, 1)]
-        groups.append(group)
+    groups += [[(f"ehss_vector_{n}_threads_{t}", n, t) for t in threads] + (at_1024 if n == 1024 else [])
+               for n in sizes]
     if 1024 not in sizes:
-        groups.append([(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]),
-                       ("cartpole_vector_1024", 1024, 1)])
+        groups.append(at_1024)
     try:
         from tqdm.auto import tqdm
 
