@@ -424,6 +424,19 @@ class PlantObservation:
         return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
 
 
+def valve_command(u_base: np.ndarray, r: np.ndarray, high_pass: CommandHighPass, config: ResidualConfig
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The command (N,) sent to the valve for base commands `u_base` and applied residuals `r` (N,), in float32 as
+    a policy's action reaching the plant env would be, and the residual it carries (r through the chatter guard
+    of `config`); `high_pass` is advanced with the command when the task needs its high frequencies. The env and
+    `ResidualPolicy` both send their commands through it, so that both send bit for bit the same."""
+    r_sent = r * high_pass.authority(config.hf0, config.hf_guard) if config.hf_guard > 0 else r
+    u = np.clip(u_base + r_sent, -1.0, 1.0).astype(np.float32)
+    if config.tracks_hf:
+        high_pass.step(u.astype(np.float64))
+    return u, r_sent
+
+
 #: the entries a "feedforward" residual (`ResidualConfig.observation`) does not see: the measured and estimated
 #: tracking state and the base's command, through which a residual closes a fast loop of its own
 FEEDBACK_ENTRIES = ("error", "x", "P1", "P2", "P_L", "u_base", "z3", "de_hat", "dde_hat")
@@ -443,8 +456,8 @@ class ResidualObservation(PlantObservation):
         if self.shaped:
             names.append("r")
             bounds.append(1.0)
-        self.priced_hf = config.tracks_hf
-        if self.priced_hf:
+        self.tracks_hf = config.tracks_hf
+        if self.tracks_hf:
             names.append("hf_rms")
             bounds.append(10.0)
         self.scale, self.hf0 = config.scale, config.hf0
@@ -468,7 +481,7 @@ class ResidualObservation(PlantObservation):
         cols = self._plant_columns(raw) + [u_base, a_prev]
         if self.shaped:
             cols.append(r / self.scale)
-        if self.priced_hf:
+        if self.tracks_hf:
             cols.append(np.log10(1.0 + np.sqrt(hf_mean_square) / self.hf0))
         if self.internal:
             cols += self._internal_columns(raw)
@@ -597,18 +610,15 @@ class ResidualVectorEnv(VectorEnv):
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
         for _ in range(self.hold):
-            # float32, as a policy's action reaching the plant env would be
             r = self.applied.step(a, active)
-            r_sent = r * self.high_pass.authority(c.hf0, c.hf_guard) if c.hf_guard > 0 else r
-            u = np.clip(self._u_base + r_sent, -1.0, 1.0).astype(np.float32)
+            u, r_sent = valve_command(self._u_base, r, self.high_pass, c)
             raw, _, term, trunc, info = self.plant.step(u.reshape(n, 1))
             tracking += np.where(active, tracking_reward(info["error"], c), 0.0)
             if c.c_du > 0:
                 u_sent = u.astype(np.float64)
                 du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
                 self._u_last = np.where(term | trunc, 0.0, u_sent)
-            if c.tracks_hf:
-                self.high_pass.step(u.astype(np.float64))
+            if c.c_hf > 0:
                 hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0), 0.0)
             steps += active
             ended = (term | trunc) & active
@@ -762,12 +772,7 @@ class ResidualPolicy:
             self._a = np.where(decide, a, self._a)
         self._phase = (self._phase + 1) % self.hold
         r = self.applied.step(self._a, np.ones(n, dtype=bool))
-        c = self.residual
-        if c.hf_guard > 0:
-            r = r * self.high_pass.authority(c.hf0, c.hf_guard)
-        u = np.clip(u_base + r, -1.0, 1.0).astype(np.float32)
-        if c.tracks_hf:
-            self.high_pass.step(u.astype(np.float64))
+        u, _ = valve_command(u_base, r, self.high_pass, self.residual)
         return (u.reshape(1) if single else u.reshape(n, 1)), state
 
 
