@@ -1,0 +1,75 @@
+"""The gain-identification study (`agents.identify`): out-of-sample selectors that never see a held-out scenario's
+outcome, the reachable gain sets, and one small study end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from agents import identify
+from agents.gains import GainScheduleConfig
+from agents.tune import grid
+
+REALISTIC = "ehss_gym/EHSS-Realistic-v0"
+
+
+@pytest.mark.parametrize("predict", [identify.ridge, identify.nearest])
+def test_cross_validated_choice_ignores_the_held_out_outcomes(predict):
+    rng = np.random.default_rng(1)
+    x, objective = rng.normal(size=(40, 5)), rng.normal(size=(40, 6))
+    folds = identify.folds_of(40, 4)
+    choice = identify.cross_validated(predict, x, objective, folds)
+    shuffled = objective.copy()
+    shuffled[folds == 0] = rng.normal(size=((folds == 0).sum(), 6)) * 100.0
+    again = identify.cross_validated(predict, x, shuffled, folds)
+    assert np.array_equal(again[folds == 0], choice[folds == 0])
+    assert not np.array_equal(again[folds != 0], choice[folds != 0])
+
+
+def test_ridge_recovers_a_linear_objective_and_nearest_averages_neighbours():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(60, 3))
+    w = rng.normal(size=(3, 4))
+    y = x @ w + 0.5
+    predicted = identify.ridge(x[:50], y[:50], x[50:], lam=1e-9)
+    np.testing.assert_allclose(predicted, y[50:], atol=1e-6)
+    # one neighbour: the training scenario at distance 0
+    np.testing.assert_array_equal(identify.nearest(x[:50], y[:50], x[:5], k=1), y[:5])
+
+
+def test_by_class_picks_each_class_its_own_best_from_the_other_folds():
+    classes = np.array(["a", "b"] * 10)
+    objective = np.where(classes[:, None] == "a", [0.0, 1.0, 2.0], [2.0, 1.0, 0.0])
+    choice = identify.by_class(classes, objective, identify.folds_of(20, 2))
+    assert choice.tolist() == [0 if c == "a" else 2 for c in classes]
+
+
+def test_reachable_sets_are_the_grid_points_the_scheduler_reaches_from_its_base():
+    sets, rival = identify.reachable_sets(REALISTIC)
+    config = GainScheduleConfig().resolved(REALISTIC)
+    base = config.base_kwargs
+    assert sets[rival] == {key: base[key] for key in ("omega0", "k3", "kr")}
+    expected = [g for g in grid() if config.omega0_range[0] <= g["omega0"] / base["omega0"] <= config.omega0_range[1]
+                and config.k_range[0] <= g["k3"] / base["k3"] <= config.k_range[1]]
+    assert sets == expected and len(sets) < len(grid())
+
+
+def test_folds_refuse_too_many_folds():
+    with pytest.raises(ValueError, match="folds"):
+        identify.folds_of(3, 4)
+
+
+def test_study_end_to_end_on_a_few_scenarios():
+    sets = [{"omega0": 35.0, "k3": 0.04, "kr": 0.006}, {"omega0": 70.0, "k3": 0.02, "kr": 0.003}]
+    result = identify.study(REALISTIC, n=6, seed=5_000_011, times=(0.2,), folds=2, sets=sets, rival=0,
+                            progress=False)
+    json.dumps(result)
+    rows = result["rows"]
+    assert rows["rival (the base's gains)"]["vs_rival"]["ratio"] == 1.0
+    assert set(rows) >= {"observation at 0.2 s, ridge", "true parameters, 20-nearest", "ORACLE (in hindsight)"}
+    assert all(len(row["choice"]) == 6 for row in rows.values())
+    # the oracle's choice is per scenario the lowest objective, so no selector's mean objective beats it
+    assert rows["ORACLE (in hindsight)"]["mean_objective"] == min(row["mean_objective"] for row in rows.values())
+    assert "| ORACLE (in hindsight) |" in identify.table(result)
+    with pytest.raises(ValueError, match="rival"):
+        identify.study(REALISTIC, n=6, sets=sets, rival=None, progress=False)
