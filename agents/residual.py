@@ -72,7 +72,7 @@ Per decision, the mean over its plant steps of the tracking term, minus penaltie
 on the residual:
 
     r = mean_k [max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - c_du ((u_k - u_(k-1)) / du_ref)^2
-                - c_hf max(0, sqrt(m_k) / hf0 - 1)^2]
+                - c_hf min(hf_cap, max(0, sqrt(m_k) / hf0 - 1)^2)]      (no min when hf_cap = 0)
         - c_a a^2 - c_da (a - a_prev)^2
 
 with e the true tracking error and u the command sent to the valve (u_(k-1) = 0 at an episode's start): the
@@ -83,11 +83,15 @@ a few hundredths of a decade. The c_hf term prices only a loop that starts to os
 square (time constant `hf_tau`, 50 ms by default) of u_hf, the command through a causal 2nd-order Butterworth
 high-pass at 10 Hz (`CommandHighPass`; the evaluator flags a limit cycle when the command's RMS above 10 Hz
 exceeds 0.02), and it costs nothing up to hf0 (0.01 by default, half the flag's threshold; a smooth loop's
-noise-driven command stays below it) and c_hf at 2 hf0. Unlike c_du, which prices every change of the command
-(the base's tracking and its answer to sensor noise included), it leaves a calm loop's error free to be
-traded. Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor
-eps = 0.1 um, 4 at e0 = 1 um, 1 at 1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that
-ending an episode early (a failure) never pays.
+noise-driven command stays below it) and c_hf at 2 hf0. Uncapped, a saturated limit cycle (u_hf RMS near 0.5) costs
+c_hf x 2400 per step, so that the few scenarios where the base itself chatters (5 % of EHSS-Realistic-v0's)
+dominate the rewards' spread; hf_cap = 1 prices such a step as one at 2 hf0. Unlike c_du, which prices every change
+of the command (the base's tracking and its answer to sensor noise included), it leaves a calm loop's error free to
+be traded. The weight in force is the env's attribute `c_hf` (the config's at the start), which training may move
+as a Lagrange multiplier that holds the (capped) hinge's mean to a budget (`agents.train`, key `lagrange`).
+Tracking: every decade of error between eps and e_max is worth 1 (5 at the floor eps = 0.1 um, 4 at e0 = 1 um, 1 at
+1 mm, 0 from e_max = 10 mm). The tracking term is never negative, so that ending an episode early (a failure) never
+pays.
 
 ## Episode end
 That of the plant task (`ehss_gym.EHSSEnv`); an episode's length must be a whole number of decisions.
@@ -147,6 +151,8 @@ class ResidualConfig:
             high-frequency RMS; 0: none (and no "hf_rms" entry in the observation).
         hf0: the command's running RMS above 10 Hz that starts to cost [action units].
         hf_tau: time constant of the running mean square of u_hf [s].
+        hf_cap: the largest hinge per plant step: the penalty is c_hf min(hf_cap, max(0, RMS / hf0 - 1)^2); 0: no
+            cap.
         hf_guard: the command's running RMS above 10 Hz at which the residual's authority has faded to 0
             (from 1 at hf0) [action units]; 0: no guard. Must exceed hf0.
         observation: "full" (the module docstring's table) or "feedforward" (without `FEEDBACK_ENTRIES`).
@@ -168,6 +174,7 @@ class ResidualConfig:
     c_hf: float = 0.0
     hf0: float = 1e-2
     hf_tau: float = 0.05
+    hf_cap: float = 0.0
     hf_guard: float = 0.0
     observation: str = "full"
 
@@ -178,7 +185,7 @@ class ResidualConfig:
             raise TypeError(f"base_kwargs must be a dict of gains, got {self.base_kwargs!r}")
         for name in ("scale", "decision_rate", "e0", "eps", "e_max", "du_ref", "hf0", "hf_tau"):
             check_number(self, name, positive=True)
-        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf", "hf_guard"):
+        for name in ("c_residual", "c_rate", "tau", "rate_limit", "c_du", "c_hf", "hf_cap", "hf_guard"):
             check_number(self, name, positive=False)
         if self.observation not in ("full", "feedforward"):
             raise ValueError(f"ResidualConfig.observation must be 'full' or 'feedforward', got {self.observation!r}")
@@ -326,9 +333,18 @@ class CommandHighPass:
         hf_guard [action units]."""
         return np.clip((hf_guard - np.sqrt(self.mean_square)) / (hf_guard - hf0), 0.0, 1.0)
 
-    def hf_cost(self, hf0: float) -> np.ndarray:
-        """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it."""
-        return np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2
+    def hf_cost(self, hf0: float, cap: float = 0.0) -> np.ndarray:
+        """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it; at most
+        `cap` (0: no cap)."""
+        hinge = np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2
+        return np.minimum(hinge, cap) if cap > 0 else hinge
+
+
+def observed_hf_cost(hf_rms: np.ndarray, cap: float = 0.0) -> np.ndarray:
+    """`CommandHighPass.hf_cost` from the observation's "hf_rms" entries log10(1 + sqrt(m) / hf0) (any shape): what
+    a learner that sees only its rollouts' observations can count."""
+    hinge = np.maximum(0.0, 10.0 ** np.asarray(hf_rms, dtype=np.float64) - 2.0) ** 2
+    return np.minimum(hinge, cap) if cap > 0 else hinge
 
 
 class NoBase:
@@ -572,6 +588,21 @@ class ResidualVectorEnv(VectorEnv):
         self.applied = AppliedResidual(self.residual, self.config.dt, n)
         self._u_last = np.zeros(n)  # the command of the previous plant step (c_du)
         self.high_pass = CommandHighPass(self.config.dt, n, self.residual.hf_tau)
+        self._c_hf: float | None = None
+
+    @property
+    def c_hf(self) -> float:
+        """The hinge's weight in the reward: the config's, unless set (training moves it: `agents.train`'s
+        `lagrange`)."""
+        return self.residual.c_hf if self._c_hf is None else self._c_hf
+
+    @c_hf.setter
+    def c_hf(self, value: float) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise ValueError(f"c_hf must be a finite number >= 0, got {value!r}")
+        if not self.residual.c_hf > 0:
+            raise ValueError("c_hf can be moved only where the config prices the hinge (ResidualConfig.c_hf > 0)")
+        self._c_hf = float(value)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -619,7 +650,7 @@ class ResidualVectorEnv(VectorEnv):
                 du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
                 self._u_last = np.where(term | trunc, 0.0, u_sent)
             if c.c_hf > 0:
-                hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0), 0.0)
+                hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0, c.hf_cap), 0.0)
             steps += active
             ended = (term | trunc) & active
             if ended.any():
@@ -635,7 +666,7 @@ class ResidualVectorEnv(VectorEnv):
             self.high_pass.restart(term | trunc)
             self._u_base = self._base_command(raw, term | trunc)
         self._raw = raw
-        reward = ((tracking - c.c_du * du_cost - c.c_hf * hf_cost) / steps
+        reward = ((tracking - c.c_du * du_cost - self.c_hf * hf_cost) / steps
                   - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2)
         ended = terminated | truncated
         self._a_prev = np.where(ended, 0.0, a)

@@ -39,6 +39,10 @@ is a YAML mapping (never a string to evaluate). The keys of this package are und
 | select          | which policy `model.zip` holds: "last" (default) or "best", the evaluated one with |
 |                 | the fewest limit cycles beyond the base's, then the lowest mean log error          |
 |                 | (`select_evaluation`; evaluation scenarios only, never a suite)                    |
+| lagrange        | PPO on the residual task with c_hf > 0: {budget, lr}, the hinge's weight c_hf as a |
+|                 | Lagrange multiplier (`_Lagrange`): after each rollout c_hf <- max(0, c_hf + lr (J -|
+|                 | budget)), J the rollout's mean of the reward's hinge (from its "hf_rms" entries,   |
+|                 | capped at hf_cap); in force in `checkpoint/state.json`, each evaluation's "c_hf"   |
 
 ## Run folder
 `config.json` (the resolved settings), `evaluations.json` (the learning curve: per evaluation the steps, the
@@ -142,6 +146,7 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             linear_schedule(hp[key], key)  # refused here, before anything runs
     n_timesteps = int(hp.pop("n_timesteps")) if timesteps is None else int(timesteps)
     hp.pop("n_timesteps", None)
+    normalize = _normalize_kwargs(ours.pop("normalize", False))
     return {"algo": algo, "env_id": env_id, "seed": int(seed), "n_timesteps": n_timesteps,
             "n_envs": int(hp.pop("n_envs", 1)), "policy": hp.pop("policy", "MlpPolicy"),
             "policy_kwargs": dict(hp.pop("policy_kwargs", {})), "env_kwargs": dict(hp.pop("env_kwargs", {})),
@@ -150,8 +155,8 @@ def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int 
             "caps": _caps(algo, ours.pop("caps", None)),
             "warm_start": int(ours.pop("warm_start", 0)), "critic_burn_in": int(ours.pop("critic_burn_in", 0)),
             "eval_envs": int(ours.pop("eval_envs", 8)), "checkpoint_freq": int(ours.pop("checkpoint_freq", 10000)),
-            "normalize": _normalize_kwargs(ours.pop("normalize", False)),
-            "select": _select(ours.pop("select", "last")),
+            "normalize": normalize, "select": _select(ours.pop("select", "last")),
+            **_lagrange(ours.pop("lagrange", None), algo, task, normalize),
             **_no_leftovers(ours)}
 
 
@@ -186,6 +191,24 @@ def select_evaluation(evaluations: dict[str, Any]) -> int:
         raise ValueError("no evaluation to select from")
     return min(range(len(results)),
                key=lambda i: (max(0.0, results[i]["limit_cycle_rate"] - base_rate), results[i]["mean_log10"]))
+
+
+def _lagrange(value: Any, algo: str, task: dict[str, Any], normalize: dict[str, Any] | None) -> dict[str, Any]:
+    """{"lagrange": {budget, lr}} of the `lagrange` key, checked (PPO on the residual task with c_hf > 0, whose
+    raw observation has the "hf_rms" entry the multiplier's update counts); {} without the key."""
+    if value is None:
+        return {}
+    if normalize is not None:
+        raise ValueError(f"the {_OURS} key 'lagrange' counts raw observations; it cannot be used with normalize")
+    if algo != "ppo":
+        raise ValueError(f"the {_OURS} key 'lagrange' is for PPO (it counts the hinge over each rollout), not {algo!r}")
+    if "residual" not in task or not residual.ResidualConfig.from_dict(task["residual"]).c_hf > 0:
+        raise ValueError(f"the {_OURS} key 'lagrange' needs the residual task with c_hf > 0 (its initial weight)")
+    ok = isinstance(value, dict) and set(value) == {"budget", "lr"} and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0 for v in value.values())
+    if not ok:
+        raise ValueError(f"{_OURS}.lagrange must be a mapping with budget > 0 and lr > 0, got {value!r}")
+    return {"lagrange": {k: float(v) for k, v in value.items()}}
 
 
 def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
@@ -377,6 +400,39 @@ class _Periodic(BaseCallback):
             self.bar.close()
 
 
+class _Lagrange(BaseCallback):
+    """The hinge's weight c_hf of the residual env as a Lagrange multiplier (the `lagrange` key): after each
+    rollout, c_hf <- max(0, c_hf + lr (J - budget)), J the mean over the rollout's observations of the reward's
+    hinge (capped at hf_cap; `residual.observed_hf_cost` of their "hf_rms" entries). The constraint holds
+    the loop's high-frequency excess to a budget where a fixed price either stopped the learning or let the
+    loop chatter as training went on (results/agents/ablations/README.md, round 8). The value in force lives in
+    `run.state` ("c_hf"), so a resumed run goes on from its checkpoint's."""
+
+    def __init__(self, run: Run) -> None:
+        super().__init__()
+        self.run = run
+        self.budget, self.lr = run.config["lagrange"]["budget"], run.config["lagrange"]["lr"]
+        self.cap = residual.ResidualConfig.from_dict(run.config["residual"]).hf_cap
+
+    def _on_training_start(self) -> None:
+        env = self.model.get_env()
+        self.column = env.get_attr("observer")[0].names.index("hf_rms")
+        self.run.state.setdefault("c_hf", float(self.run.config["residual"]["c_hf"]))
+        env.set_attr("c_hf", self.run.state["c_hf"])
+
+    def _on_rollout_end(self) -> None:
+        observed = self.model.rollout_buffer.observations[..., self.column]
+        hinge = float(np.mean(residual.observed_hf_cost(observed, self.cap)))
+        c_hf = max(0.0, self.run.state["c_hf"] + self.lr * (hinge - self.budget))
+        self.run.state["c_hf"] = c_hf
+        self.model.get_env().set_attr("c_hf", c_hf)
+        self.logger.record("lagrange/hinge", hinge)
+        self.logger.record("lagrange/c_hf", c_hf)
+
+    def _on_step(self) -> bool:
+        return True
+
+
 class _BurnIn(BaseCallback):
     """The critic-only burn-in, once the model's logger exists (at the start of `learn`)."""
 
@@ -413,6 +469,8 @@ class Run:
     def evaluate_and_checkpoint(self) -> dict[str, Any]:
         result = evaluate(actor(self.model), self.config)
         result["wall_s"] = self.elapsed()
+        if "c_hf" in self.state:
+            result["c_hf"] = self.state["c_hf"]
         self.evaluations["timesteps"].append(int(self.model.num_timesteps))
         self.evaluations["results"].append(result)
         if self.config.get("select", "last") == "best" and \
@@ -563,6 +621,8 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
             run.state["warm_start"] = warm_start(model, env, config["warm_start"])
             env.seed(config["seed"])
     callbacks = [_Periodic(run, progress)]
+    if config.get("lagrange") is not None:
+        callbacks.insert(0, _Lagrange(run))
     if not resume and isinstance(model, OffPolicyAlgorithm):
         callbacks.insert(0, _BurnIn(config["critic_burn_in"]))
     remaining = config["n_timesteps"] - model.num_timesteps

@@ -17,6 +17,7 @@ from agents.residual import (
     ResidualConfig,
     ResidualEnv,
     ResidualVectorEnv,
+    observed_hf_cost,
     policy_from_submission,
     tracking_reward,
 )
@@ -251,6 +252,21 @@ def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
     assert cost[-1] > 10.0
     np.testing.assert_allclose(rewards[0.5], rewards[0.0] - 0.5 * cost, rtol=1e-9, atol=1e-12)
     assert obs[env.observer.names.index("hf_rms")] == pytest.approx(np.log10(1.0 + np.sqrt(m[-1]) / 0.01), rel=1e-6)
+    # the hinge capped at hf_cap, as the reward and as a learner counts it from the observation
+    out, _, _ = _flipping_residual_run(env, dataclasses.replace(c, hf_cap=1.0), 60, sent)
+    capped = np.array([o[1][0] for o in out])
+    np.testing.assert_allclose(capped, rewards[0.0] - 0.5 * np.minimum(cost, 1.0), rtol=1e-9, atol=1e-12)
+    hf_rms = np.array([o[0][0][env.observer.names.index("hf_rms")] for o in out])
+    np.testing.assert_allclose(observed_hf_cost(hf_rms, 1.0), np.minimum(cost, 1.0), rtol=1e-4, atol=1e-5)
+    # the weight in force is the env's c_hf: the config's until set
+    env.c_hf = 2.0
+    out, _, _ = _flipping_residual_run(env, c, 60, sent)
+    np.testing.assert_allclose([o[1][0] for o in out], rewards[0.0] - 2.0 * cost, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="c_hf must be a finite number >= 0"):
+        env.c_hf = -1.0
+    env.residual = dataclasses.replace(c, c_hf=0.0)
+    with pytest.raises(ValueError, match="where the config prices the hinge"):
+        env.c_hf = 1.0
 
 
 def test_chatter_guard_fades_the_residual_as_the_command_s_high_frequency_rises():

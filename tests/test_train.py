@@ -94,21 +94,27 @@ def _tensors(state):
     return [th.tensor(state)] if isinstance(state, (int, float)) else []
 
 
-def test_killed_run_resumes_to_its_total(hyperparams, tmp_path, monkeypatch):
-    out, hp = tmp_path / "run", hyperparams("sac")
+def _killed(monkeypatch, algo, out, hp, at=100):
+    """Train 192 steps of `algo` in `out`, killed once past `at` steps (checkpoints every 64); returns with the
+    periodic callback restored."""
     step = T._Periodic._on_step
 
     def killed(self):
-        if self.model.num_timesteps >= 100:
+        if self.model.num_timesteps >= at:
             raise KeyboardInterrupt
         return step(self)
 
     monkeypatch.setattr(T._Periodic, "_on_step", killed)
     with pytest.raises(KeyboardInterrupt):
-        T.train("sac", TASK, "eso-arise", 192, 2, out, progress=False, hyperparams=hp)
+        T.train(algo, TASK, "eso-arise", 192, 2, out, progress=False, hyperparams=hp)
+    monkeypatch.setattr(T._Periodic, "_on_step", step)
+
+
+def test_killed_run_resumes_to_its_total(hyperparams, tmp_path, monkeypatch):
+    out, hp = tmp_path / "run", hyperparams("sac")
+    _killed(monkeypatch, "sac", out, hp)
     assert json.loads((out / "checkpoint" / "state.json").read_text())["num_timesteps"] == 64
     assert not (out / "model.zip").exists()
-    monkeypatch.setattr(T._Periodic, "_on_step", step)
     with pytest.raises(FileExistsError):
         T.train("sac", TASK, "eso-arise", 192, 2, out, progress=False, hyperparams=hp)
     T.train("sac", TASK, "eso-arise", None, 2, out, resume=True, progress=False)
@@ -252,4 +258,80 @@ def test_a_bad_select_is_refused(hyperparams):
     table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["select"] = "best-ever"
     path.write_text(yaml.safe_dump(table))
     with pytest.raises(ValueError, match=r"select must be one of \['last', 'best'\], got 'best-ever'"):
+        T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
+
+
+def _with_lagrange(path, residual_kw, lagrange):
+    table = yaml.safe_load(path.read_text())
+    hp = table[ehss_gym.RESIDUAL_ENV_ID]
+    hp["ehss_gym"]["residual"].update(residual_kw)
+    if lagrange is not None:
+        hp["ehss_gym"]["lagrange"] = lagrange
+    path.write_text(yaml.safe_dump(table))
+    return path
+
+
+def test_lagrange_moves_c_hf_after_each_rollout_by_the_rollouts_hinge(hyperparams, tmp_path, monkeypatch):
+    path = _with_lagrange(hyperparams("ppo"), {"c_hf": 0.2, "hf0": 0.01, "hf_cap": 1.0},
+                          {"budget": 0.05, "lr": 3.0})
+    seen = []
+    end = T._Lagrange._on_rollout_end
+
+    def recorded(self):
+        before = self.run.state["c_hf"]
+        assert self.model.get_env().get_attr("c_hf")[0] == before  # the env prices with the weight in force
+        observed = self.model.rollout_buffer.observations[..., self.column]
+        hinge = np.minimum(np.maximum(0.0, 10.0 ** observed.astype(np.float64) - 2.0) ** 2, 1.0).mean()
+        end(self)
+        seen.append((before, hinge, self.run.state["c_hf"]))
+
+    monkeypatch.setattr(T._Lagrange, "_on_rollout_end", recorded)
+    out = tmp_path / "run"
+    T.train("ppo", TASK, "eso-arise", 192, 1, out, progress=False, hyperparams=path)
+    assert len(seen) == 3 and seen[0][0] == 0.2
+    for before, hinge, after in seen:
+        assert after == pytest.approx(max(0.0, before + 3.0 * (hinge - 0.05)))
+    assert [b for b, _, _ in seen[1:]] == [a for _, _, a in seen[:-1]]
+    curve = json.loads((out / "evaluations.json").read_text())
+    assert all("c_hf" in result for result in curve["results"])
+    assert json.loads((out / "checkpoint" / "state.json").read_text())["c_hf"] == seen[-1][2]
+    assert json.loads((out / "config.json").read_text())["lagrange"] == {"budget": 0.05, "lr": 3.0}
+
+
+def test_a_resumed_lagrange_run_goes_on_from_its_checkpoints_weight(hyperparams, tmp_path, monkeypatch):
+    path = _with_lagrange(hyperparams("ppo"), {"c_hf": 0.2}, {"budget": 1e-4, "lr": 50.0})
+    out = tmp_path / "run"
+    _killed(monkeypatch, "ppo", out, path, at=150)
+    saved = json.loads((out / "checkpoint" / "state.json").read_text())["c_hf"]
+    assert saved != 0.2  # the checkpoint at 128 steps comes after the first rollout's update
+    starts = []
+    start = T._Lagrange._on_training_start
+
+    def recorded(self):
+        start(self)
+        starts.append(self.model.get_env().get_attr("c_hf")[0])
+
+    monkeypatch.setattr(T._Lagrange, "_on_training_start", recorded)
+    T.train("ppo", TASK, "eso-arise", None, 2, out, resume=True, progress=False)
+    assert starts == [saved]
+
+
+@pytest.mark.parametrize("algo, residual_kw, lagrange, match", [
+    ("sac", {"c_hf": 0.2}, {"budget": 0.05, "lr": 1.0}, "for PPO"),
+    ("ppo", {"c_hf": 0.0}, {"budget": 0.05, "lr": 1.0}, "c_hf > 0"),
+    ("ppo", {"c_hf": 0.2}, {"budget": 0.05}, "budget > 0 and lr > 0"),
+    ("ppo", {"c_hf": 0.2}, {"budget": -1.0, "lr": 1.0}, "budget > 0 and lr > 0"),
+])
+def test_a_bad_lagrange_is_refused_before_anything_runs(hyperparams, algo, residual_kw, lagrange, match):
+    path = _with_lagrange(hyperparams(algo), residual_kw, lagrange)
+    with pytest.raises(ValueError, match=match):
+        T.resolve_config(algo, TASK, "eso-arise", 0, 64, path)
+
+
+def test_lagrange_refuses_normalised_observations(hyperparams):
+    path = _with_lagrange(hyperparams("ppo"), {"c_hf": 0.2}, {"budget": 0.05, "lr": 1.0})
+    table = yaml.safe_load(path.read_text())
+    table[ehss_gym.RESIDUAL_ENV_ID]["ehss_gym"]["normalize"] = True
+    path.write_text(yaml.safe_dump(table))
+    with pytest.raises(ValueError, match="normalize"):
         T.resolve_config("ppo", TASK, "eso-arise", 0, 64, path)
