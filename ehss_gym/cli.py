@@ -43,7 +43,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _suites(args: argparse.Namespace) -> int:
-    from .benchmark.suite import SUITE_DIR, build_all, build_suite, list_suites, load_suite
+    from .benchmark.suite import SUITE_DIR, build_all, list_suites, load_suite, rebuild_matches
 
     if args.action == "build":
         for name, digest in build_all(args.out or SUITE_DIR).items():
@@ -53,7 +53,7 @@ def _suites(args: argparse.Namespace) -> int:
         stale = 0
         for name in list_suites():
             try:
-                same = load_suite(name).sha256 == build_suite(name)["sha256"]
+                same = rebuild_matches(name)
             except (ValueError, OSError) as exc:  # a file edited by hand fails its own hash; a deleted one
                 print(f"{name}: {exc}")
                 stale += 1

@@ -16,6 +16,7 @@ from ehss_gym.benchmark.suite import (
     build_suite,
     list_suites,
     load_suite,
+    matches_rebuild,
     scenario_rng,
     suite_from_dict,
 )
@@ -28,9 +29,35 @@ from ehss_gym.trajectories import PAPER_CASES, TRAJECTORY_RANGES
 @pytest.mark.parametrize("name", list_suites())
 def test_rebuild_gives_the_committed_file(name):
     committed = json.loads((SUITE_DIR / f"{name}.json").read_text())
-    rebuilt = build_suite(name)
-    assert rebuilt["sha256"] == committed["sha256"]
-    assert rebuilt == committed
+    assert matches_rebuild(committed, build_suite(name))
+
+
+def test_matches_rebuild_allows_the_last_bits_of_a_float_and_nothing_else():
+    committed = json.loads((SUITE_DIR / "nominal.json").read_text())
+    rebuilt = json.loads(json.dumps(committed))
+    amps = rebuilt["scenarios"][1]["scenario"]["force"]["amplitudes"]
+    amps[0] = float(np.nextafter(amps[0], np.inf))
+    rebuilt["sha256"] = "0" * 64
+    assert matches_rebuild(committed, rebuilt)
+    def heavier(c):
+        c["scenarios"][3]["scenario"]["params"]["m_p"] *= 1 + 1e-9
+
+    def later_window(c):
+        c["scenarios"][0]["window"][0] = 0.5
+
+    def shorter(c):
+        c["scenarios"].pop()
+
+    def relabelled(c):
+        c["scenarios"][0]["label"] = "x"
+
+    def reseeded(c):
+        c["seed"] = 1
+
+    for edit in (heavier, later_window, shorter, relabelled, reseeded):
+        changed = json.loads(json.dumps(committed))
+        edit(changed)
+        assert not matches_rebuild(committed, changed), edit.__name__
 
 
 def test_an_edited_suite_is_refused():

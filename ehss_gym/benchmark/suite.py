@@ -1,9 +1,15 @@
 """Benchmark suites: fixed, hashed lists of scenarios that every policy is scored on.
 
 A suite is committed data (`ehss_gym/benchmark/suites/<name>.json`), never edited by hand: `build_suite(name)` draws it
-from documented seeds and `ehss-gym suites build` rewrites the files; tests/test_suite.py proves that a rebuild
-gives the same hashes. Each entry is a scenario (`Scenario.to_dict()`, noise seed included) with its metric
-window [t0, t1] in seconds: the episode is scored up to t1 (its length) over t0 <= t <= t1.
+from documented seeds and `ehss-gym suites build` rewrites the files; `ehss-gym suites check` and tests/test_suite.py
+prove that a rebuild gives the committed content (`matches_rebuild`). The committed files, hashes included, are
+what the benchmark loads; a rebuild on another CPU can differ from them in the last bits of the random force's
+and reference's amplitudes, which are scaled by a peak measured through numpy's sin and a matrix product, whose
+vectorised paths depend on the CPU (numpy's own AVX-512 sin where the CPU has it, the C library's elsewhere), so a
+rebuild is compared up to `REBUILD_RTOL`.
+
+Each entry is a scenario (`Scenario.to_dict()`, noise seed included) with its metric window [t0, t1] in
+seconds: the episode is scored up to t1 (its length) over t0 <= t <= t1.
 
 Seeds: scenario i of a suite with seed s is drawn from `numpy.random.SeedSequence(s, spawn_key=(i,))`.
 `reset(seed=n)` of a Gymnasium env seeds `SeedSequence(n)` with an empty spawn key, so no training seed ever
@@ -246,6 +252,25 @@ def build_suite(name: str, resample: int | None = None) -> dict[str, Any]:
     return content
 
 
+#: relative tolerance of `matches_rebuild` on floats: a few units in the last place of a double
+REBUILD_RTOL = 1e-13
+
+
+def matches_rebuild(committed: Any, rebuilt: Any, rtol: float = REBUILD_RTOL) -> bool:
+    """Whether a suite's `rebuilt` content (`build_suite`) is its `committed` content: the same keys, lists,
+    strings and integers, floats equal to `rtol` (module docstring), the hash left out (it changes with any bit)."""
+    if isinstance(committed, dict):
+        keys = set(committed) - {"sha256"}
+        return (isinstance(rebuilt, dict) and keys == set(rebuilt) - {"sha256"}
+                and all(matches_rebuild(committed[k], rebuilt[k], rtol) for k in keys))
+    if isinstance(committed, list):
+        return (isinstance(rebuilt, list) and len(committed) == len(rebuilt)
+                and all(matches_rebuild(a, b, rtol) for a, b in zip(committed, rebuilt, strict=True)))
+    if isinstance(committed, float) and isinstance(rebuilt, float):
+        return committed == rebuilt or math.isclose(committed, rebuilt, rel_tol=rtol, abs_tol=0.0)
+    return type(committed) is type(rebuilt) and committed == rebuilt
+
+
 def suite_text(content: dict[str, Any]) -> str:
     """The file text of a suite: indented for reading; the hash is of the canonical form."""
     return json.dumps(content, indent=1, allow_nan=True) + "\n"
@@ -280,6 +305,13 @@ def suite_from_dict(content: dict[str, Any]) -> Suite:
             raise ValueError(f"suite {content['name']!r}, {entry['label']}: bad window {entry['window']!r}")
     return Suite(content["name"], content["version"], content["description"], content["seed"],
                  content["training_env"], content["env_kwargs"], tuple(content["scenarios"]), content["sha256"])
+
+
+def rebuild_matches(name: str) -> bool:
+    """Whether the committed file of the built-in suite `name` passes its own hash check (else `ValueError`, as
+    `load_suite`) and matches its rebuild (`matches_rebuild`)."""
+    load_suite(name)
+    return matches_rebuild(json.loads((SUITE_DIR / f"{name}.json").read_text()), build_suite(name))
 
 
 def load_suite(spec: str | Path) -> Suite:
