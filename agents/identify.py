@@ -223,14 +223,16 @@ def table(result: dict[str, Any]) -> str:
              f"{len(result['sets'])} grid gain sets within the gain scheduler's reach, each run on the same "
              f"{result['scenarios']} training scenarios (seeds {result['seed']} + i, not a suite); each selector "
              f"picks one gain set per scenario, fitted on the other scenarios of a {result['folds']}-fold split "
-             "(`agents/identify.py`). IQM of the scored mean abs(e), limit-cycle rate, paired geometric-mean ratio "
-             "to the rival with its 95 % bootstrap interval (< 1: better).", "",
+             "(`agents/identify.py`). IQM of the scored mean abs(e), limit-cycle rate, mean objective (log10 of the "
+             f"scored error in m, plus {LIMIT_CYCLE_DECADES:g} for a limit cycle: what the selectors minimise), "
+             "paired geometric-mean ratio to the rival with its 95 % bootstrap interval (< 1: better).", "",
              "| selector | IQM [um] | limit cycles | mean objective | ratio to rival | distinct gain sets |",
              "|---|---|---|---|---|---|"]
     for label, row in result["rows"].items():
         r = row["vs_rival"]
         lines.append(f"| {label} | {row['iqm_mm'] * 1e3:.3g} | {100 * row['limit_cycles']:.1f} % | "
-                     f"{r['ratio']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] | {row['distinct']} |")
+                     f"{row['mean_objective']:.3f} | {r['ratio']:.3f} [{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}] | "
+                     f"{row['distinct']} |")
     lines += ["", f"Median over scenarios of the objective's gap (decades of error, a limit cycle counting "
               f"{LIMIT_CYCLE_DECADES:g}): from the best gain set to the second best {gap['best_to_second']:.3f}, "
               f"to the rival's {gap['best_to_rival']:.3f}."]

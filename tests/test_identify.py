@@ -70,6 +70,8 @@ def test_study_end_to_end_on_a_few_scenarios():
     assert all(len(row["choice"]) == 6 for row in rows.values())
     # the oracle's choice is per scenario the lowest objective, so no selector's mean objective beats it
     assert rows["ORACLE (in hindsight)"]["mean_objective"] == min(row["mean_objective"] for row in rows.values())
-    assert "| ORACLE (in hindsight) |" in identify.table(result)
+    oracle = rows["ORACLE (in hindsight)"]
+    line = next(x for x in identify.table(result).splitlines() if x.startswith("| ORACLE (in hindsight) |"))
+    assert line.count("|") == 7 and f"| {oracle['mean_objective']:.3f} |" in line
     with pytest.raises(ValueError, match="rival"):
         identify.study(REALISTIC, n=6, sets=sets, rival=None, progress=False)
