@@ -403,10 +403,11 @@ class _Periodic(BaseCallback):
 class _Lagrange(BaseCallback):
     """The hinge's weight c_hf of the residual env as a Lagrange multiplier (the `lagrange` key): after each
     rollout, c_hf <- max(0, c_hf + lr (J - budget)), J the mean over the rollout's observations of the reward's
-    hinge (capped at hf_cap; `residual.observed_hf_cost` of their "hf_rms" entries). The constraint holds
-    the loop's high-frequency excess to a budget where a fixed price either stopped the learning or let the
-    loop chatter as training went on (results/agents/ablations/README.md, round 8). The value in force lives in
-    `run.state` ("c_hf"), so a resumed run goes on from its checkpoint's."""
+    hinge (capped at hf_cap; `residual.observed_hf_cost` of their "hf_rms" entries): a budget on the loop's
+    high-frequency excess, where a fixed price either stopped the learning or let the loop chatter as training
+    went on (round 8). J counts the stochastic policy's rollouts: at 1 kHz the exploration noise alone kept the
+    capped hinge at its cap (results/agents/ablations/README.md, round 9), so there the budget constrains
+    exploring. The value in force lives in `run.state` ("c_hf"), so a resumed run goes on from its checkpoint's."""
 
     def __init__(self, run: Run) -> None:
         super().__init__()
