@@ -58,6 +58,7 @@ def reachable_sets(env_id: str) -> tuple[list[dict[str, float]], int]:
     config = GainScheduleConfig().resolved(env_id)
     base = config.base_kwargs
     (w_lo, w_hi), (k_lo, k_hi) = config.omega0_range, config.k_range
+
     def within(ratio: float, lo: float, hi: float) -> bool:
         return lo * (1 - 1e-9) <= ratio <= hi * (1 + 1e-9)
 
@@ -160,15 +161,16 @@ def by_class(classes: np.ndarray, objective: np.ndarray, folds: np.ndarray) -> n
     return choice
 
 
-def score(choice: np.ndarray, errors: np.ndarray, cycles: np.ndarray, rival: int) -> dict[str, Any]:
+def score(choice: np.ndarray, errors: np.ndarray, cycles: np.ndarray, objective: np.ndarray, rival: int
+          ) -> dict[str, Any]:
     """The chosen episodes' IQM of the scored mean |e| [mm], limit-cycle rate, mean objective, paired ratio to the
-    rival's and the number of distinct gain sets chosen."""
+    rival's and the number of distinct gain sets chosen (errors, cycles, objectives: (N, K))."""
     from ehss_gym.benchmark.scoring import iqm, paired_ratio
 
     rows = np.arange(len(choice))
-    e, c = errors[rows, choice], cycles[rows, choice]
-    return {"iqm_mm": float(iqm(e)), "limit_cycles": float(np.mean(c)),
-            "mean_objective": float(np.mean(np.log10(e * 1e-3) + LIMIT_CYCLE_DECADES * c)),
+    e = errors[rows, choice]
+    return {"iqm_mm": float(iqm(e)), "limit_cycles": float(np.mean(cycles[rows, choice])),
+            "mean_objective": float(np.mean(objective[rows, choice])),
             "vs_rival": paired_ratio(e, errors[:, rival]), "distinct": len(set(choice.tolist()))}
 
 
@@ -212,7 +214,7 @@ def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[flo
             "rival": rival, "features": {"observation": obs_names, "true parameters": true_names},
             "median_gap_decades": {"best_to_second": float(np.median(ordered[:, 1] - ordered[:, 0])),
                                    "best_to_rival": float(np.median(objective[:, rival] - ordered[:, 0]))},
-            "rows": {label: {**score(choice, errors, cycles, rival), "choice": choice.tolist()}
+            "rows": {label: {**score(choice, errors, cycles, objective, rival), "choice": choice.tolist()}
                      for label, choice in rows.items()}}
 
 

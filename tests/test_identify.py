@@ -75,3 +75,13 @@ def test_study_end_to_end_on_a_few_scenarios():
     assert line.count("|") == 7 and f"| {oracle['mean_objective']:.3f} |" in line
     with pytest.raises(ValueError, match="rival"):
         identify.study(REALISTIC, n=6, sets=sets, rival=None, progress=False)
+
+
+def test_score_reads_each_scenario_s_chosen_episode():
+    errors = np.array([[1.0, 2.0], [4.0, 0.5], [3.0, 3.0], [1.0, 8.0]])  # mm, scenarios x gain sets
+    cycles = np.array([[False, True], [False, False], [True, False], [False, False]])
+    objective = np.log10(errors * 1e-3) + 2.0 * cycles
+    row = identify.score(np.array([0, 1, 1, 0]), errors, cycles, objective, rival=0)
+    assert row["limit_cycles"] == 0.0 and row["distinct"] == 2
+    assert row["mean_objective"] == pytest.approx(np.mean(np.log10([1e-3, 0.5e-3, 3e-3, 1e-3])))
+    assert row["vs_rival"]["ratio"] == pytest.approx((1.0 * 0.125 * 1.0 * 1.0) ** 0.25)

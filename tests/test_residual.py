@@ -258,6 +258,7 @@ def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
     np.testing.assert_allclose(capped, rewards[0.0] - 0.5 * np.minimum(cost, 1.0), rtol=1e-9, atol=1e-12)
     hf_rms = np.array([o[0][0][env.observer.names.index("hf_rms")] for o in out])
     np.testing.assert_allclose(observed_hf_cost(hf_rms, 1.0), np.minimum(cost, 1.0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(observed_hf_cost(hf_rms), cost, rtol=1e-4, atol=1e-5)
     # the weight in force is the env's c_hf: the config's until set
     env.c_hf = 2.0
     out, _, _ = _flipping_residual_run(env, c, 60, sent)

@@ -39,6 +39,7 @@ def test_matches_rebuild_allows_the_last_bits_of_a_float_and_nothing_else():
     amps[0] = float(np.nextafter(amps[0], np.inf))
     rebuilt["sha256"] = "0" * 64
     assert matches_rebuild(committed, rebuilt)
+
     def heavier(c):
         c["scenarios"][3]["scenario"]["params"]["m_p"] *= 1 + 1e-9
 

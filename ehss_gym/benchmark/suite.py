@@ -4,9 +4,9 @@ A suite is committed data (`ehss_gym/benchmark/suites/<name>.json`), never edite
 from documented seeds and `ehss-gym suites build` rewrites the files; `ehss-gym suites check` and tests/test_suite.py
 prove that a rebuild gives the committed content (`matches_rebuild`). The committed files, hashes included, are
 what the benchmark loads; a rebuild on another CPU can differ from them in the last bits of the random force's
-and reference's amplitudes, which are scaled by a peak measured through numpy's sin and a matrix product, whose
-vectorised paths depend on the CPU (numpy's own AVX-512 sin where the CPU has it, the C library's elsewhere), so a
-rebuild is compared up to `REBUILD_RTOL`.
+and reference's amplitudes, which are scaled by a peak measured through numpy's sin and a matrix product, both of
+whose vectorised paths depend on the CPU (on an AVX2 machine without AVX-512, 3 of nominal's 64 scenarios rebuilt
+1 ulp off; which of the two differs was not isolated), so a rebuild is compared up to `REBUILD_RTOL`.
 
 Each entry is a scenario (`Scenario.to_dict()`, noise seed included) with its metric window [t0, t1] in
 seconds: the episode is scored up to t1 (its length) over t0 <= t <= t1.
@@ -310,19 +310,24 @@ def suite_from_dict(content: dict[str, Any]) -> Suite:
 def rebuild_matches(name: str) -> bool:
     """Whether the committed file of the built-in suite `name` passes its own hash check (else `ValueError`, as
     `load_suite`) and matches its rebuild (`matches_rebuild`)."""
-    load_suite(name)
-    return matches_rebuild(json.loads((SUITE_DIR / f"{name}.json").read_text()), build_suite(name))
+    content = _read_content(name)
+    suite_from_dict(content)
+    return matches_rebuild(content, build_suite(name))
 
 
-def load_suite(spec: str | Path) -> Suite:
-    """A built-in suite by name, or a suite file by path (hash checked)."""
+def _read_content(spec: str | Path) -> dict[str, Any]:
+    """The parsed file of a built-in suite by name, or of a suite file by path (not checked)."""
     path = Path(spec)
     if str(spec) in SUITES:
         path = SUITE_DIR / f"{spec}.json"
     elif not path.is_file():
         raise ValueError(f"unknown suite {str(spec)!r}: neither a built-in name {list_suites()} nor a file")
     try:
-        content = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"suite file {str(spec)!r} is not valid JSON ({exc})") from exc
-    return suite_from_dict(content)
+
+
+def load_suite(spec: str | Path) -> Suite:
+    """A built-in suite by name, or a suite file by path (hash checked)."""
+    return suite_from_dict(_read_content(spec))
