@@ -42,7 +42,7 @@ import yaml
 
 import ehss_gym
 from ehss_gym.benchmark.scoring import iqm
-from ehss_gym.io import write_atomic, write_json
+from ehss_gym.io import write_atomic, write_report
 
 from .episodes import FAIL_ERROR, FLOOR_ERROR, run_scenarios
 from .train import HYPERPARAMS_DIR, train
@@ -220,8 +220,7 @@ def _write(result: dict[str, Any], out: Path) -> None:
     plan = result["plan"]
     result["summary"] = {name: summarize(rows) for name in plan["variants"]
                          if (rows := [r for r in result["runs"] if r["variant"] == name])}
-    write_json(out.with_suffix(".json"), result)
-    write_atomic(out.with_suffix(".md"), table(result))
+    write_report(out, result, table(result))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -242,28 +241,14 @@ def table(result: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ehss_gym.extras import MissingExtraError, require
+    from .episodes import study_main
 
     parser = argparse.ArgumentParser(prog="python -m agents.identify", description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="ehss_gym/EHSS-Realistic-v0", help="plant task with a tuned rival")
     parser.add_argument("--scenarios", type=int, default=SCENARIOS, help="training scenarios")
     parser.add_argument("--seed", type=int, default=SEED, help="seed of the scenarios (env i gets seed + i)")
-    parser.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    try:
-        for module in ("tqdm", "scipy"):
-            require(module, "tools", "python -m agents.identify")
-        result = study(args.env, args.scenarios, args.seed, progress=not args.quiet)
-    except (ValueError, MissingExtraError) as err:
-        parser.exit(2, f"python -m agents.identify: error: {err}\n")
-    from ehss_gym.io import write_atomic, write_json
-
-    out = Path(args.out)
-    write_json(out.with_suffix(".json"), result)
-    write_atomic(out.with_suffix(".md"), table(result))
-    print(table(result))
-    return 0
+    return study_main(parser, argv, lambda args: study(args.env, args.scenarios, args.seed,
+                                                       progress=not args.quiet), table)
 
 
 if __name__ == "__main__":

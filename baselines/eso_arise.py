@@ -41,6 +41,16 @@ gains (a gain scheduler's action, `agents.gains`), bumplessly:
   `ramp_steps` control periods, so that -k3 z3 changes by at most (k_new/k_old)^(1/ramp_steps) - 1 of itself
   per period; the ESO keeps its state (`ExtendedStateObserver.set_omega0`). kr follows the same ramp.
 An episode start puts the env's multipliers back to 1 at once.
+
+## Dither
+With `dither` > 0 the command gets a sine, u + dither sin(2 pi f_d k Ts) (k control periods since the episode's
+start), before the saturation: the small periodic signal hydraulics engineers add to a valve command against a
+dead zone and sticking friction, which the realistic task's plants have and the article's have not. Default 0
+(none: the command is the law above, to the bit). The ESO sees it as part of the applied command (u_prev), so
+its disturbance estimate does not take the dither's response for a disturbance. A sine of amplitude A volts
+has an RMS of A / sqrt(2) above 10 Hz: the benchmark's limit-cycle flag (that RMS over 0.02 u_max for the
+whole episode) fires for A above 0.028 u_max alone, and lower where the loop's own high frequencies add to it;
+what a dither buys on EHSS-Realistic-v0: results/agents/ablations/dither-realistic.md.
 """
 
 from __future__ import annotations
@@ -85,6 +95,8 @@ class EsoArise(BatchPolicy):
         gamma: diagonal of the adaptation rate Gamma.
         regressor: "phi2" (as printed, default) or "phi2_dot" (as the proof needs).
         ramp_steps: control periods over which a `set_multipliers` change of k3, kr or omega0 is spread (>= 1).
+        dither: amplitude of the dither added to the command [V] (0: none; module docstring).
+        dither_frequency: its frequency f_d [Hz], below the Nyquist frequency 1 / (2 Ts) (250).
 
     The gain arguments are the base values; each env's current k3, kr and omega0 are these times its
     multipliers (`multipliers`, `set_multipliers`; module docstring).
@@ -102,7 +114,8 @@ class EsoArise(BatchPolicy):
                  k1: float = 200.0, k2: float = 180.0, k3: float = 0.08, k3r: float = 0.08, kr: float = 0.012,
                  beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
                  alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
-                 gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10) -> None:
+                 gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10,
+                 dither: float = 0.0, dither_frequency: float = 250.0) -> None:
         super().__init__(obs_index, sensors, dt, u_max, num_envs)
         self.k1, self.k2 = check_gain(k1, "k1"), check_gain(k2, "k2")
         self.k3, self.k3r = check_gain(k3, "k3"), check_gain(k3r, "k3r")
@@ -124,6 +137,12 @@ class EsoArise(BatchPolicy):
         if isinstance(ramp_steps, bool) or not isinstance(ramp_steps, (int, np.integer)) or ramp_steps < 1:
             raise ValueError(f"ramp_steps must be an integer >= 1, got {ramp_steps!r}")
         self.ramp_steps = int(ramp_steps)
+        self.dither = check_gain(dither, "dither")
+        self.dither_frequency = check_gain(dither_frequency, "dither_frequency")
+        if not 0 < self.dither_frequency < 0.5 / dt:
+            # at the Nyquist frequency the samples of the sine are all 0: the dither would silently be none
+            raise ValueError(f"dither_frequency must lie in (0, {0.5 / dt:g}) Hz (below the Nyquist frequency of "
+                             f"the control period {dt:g} s), got {dither_frequency!r}")
         self._gamma_col, self._min_col, self._max_col = (c[:, None] for c in (self.gamma, self.alpha_min,
                                                                                 self.alpha_max))
         self.eso = ExtendedStateObserver(omega0, dt, self.measured_rates, self.num_envs)
@@ -141,6 +160,7 @@ class EsoArise(BatchPolicy):
         self._log_target = np.zeros((len(SCHEDULED), n))
         self._log_step = np.zeros((len(SCHEDULED), n))
         self._ramp_left = np.zeros(n, dtype=np.int64)
+        self._dither_k = np.zeros(n)
 
     @property
     def u_s2(self) -> np.ndarray:
@@ -228,6 +248,7 @@ class EsoArise(BatchPolicy):
         self._log_m[:, mask] = self._log_target[:, mask] = self._log_step[:, mask] = 0.0
         self._ramp_left[mask] = 0
         self._k3[mask], self._kr[mask] = self.k3, self.kr
+        self._dither_k[mask] = 0.0
         if (self.eso.omega[mask] != self.eso.omega0).any():
             self.eso.set_omega0(np.full(self.num_envs, self.eso.omega0), mask)
 
@@ -254,4 +275,7 @@ class EsoArise(BatchPolicy):
             u = u - al[0] * self.eso.z[3]
         self._z3_prev = z3
         self._reg_prev = self._regressor(s)
+        if self.dither > 0:
+            u = u + self.dither * np.sin((2.0 * np.pi * self.dither_frequency * self.dt) * self._dither_k)
+            self._dither_k += 1.0
         return u

@@ -31,3 +31,10 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> Path:
 
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     return write_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def write_report(stem: str | os.PathLike, obj: Any, markdown: str) -> None:
+    """A study's result as `<stem>.json` (`write_json`) and its table as `<stem>.md`, each written atomically."""
+    stem = Path(stem)
+    write_json(stem.with_suffix(".json"), obj)
+    write_atomic(stem.with_suffix(".md"), markdown)
