@@ -25,7 +25,8 @@ decisions/s and the scores of `agents.episodes.run_scenarios` (per scenario and 
 row per variant with the IQM of mean |e| over all seeds x scenarios, the medians of `u_hf_rms` and
 `u_tv_per_s`, the limit-cycle and failure rates, decisions/s and wall time. Runs live in `--runs`
 (default `<out>-runs/`, not committed); a finished run (model.zip) is not retrained and an interrupted one is
-resumed, so rerunning the command continues where it stopped.
+resumed, so rerunning the command continues where it stopped. Processes that run different variants of one
+plan (`--only`) may share `--out`: each keeps the others' finished runs in the files it writes.
 """
 
 from __future__ import annotations
@@ -217,6 +218,13 @@ def ablate(plan_path: str | Path, out: str | Path, runs: str | Path | None = Non
 
 
 def _write(result: dict[str, Any], out: Path) -> None:
+    """Write `<out>.json` and `<out>.md`, with the runs that another process (`--only` other variants, on the same
+    `--out`) has written there since this one read the file: what each finishes is kept, not overwritten."""
+    path = out.with_suffix(".json")
+    if path.is_file():
+        ours = {(r["variant"], r["seed"]) for r in result["runs"]}
+        result["runs"] += [r for r in json.loads(path.read_text()).get("runs", [])
+                           if (r["variant"], r["seed"]) not in ours]
     plan = result["plan"]
     result["summary"] = {name: summarize(rows) for name in plan["variants"]
                          if (rows := [r for r in result["runs"] if r["variant"] == name])}

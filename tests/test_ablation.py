@@ -92,3 +92,29 @@ def test_the_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("python -m agents.ablation: error: --only: no variant ['nope']") and err.count("\n") == 1
+
+
+def test_processes_sharing_an_out_keep_each_others_runs(tmp_path):
+    """Two processes run different variants (`--only`) into one --out: what either writes keeps the other's runs."""
+    import json
+    from pathlib import Path
+
+    committed = json.loads((Path(__file__).parents[1] / "results" / "agents" / "ablations"
+                            / "round12-realistic.json").read_text())
+    by_variant = {}
+    for run in committed["runs"]:
+        by_variant.setdefault(run["variant"], []).append(run)
+    (first, first_runs), (second, second_runs) = by_variant.items()
+    out = tmp_path / "ablation"
+    ablation._write({**committed, "runs": list(first_runs)}, out)
+    # the second process read the file before the first wrote: it knows only its own runs
+    ablation._write({**committed, "runs": list(second_runs)}, out)
+    written = json.loads(out.with_suffix(".json").read_text())
+    assert sorted((r["variant"], r["seed"]) for r in written["runs"]) == sorted(
+        (r["variant"], r["seed"]) for r in committed["runs"])
+    assert set(written["summary"]) == {first, second}
+    text = out.with_suffix(".md").read_text()
+    assert f"| {first} |" in text and f"| {second} |" in text
+    # writing again adds nothing twice
+    ablation._write({**committed, "runs": list(second_runs)}, out)
+    assert len(json.loads(out.with_suffix(".json").read_text())["runs"]) == len(committed["runs"])
