@@ -12,8 +12,9 @@ sticking. This study adds a fixed sinusoidal dither to the base controller's com
 
 for a grid of amplitudes A and frequencies f, on fresh training scenarios of a plant task (never a suite), and
 scores each with the ablations' scorer (`agents.episodes.run_scenarios`: IQM of the mean |e| after 1 s, the
-evaluator's limit-cycle flag, which fires when the command's RMS above 10 Hz exceeds 0.02, i.e. for a sine above
-10 Hz of amplitude A > 0.028), with the paired geometric-mean ratio to the base alone and, per plant parameter,
+evaluator's limit-cycle flag, which fires when the command's RMS above 10 Hz exceeds 0.02; in closed loop the
+command carries what the loop leaves of the dither, see `baselines.eso_arise`), with the paired geometric-mean
+ratio to the base alone and, per plant parameter,
 the Spearman rank correlation of the per-scenario log ratio with that parameter (which plants the dither helps).
 
     python -m agents.dither --env ehss_gym/EHSS-Realistic-v0 --base eso-arise-tuned-realistic \\

@@ -46,11 +46,13 @@ An episode start puts the env's multipliers back to 1 at once.
 With `dither` > 0 the command gets a sine, u + dither sin(2 pi f_d k Ts) (k control periods since the episode's
 start), before the saturation: the small periodic signal hydraulics engineers add to a valve command against a
 dead zone and sticking friction, which the realistic task's plants have and the article's have not. Default 0
-(none: the command is the law above, to the bit). The ESO sees it as part of the applied command (u_prev), so
-its disturbance estimate does not take the dither's response for a disturbance. A sine of amplitude A volts
-has an RMS of A / sqrt(2) above 10 Hz: the benchmark's limit-cycle flag (that RMS over 0.02 u_max for the
-whole episode) fires for A above 0.028 u_max alone, and lower where the loop's own high frequencies add to it;
-what a dither buys on EHSS-Realistic-v0: results/agents/ablations/dither-realistic.md.
+(none: the command is the law above, to the bit). The ESO is fed the applied command (u_prev), dither included,
+as always. The law's feedback answers the motion the dither causes, so the command carries what the closed loop
+leaves of the dither: in a scenario of EHSS-v0 with eso-arise-tpe-wide's gains (ESO-ARISE and ARISE alike),
+2 % of a 50 Hz dither's amplitude, 30 % at 100 Hz and 170 % at 250 Hz. The benchmark's limit-cycle flag reads
+the command (its RMS above 10 Hz over 0.02 u_max), so whether a dither trips it depends on the loop as much as
+on A. What a dither buys: results/agents/ablations/dither-realistic.md (and dither-wide.md, a plant without dead zone or
+friction, where it only harms).
 """
 
 from __future__ import annotations
