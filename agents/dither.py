@@ -5,8 +5,8 @@ Every residual trained on EHSS-Realistic-v0 that learned a large correction ende
 against the base's 158 um on the ablations' training scenarios (round 10). The realistic plant has what the
 article's has not: a valve dead zone and Stribeck friction, the two nonlinearities against which hydraulics
 engineers add a dither, a small periodic signal on the valve command that keeps the spool and the rod from
-sticking. This study adds a fixed sinusoidal dither to the base controller's command (`baselines.EsoArise`'s `dither`,
-`dither_frequency`),
+sticking. This study adds a fixed sinusoidal dither to the base controller's command (`baselines.EsoArise`'s
+`dither`, `dither_frequency`),
 
     u_k = clip(u_base,k + A sin(2 pi f k dt), -1, 1)      (action units, u / u_max; k from the episode's start)
 
@@ -14,8 +14,8 @@ for a grid of amplitudes A and frequencies f, on fresh training scenarios of a p
 scores each with the ablations' scorer (`agents.episodes.run_scenarios`: IQM of the mean |e| after 1 s, the
 evaluator's limit-cycle flag, which fires when the command's RMS above 10 Hz exceeds 0.02; in closed loop the
 command carries what the loop leaves of the dither, see `baselines.eso_arise`), with the paired geometric-mean
-ratio to the base alone and, per plant parameter,
-the Spearman rank correlation of the per-scenario log ratio with that parameter (which plants the dither helps).
+ratio to the base alone and, per plant parameter, the Spearman rank correlation of the per-scenario log ratio
+with that parameter (which plants the dither helps).
 
     python -m agents.dither --env ehss_gym/EHSS-Realistic-v0 --base eso-arise-tuned-realistic \\
         --out results/agents/ablations/dither-realistic
@@ -84,6 +84,7 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
     except TypeError:
         raise ValueError(f"the base {base!r} takes no dither (ESO-ARISE, ARISE and their tuned rivals do)") from None
     alone = run({})
+
     def scored(result: dict[str, Any]) -> np.ndarray:
         return np.clip(result["mean_abs_error"], FLOOR_ERROR, FAIL_ERROR)
 

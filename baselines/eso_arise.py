@@ -51,8 +51,8 @@ as always. The law's feedback answers the motion the dither causes, so the comma
 leaves of the dither: in a scenario of EHSS-v0 with eso-arise-tpe-wide's gains (ESO-ARISE and ARISE alike),
 2 % of a 50 Hz dither's amplitude, 30 % at 100 Hz and 170 % at 250 Hz. The benchmark's limit-cycle flag reads
 the command (its RMS above 10 Hz over 0.02 u_max), so whether a dither trips it depends on the loop as much as
-on A. What a dither buys: results/agents/ablations/dither-realistic.md (and dither-wide.md, a plant without dead zone or
-friction, where it only harms).
+on A. What a dither buys: results/agents/ablations/dither-realistic.md (and dither-wide.md, a plant without dead
+zone or friction, where it only harms).
 """
 
 from __future__ import annotations
