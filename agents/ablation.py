@@ -45,7 +45,7 @@ import ehss_gym
 from ehss_gym.benchmark.scoring import iqm
 from ehss_gym.io import write_atomic, write_report
 
-from .episodes import FAIL_ERROR, FLOOR_ERROR, run_scenarios
+from .episodes import run_scenarios, scored_errors
 from .train import HYPERPARAMS_DIR, train
 
 _PLAN_KEYS = {"env_id", "base", "timesteps", "seeds", "scenarios", "scenario_seed", "variants"}
@@ -145,7 +145,7 @@ def observation_jitter(env_id: str, base: str, e0_values: list[float], n: int, s
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """One variant's aggregate over its seeds' rows (all seeds x scenarios pooled)."""
-    scored = np.clip(np.concatenate([r["mean_abs_error"] for r in rows]), FLOOR_ERROR, FAIL_ERROR)
+    scored = scored_errors(np.concatenate([r["mean_abs_error"] for r in rows]))
     failed = np.concatenate([r["failed"] for r in rows])
     cat = {k: np.concatenate([r[k] for r in rows]) for k in ("u_hf_rms", "u_tv_per_s", "limit_cycle")}
     return {"iqm": float(iqm(scored)), "median_u_hf_rms": float(np.median(cat["u_hf_rms"])),

@@ -65,7 +65,7 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
     from ehss_gym import EHSSVectorEnv
     from ehss_gym.benchmark.scoring import paired_ratio
 
-    from .episodes import FAIL_ERROR, FLOOR_ERROR, run_scenarios
+    from .episodes import run_scenarios, scored_errors
     from .gainsets import training_scenarios
     from .residual import plant_kwargs
 
@@ -84,16 +84,12 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
     except TypeError:
         raise ValueError(f"the base {base!r} takes no dither (ESO-ARISE, ARISE and their tuned rivals do)") from None
     alone = run({})
-
-    def scored(result: dict[str, Any]) -> np.ndarray:
-        return np.clip(result["mean_abs_error"], FLOOR_ERROR, FAIL_ERROR)
-
-    base_error = scored(alone)
+    base_error = scored_errors(alone["mean_abs_error"])
     rows = []
     grid = [(float(a), float(f)) for a in amplitudes for f in frequencies]
     for amplitude, frequency in tqdm(grid, desc=f"dither on {n} scenarios", unit="setting", disable=not progress):
         result = run({"dither": amplitude, "dither_frequency": frequency})
-        error = scored(result)
+        error = scored_errors(result["mean_abs_error"])
         rows.append({"amplitude": amplitude, "frequency_hz": frequency, **result,
                      "vs_base": paired_ratio(error, base_error),
                      "rank_correlations": rank_correlations(np.log10(error / base_error), params)})

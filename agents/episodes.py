@@ -23,6 +23,11 @@ FAIL_ERROR = FAIL_MM * 1e-3
 FLOOR_ERROR = FLOOR_MM * 1e-3
 
 
+def scored_errors(mean_abs_error: Any) -> np.ndarray:
+    """Per-scenario mean |e| [m] as the benchmark scores it: clipped to [FLOOR_ERROR, FAIL_ERROR]."""
+    return np.clip(mean_abs_error, FLOOR_ERROR, FAIL_ERROR)
+
+
 def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: int,
                   env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run `make_policy(plant)` (anything with SB3's `predict`) on `n` scenarios of the registered plant task
@@ -48,7 +53,7 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     abs_sum = np.cumsum(window, axis=0)[-1] if len(window) else np.zeros(n)
     mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(len(window), 1))
     peak = np.where(failed, FAIL_ERROR, window.max(axis=0, initial=0.0))
-    scored = np.clip(mean_abs, FLOOR_ERROR, FAIL_ERROR)
+    scored = scored_errors(mean_abs)
     command = [episode_metrics(t[:m + 1], trace.error[:m + 1, j], trace.action[:m + 1, j], str(trace.failure[j]),
                                (TRANSIENT, t[-1]), trace.dt) for j, m in enumerate(trace.length)]
     hf, tv, cycles = (np.array([ep[key] for ep in command]) for key in ("u_hf_rms", "u_tv_per_s", "limit_cycle"))

@@ -336,14 +336,17 @@ class CommandHighPass:
     def hf_cost(self, hf0: float, cap: float = 0.0) -> np.ndarray:
         """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it; at most
         `cap` (0: no cap)."""
-        hinge = np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2
-        return np.minimum(hinge, cap) if cap > 0 else hinge
+        return _capped(np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2, cap)
 
 
 def observed_hf_cost(hf_rms: np.ndarray, cap: float = 0.0) -> np.ndarray:
     """`CommandHighPass.hf_cost` from the observation's "hf_rms" entries log10(1 + sqrt(m) / hf0) (any shape): what
     a learner that sees only its rollouts' observations can count."""
-    hinge = np.maximum(0.0, 10.0 ** np.asarray(hf_rms, dtype=np.float64) - 2.0) ** 2
+    return _capped(np.maximum(0.0, 10.0 ** np.asarray(hf_rms, dtype=np.float64) - 2.0) ** 2, cap)
+
+
+def _capped(hinge: np.ndarray, cap: float) -> np.ndarray:
+    """The hinge at most `cap` (`ResidualConfig.hf_cap`; 0: no cap)."""
     return np.minimum(hinge, cap) if cap > 0 else hinge
 
 

@@ -118,3 +118,12 @@ def test_processes_sharing_an_out_keep_each_others_runs(tmp_path):
     # writing again adds nothing twice
     ablation._write({**committed, "runs": list(second_runs)}, out)
     assert len(json.loads(out.with_suffix(".json").read_text())["runs"]) == len(committed["runs"])
+
+
+def test_scores_are_clipped_to_the_benchmarks_floor_and_failure_error():
+    from agents.episodes import FAIL_ERROR, FLOOR_ERROR, scored_errors
+
+    np.testing.assert_array_equal(scored_errors([0.0, 1e-5, 10.0]), [FLOOR_ERROR, 1e-5, FAIL_ERROR])
+    rows = [{"mean_abs_error": [0.0, 0.0, 0.0, 10.0], "failed": [False] * 4, "u_hf_rms": [0.0] * 4,
+             "u_tv_per_s": [0.0] * 4, "limit_cycle": [False] * 4, "decisions_per_s": 1.0, "wall_s": 1.0}]
+    assert ablation.summarize(rows)["iqm"] == FLOOR_ERROR
