@@ -32,6 +32,8 @@ class Signals:
     u_prev: np.ndarray  # valve voltage applied over the last control period [V]
     v: np.ndarray | None = None  # measured velocity [m/s]
     a: np.ndarray | None = None  # measured acceleration [m/s^2]
+    P1: np.ndarray | None = None  # measured chamber pressures [Pa], where the env has pressure sensors
+    P2: np.ndarray | None = None
 
 
 class BatchPolicy:
@@ -64,11 +66,13 @@ class BatchPolicy:
         self.obs_index = dict(obs_index)
         self.sensors = sensors
         self.measured_rates = sensors == "full"
+        self.measured_pressures = "P1" in obs_index and "P2" in obs_index
         self.dt = float(dt)
         self.u_max = float(u_max)
         self.num_envs = int(num_envs)
         self.n_obs = max(obs_index.values()) + 1
-        names = list(_COLUMNS) + (["v", "a"] if self.measured_rates else [])
+        names = (list(_COLUMNS) + (["v", "a"] if self.measured_rates else [])
+                 + (["P1", "P2"] if self.measured_pressures else []))
         self._columns = [obs_index[k] for k in names]
         self._scales = np.array([_TO_SI.get(k, self.u_max) for k in names])[:, None]
         self._started = np.zeros(self.num_envs, dtype=bool)
@@ -119,6 +123,8 @@ class BatchPolicy:
         s = Signals(e=rows[0], x=rows[1], xd=rows[2:7], u_prev=rows[7])
         if self.measured_rates:
             s.v, s.a = rows[8], rows[9]
+        if self.measured_pressures:
+            s.P1, s.P2 = rows[-2], rows[-1]
         return s
 
     def _start(self, mask: np.ndarray, s: Signals) -> None:

@@ -53,6 +53,23 @@ leaves of the dither: in a scenario of EHSS-v0 with eso-arise-tpe-wide's gains (
 the command (its RMS above 10 Hz over 0.02 u_max), so whether a dither trips it depends on the loop as much as
 on A. What a dither buys: results/agents/ablations/dither-realistic.md (and dither-wide.md, a plant without dead
 zone or friction, where it only harms).
+
+## Dead-zone feedforward and dynamic pressure feedback
+Two more of a hydraulics engineer's standard compensations, both off by default (the command is the law above,
+to the bit):
+
+    u += deadzone_ff tanh(x_d' / deadzone_ff_velocity)                                   [V]
+    u -= pressure_feedback y,   y_k = a (y_{k-1} + P_L,k - P_L,k-1),   a = tau_p / (tau_p + Ts)
+
+- `deadzone_ff` adds the width of a valve dead zone in the direction the reference moves. It reads the reference
+  only, no measured signal, so it adds no loop gain, where an inverse of the dead zone on the law's own command
+  (u + d sign u) would put a relay around u = 0 into the loop.
+- `pressure_feedback` is dynamic pressure feedback: the measured load pressure P_L = P1 - P2 through a
+  first-order high-pass of time constant tau_p (`pressure_feedback_tau`), so that it damps the load's resonance
+  without fighting a steady load. It needs the env's pressure sensors. The one-sample delay and the spool's
+  dynamics are in its loop, which bounds the gain.
+The ESO is fed the applied command, compensations included. What they buy on EHSS-Realistic-v0, alone and with
+the dither: results/agents/ablations/compensation-realistic.md.
 """
 
 from __future__ import annotations
@@ -99,6 +116,10 @@ class EsoArise(BatchPolicy):
         ramp_steps: control periods over which a `set_multipliers` change of k3, kr or omega0 is spread (>= 1).
         dither: amplitude of the dither added to the command [V] (0: none; module docstring).
         dither_frequency: its frequency f_d [Hz], below the Nyquist frequency 1 / (2 Ts) (250).
+        deadzone_ff: dead-zone feedforward d on the reference's direction of motion [V] (0: none).
+        deadzone_ff_velocity: reference velocity over which it turns on, as tanh(x_d' / v0) [m/s] (0.003).
+        pressure_feedback: gain of the dynamic pressure feedback [V/Pa] (0: none); needs pressure sensors.
+        pressure_feedback_tau: time constant tau_p of its high-pass [s] (0.005).
 
     The gain arguments are the base values; each env's current k3, kr and omega0 are these times its
     multipliers (`multipliers`, `set_multipliers`; module docstring).
@@ -117,7 +138,9 @@ class EsoArise(BatchPolicy):
                  beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
                  alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
                  gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10,
-                 dither: float = 0.0, dither_frequency: float = 250.0) -> None:
+                 dither: float = 0.0, dither_frequency: float = 250.0, deadzone_ff: float = 0.0,
+                 deadzone_ff_velocity: float = 0.003, pressure_feedback: float = 0.0,
+                 pressure_feedback_tau: float = 0.005) -> None:
         super().__init__(obs_index, sensors, dt, u_max, num_envs)
         self.k1, self.k2 = check_gain(k1, "k1"), check_gain(k2, "k2")
         self.k3, self.k3r = check_gain(k3, "k3"), check_gain(k3r, "k3r")
@@ -145,6 +168,14 @@ class EsoArise(BatchPolicy):
             # at the Nyquist frequency the samples of the sine are all 0: the dither would silently be none
             raise ValueError(f"dither_frequency must lie in (0, {0.5 / dt:g}) Hz (below the Nyquist frequency of "
                              f"the control period {dt:g} s), got {dither_frequency!r}")
+        self.deadzone_ff = check_gain(deadzone_ff, "deadzone_ff")
+        self.deadzone_ff_velocity = check_gain(deadzone_ff_velocity, "deadzone_ff_velocity", positive=True)
+        self.pressure_feedback = check_gain(pressure_feedback, "pressure_feedback")
+        self.pressure_feedback_tau = check_gain(pressure_feedback_tau, "pressure_feedback_tau", positive=True)
+        if self.pressure_feedback > 0 and not self.measured_pressures:
+            raise ValueError(f"pressure_feedback={pressure_feedback!r} needs the chamber pressures P1, P2 in the "
+                             f"observation (sensors 'pressure' or 'full'), got sensors={sensors!r}")
+        self._hp_a = self.pressure_feedback_tau / (self.pressure_feedback_tau + dt)
         self._gamma_col, self._min_col, self._max_col = (c[:, None] for c in (self.gamma, self.alpha_min,
                                                                                 self.alpha_max))
         self.eso = ExtendedStateObserver(omega0, dt, self.measured_rates, self.num_envs)
@@ -163,6 +194,8 @@ class EsoArise(BatchPolicy):
         self._log_step = np.zeros((len(SCHEDULED), n))
         self._ramp_left = np.zeros(n, dtype=np.int64)
         self._dither_k = np.zeros(n)
+        self._pl_hp = np.zeros(n)
+        self._pl_prev = np.zeros(n)
 
     @property
     def u_s2(self) -> np.ndarray:
@@ -251,6 +284,9 @@ class EsoArise(BatchPolicy):
         self._ramp_left[mask] = 0
         self._k3[mask], self._kr[mask] = self.k3, self.kr
         self._dither_k[mask] = 0.0
+        if self.pressure_feedback > 0:
+            self._pl_hp[mask] = 0.0
+            self._pl_prev[mask] = (s.P1 - s.P2)[mask]
         if (self.eso.omega[mask] != self.eso.omega0).any():
             self.eso.set_omega0(np.full(self.num_envs, self.eso.omega0), mask)
 
@@ -280,4 +316,12 @@ class EsoArise(BatchPolicy):
         if self.dither > 0:
             u = u + self.dither * np.sin((2.0 * np.pi * self.dither_frequency * self.dt) * self._dither_k)
             self._dither_k += 1.0
+        if self.deadzone_ff > 0:
+            u = u + self.deadzone_ff * np.tanh(s.xd[1] / self.deadzone_ff_velocity)
+        if self.pressure_feedback > 0:
+            p_l = s.P1 - s.P2
+            # an env started on this call has its filter at rest (set by _start): the first difference is 0
+            self._pl_hp = self._hp_a * (self._pl_hp + p_l - self._pl_prev)
+            self._pl_prev = p_l
+            u = u - self.pressure_feedback * self._pl_hp
         return u

@@ -1,0 +1,113 @@
+"""ESO-ARISE's dead-zone feedforward and dynamic pressure feedback, and the compensation study
+(`agents.compensation`): each is the law's command plus the stated term (the high-pass against scipy's lfilter),
+restarted per episode; off, the law to the bit; bad settings and a plant without pressure sensors refused."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+from test_dither import _observations as _dither_observations
+
+from agents import compensation
+from agents.residual import plant_kwargs
+from baselines import make_policy
+from ehss_gym import EHSSVectorEnv
+
+REALISTIC = "ehss_gym/EHSS-Realistic-v0"
+BASE = "eso-arise-tuned-realistic"
+
+
+def _observations(steps=300):
+    """The observations of two EHSS-Realistic-v0 envs under the realistic rival, the second restarted at step 203."""
+    observations, starts, plant = _dither_observations(steps, seed=5)
+    return np.array(observations), np.array(starts), plant
+
+
+def _replay(policy, observations, starts):
+    return np.array([policy.predict(obs, episode_start=start)[0][:, 0] for obs, start in zip(observations, starts,
+                                                                                            strict=True)])
+
+
+def test_deadzone_feedforward_adds_the_stated_term():
+    observations, starts, plant = _observations()
+    plain = _replay(make_policy(BASE, plant), observations, starts)
+    fed = _replay(make_policy(BASE, plant, deadzone_ff=0.08, deadzone_ff_velocity=0.002), observations, starts)
+    v_ref = observations[:, :, plant.obs_index["dx_ref"]].astype(np.float64) * 1e-3
+    expected = np.clip(plain + 0.08 / plant.config.u_max * np.tanh(v_ref / 0.002), -1, 1)
+    np.testing.assert_allclose(fed, expected, atol=1e-6)
+    assert np.abs(fed - plain).max() > 0.005
+
+
+def test_pressure_feedback_is_a_high_pass_of_the_load_pressure_restarted_per_episode():
+    observations, starts, plant = _observations()
+    plain = _replay(make_policy(BASE, plant), observations, starts)
+    fed = _replay(make_policy(BASE, plant, pressure_feedback=3e-7, pressure_feedback_tau=0.01), observations, starts)
+    i1, i2 = plant.obs_index["P1"], plant.obs_index["P2"]
+    p_l = (observations[:, :, i1].astype(np.float64) * 1e6 - observations[:, :, i2].astype(np.float64) * 1e6)
+    a = 0.01 / (0.01 + plant.config.dt)
+    hp = np.zeros_like(p_l)
+    for j, first in ((0, 0), (1, 0), (1, 203)):
+        last = 203 if (j, first) == (1, 0) else len(p_l)
+        # the filter starts at rest on an episode's first observation; constant offsets drop out of the difference
+        hp[first:last, j] = lfilter([a, -a], [1.0, -a], p_l[first:last, j] - p_l[first, j])
+    expected = np.clip(plain - 3e-7 / plant.config.u_max * hp, -1, 1)
+    np.testing.assert_allclose(fed, expected, atol=1e-6)
+    assert fed[203, 1] == plain[203, 1] and np.abs(fed - plain).max() > 0.001
+
+
+def test_off_they_are_the_law_to_the_bit():
+    observations, starts, plant = _observations(50)
+    plain = _replay(make_policy("eso-arise", plant), observations, starts)
+    off = _replay(make_policy("eso-arise", plant, deadzone_ff=0.0, deadzone_ff_velocity=0.01, pressure_feedback=0.0,
+                              pressure_feedback_tau=0.1), observations, starts)
+    assert off.tobytes() == plain.tobytes()
+
+
+@pytest.mark.parametrize("kwargs, match", [({"deadzone_ff": -0.1}, "deadzone_ff must be a finite number >= 0"),
+                                           ({"deadzone_ff_velocity": 0.0}, "deadzone_ff_velocity must be .* > 0"),
+                                           ({"pressure_feedback": float("nan")}, "pressure_feedback must be"),
+                                           ({"pressure_feedback_tau": -1.0}, "pressure_feedback_tau must be")])
+def test_bad_settings_are_refused(kwargs, match):
+    plant = EHSSVectorEnv(1, **plant_kwargs(REALISTIC))
+    with pytest.raises(ValueError, match=match):
+        make_policy("eso-arise", plant, **kwargs)
+
+
+def test_pressure_feedback_needs_pressure_sensors():
+    plant = EHSSVectorEnv(1, sensors="position")
+    with pytest.raises(ValueError, match=r"pressure_feedback=1e-07 needs the chamber pressures .* sensors='position'"):
+        make_policy("eso-arise", plant, pressure_feedback=1e-7)
+
+
+def test_study_ranks_by_the_objective_and_checks_the_winner_on_held_back_scenarios():
+    result = compensation.study(REALISTIC, BASE, {"dither": [0.0, 1.0], "deadzone_ff": [0.0]}, n=2, holdout=2,
+                                progress=False)
+    alone, zero, large = result["base_alone"], *result["rows"]
+    assert zero["mean_abs_error"] == alone["mean_abs_error"] and zero["vs_base"]["ratio"] == 1.0
+    # a 1 V dither at 250 Hz trips the limit-cycle flag, which the objective prices at 2 decades
+    assert large["limit_cycle_rate"] == 1.0
+    assert large["objective"] == pytest.approx(large["mean_log10"] + 2.0)
+    assert result["winner"] == 0 and result["holdout"]["winner"]["vs_base"]["ratio"] == 1.0
+    assert result["holdout"]["seed"] == 4_000_037
+    text = compensation.table(result)
+    assert "| + dither 0, deadzone_ff 0 |" in text and text.index("| 0 | 0 |") < text.index("| 1 | 0 |")
+
+
+def test_command_line_writes_both_files_and_refuses_bad_grids(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert compensation.main(["--grid", "deadzone_ff=0.05", "--scenarios", "1", "--holdout", "1", "--out", str(out),
+                              "--quiet"]) == 0
+    result = json.loads(out.with_suffix(".json").read_text())
+    assert [r["setting"] for r in result["rows"]] == [{"deadzone_ff": 0.05}]
+    assert out.with_suffix(".md").read_text() == compensation.table(result)
+    for argv, message in [(["--grid", "gain=1"], "OPTION one of"),
+                          (["--grid", "dither=0.1,x"], "expected comma-separated numbers after dither="),
+                          (["--grid", "dither=0.1", "--grid", "dither=0.2", "--scenarios", "1"], "more than once"),
+                          (["--grid", "dither=0.1", "--base", "pi", "--scenarios", "1"], "the base 'pi' takes none"),
+                          (["--grid", "dither=-1", "--scenarios", "1"], "dither must be a finite number >= 0"),
+                          (["--grid", "pressure_feedback=1e-7,-1", "--scenarios", "1"],
+                           "pressure_feedback must be a finite number >= 0")]:
+        with pytest.raises(SystemExit):
+            compensation.main([*argv, "--out", str(out), "--quiet"])
+        assert message in capsys.readouterr().err
