@@ -11,17 +11,22 @@ This study runs the full factorial of the values given per option on fresh train
 scores each setting with the ablations' scorer (`agents.episodes.run_scenarios`), ranks the settings by the
 tuners' objective (mean log10 of the scored error plus `agents.gainsets.LIMIT_CYCLE_DECADES` per limit-cycle
 share), and re-scores the winner and the base alone on held-back training scenarios (the TPE rivals' held-back
-set, `agents.rival.HOLDOUT_SEED`), so that the winner's figures are not those it was picked on.
+set, `agents.rival.HOLDOUT_SEED`), so that the winner's figures are not those it was picked on. With `--install`
+the winner's setting goes to `baselines/compensated.json`, the settings of the compensated reference of that
+distribution (`baselines.tuned`: eso-arise-compensated-realistic, on the realistic rival), whatever the held-back
+check says: the reference is a classical controller to compare with, not a rival.
 
     python -m agents.compensation --env ehss_gym/EHSS-Realistic-v0 --base eso-arise-tuned-realistic \\
         --grid dither=0,0.1,0.15,0.2 --grid deadzone_ff=0,0.05,0.08,0.12 --grid pressure_feedback=0,2e-7,3e-7 \\
-        --out results/agents/ablations/compensation-realistic
+        --out results/agents/ablations/compensation-realistic --install
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import json
+from pathlib import Path
 from typing import Any
 
 #: the ablations' training scenarios (as `agents.dither`), where the settings are ranked
@@ -93,6 +98,33 @@ def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARI
                         "winner": {**held, "objective": objective(held), "vs_base": held_ratio}}}
 
 
+def install(result: dict[str, Any], out: str, path: Path | None = None) -> Path:
+    """Write the winner's setting of `result` as the compensations of its distribution into `path` (default
+    `baselines.tuned.COMPENSATED_FILE`, other distributions' entries kept); refused unless the study's base is
+    the base of that distribution's compensated reference."""
+    from baselines.tuned import COMPENSATED_FILE, EsoAriseCompensatedRealistic
+    from ehss_gym.io import write_json
+
+    path = COMPENSATED_FILE if path is None else Path(path)
+    references = {cls.distribution: cls for cls in (EsoAriseCompensatedRealistic,)}
+    cls = references.get(result["env_id"])
+    parent = cls.__mro__[1].name if cls is not None else None
+    if result["base"] != parent:
+        known = {env: c.__mro__[1].name for env, c in references.items()}
+        raise ValueError(f"--install needs the base of a compensated reference (distribution -> base: {known}), "
+                         f"got {result['base']!r} on {result['env_id']!r}")
+    win = result["rows"][result["winner"]]
+    held = result["holdout"]
+    table = json.loads(path.read_text()) if path.is_file() else {}
+    table[result["env_id"]] = {
+        "base": result["base"], "setting": win["setting"], "study": out, "objective": win["objective"],
+        "scenarios": result["scenarios"], "scenario_seed": result["scenario_seed"],
+        "holdout": {"scenarios": held["scenarios"], "seed": held["seed"],
+                    **{key: {k: held[key][k] for k in ("iqm", "limit_cycle_rate", "objective")}
+                       for key in ("base_alone", "winner")}}}
+    return write_json(path, table)
+
+
 def _cells(s: dict[str, Any]) -> str:
     return (f"{s['iqm'] * 1e6:.1f} | {s['median_u_hf_rms']:.4f} | {s['limit_cycle_rate']:.1%} | {s['failures']:.0%} | "
             f"{s['objective']:.3f}")
@@ -151,8 +183,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", type=int, default=SCENARIOS, help="training scenarios to rank on")
     parser.add_argument("--seed", type=int, default=SEED, help="seed of those scenarios (env i gets seed + i)")
     parser.add_argument("--holdout", type=int, default=None, help="held-back scenarios (default: the TPE rivals' 128)")
-    return study_main(parser, argv, lambda args: study(args.env, args.base, _grid(args.grid), args.scenarios,
-                                                       args.seed, args.holdout, progress=not args.quiet), table)
+    parser.add_argument("--install", action="store_true",
+                        help="write the winner to baselines/compensated.json (the compensated reference)")
+
+    def run(args: argparse.Namespace) -> dict[str, Any]:
+        result = study(args.env, args.base, _grid(args.grid), args.scenarios, args.seed, args.holdout,
+                       progress=not args.quiet)
+        if args.install:
+            print(f"installed the winner in {install(result, args.out)}")
+        return result
+
+    return study_main(parser, argv, run, table)
 
 
 def _grid(options: list[tuple[str, list[float]]]) -> dict[str, list[float]]:

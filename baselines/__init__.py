@@ -2,8 +2,9 @@
 
 `make_policy(name, env, **gains)` builds one for a single env, a vector env, or a wrapper of either;
 `list_policies()` lists the names: "eso-arise" (I), "arise" (II), "pi" (III), "bp-pid" (IV). `make_policy` also
-builds the tuned rivals of `baselines.tuned` (`list_rivals()`: "eso-arise-tuned", ...), which the evaluator
-reaches through their entry points ("baselines.tuned:eso_arise_tuned", ...).
+builds the tuned rivals of `baselines.tuned` (`list_rivals()`: "eso-arise-tuned", ...) and its compensated
+references ("eso-arise-compensated-realistic"), which the evaluator reaches through their entry points
+("baselines.tuned:eso_arise_tuned", ...).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from .bp_pid import BPPID
 from .eso import ExtendedStateObserver
 from .eso_arise import EsoArise
 from .pi import PI
-from .tuned import RIVALS
+from .tuned import COMPENSATED, RIVALS
 
 _POLICIES: dict[str, type[BatchPolicy]] = {"eso-arise": EsoArise, "arise": Arise, "pi": PI, "bp-pid": BPPID}
 
@@ -32,8 +33,8 @@ def list_rivals() -> list[str]:
 
 
 def list_controllers() -> list[str]:
-    """Every name `make_policy` accepts: the article's controllers, then the tuned rivals."""
-    return list_policies() + list_rivals()
+    """Every name `make_policy` accepts: the article's controllers, the tuned rivals, the compensated references."""
+    return list_policies() + list_rivals() + list(COMPENSATED)
 
 
 def make_policy(name: str, env: Any, **kwargs: Any) -> BatchPolicy:
@@ -43,10 +44,10 @@ def make_policy(name: str, env: Any, **kwargs: Any) -> BatchPolicy:
     from `num_envs` (1 for a single env). Unknown names raise `ValueError` listing the valid ones; unknown gain
     names raise `TypeError`.
     """
-    classes = {**_POLICIES, **RIVALS}
+    classes = {**_POLICIES, **RIVALS, **COMPENSATED}
     if name not in classes:
-        raise ValueError(f"unknown policy {name!r}; valid names: {list_policies()} and the tuned rivals "
-                         f"{list_rivals()}")
+        raise ValueError(f"unknown policy {name!r}; valid names: {list_policies()}, the tuned rivals "
+                         f"{list_rivals()} and the compensated references {list(COMPENSATED)}")
     base = env.unwrapped
     config = base.config
     num_envs = int(getattr(env, "num_envs", getattr(base, "num_envs", 1)))

@@ -10,7 +10,15 @@ Two tunings, both on the training env's scenarios only, never on a benchmark sui
   the rivals eso-arise-tpe(-realistic, -wide), registered only where `tpe_gains.json` has their gains.
 
 `strongest(distribution)` is the rival the project's goals refer to: the TPE one where it exists, else the
-grid's. `baselines.make_policy` takes the names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
+grid's.
+
+Beside the rivals, a classical reference that is not one: eso-arise-compensated-realistic, the realistic grid
+rival with the dither, dead-zone feedforward and pressure feedback that `python -m agents.compensation
+--install` chose on training scenarios (settings in `compensated.json`). On held-back training scenarios it has
+more limit cycles than the rival, which the rule the TPE rivals are installed by does not allow
+(results/agents/ablations/compensation-realistic.md), so the goals never refer to it.
+
+`baselines.make_policy` takes the names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
 
 | name                       | entry point                                 | tuned on                      |
 |----------------------------|---------------------------------------------|-------------------------------|
@@ -20,6 +28,7 @@ grid's. `baselines.make_policy` takes the names, the evaluator (`ehss-gym evalua
 | eso-arise-tpe              | baselines.tuned:eso_arise_tpe               | ehss_gym/EHSS-Robust-v0       |
 | eso-arise-tpe-realistic    | baselines.tuned:eso_arise_tpe_realistic     | ehss_gym/EHSS-Realistic-v0    |
 | eso-arise-tpe-wide         | baselines.tuned:eso_arise_tpe_wide          | ehss_gym/EHSS-v0              |
+| eso-arise-compensated-realistic | baselines.tuned:eso_arise_compensated_realistic | ehss_gym/EHSS-Realistic-v0 |
 """
 
 from __future__ import annotations
@@ -34,6 +43,8 @@ from .eso_arise import EsoArise
 GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
 #: the gains of the TPE rivals (`ehss-gym tune --method tpe`, `agents.rival`)
 TPE_GAINS_FILE = Path(__file__).with_name("tpe_gains.json")
+#: the compensations of the compensated references (`python -m agents.compensation --install`)
+COMPENSATED_FILE = Path(__file__).with_name("compensated.json")
 
 
 @cache
@@ -50,6 +61,16 @@ def tuned_gains(env_id: str, path: Path = GAINS_FILE) -> dict[str, Any]:
         raise ValueError(f"no tuned ESO-ARISE gains for {env_id!r} in {path}; run `ehss-gym tune{method} --env "
                          f"{env_id}`")
     return dict(table[env_id]["gains"])
+
+
+def compensation(env_id: str, path: Path = COMPENSATED_FILE) -> dict[str, Any]:
+    """The compensations (`EsoArise` keyword arguments: dither, deadzone_ff, pressure_feedback) chosen on
+    `env_id`, from `path`."""
+    table = _table(Path(path))
+    if env_id not in table:
+        raise ValueError(f"no compensations for {env_id!r} in {path}; run `python -m agents.compensation --env "
+                         f"{env_id} --grid ... --install`")
+    return dict(table[env_id]["setting"])
 
 
 class EsoAriseTuned(EsoArise):
@@ -97,12 +118,29 @@ class EsoAriseTpeWide(EsoAriseTpe):
     entry_point = "baselines.tuned:eso_arise_tpe_wide"
 
 
+class EsoAriseCompensatedRealistic(EsoAriseTunedRealistic):
+    """eso-arise-tuned-realistic with the compensations chosen on its training distribution (`compensation`;
+    explicit keyword arguments still override them). A classical reference, not a rival (module docstring)."""
+
+    name = "eso-arise-compensated-realistic"
+    entry_point = "baselines.tuned:eso_arise_compensated_realistic"
+
+    def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1,
+                 **gains: Any) -> None:
+        super().__init__(obs_index, sensors, dt, u_max, num_envs, **{**compensation(self.distribution), **gains})
+
+
 GRID_RIVALS = (EsoAriseTuned, EsoAriseTunedRealistic, EsoAriseTunedWide)
 #: the TPE rivals whose gains `TPE_GAINS_FILE` holds (the distributions where TPE beat the grid)
 TPE_RIVALS = tuple(cls for cls in (EsoAriseTpe, EsoAriseTpeRealistic, EsoAriseTpeWide)
                    if cls.distribution in _table(TPE_GAINS_FILE))
 #: name -> class, the registry entries of the rivals
 RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in GRID_RIVALS + TPE_RIVALS}
+
+
+#: name -> class of the compensated references whose settings `COMPENSATED_FILE` holds
+COMPENSATED: dict[str, type[EsoAriseTuned]] = {
+    cls.name: cls for cls in (EsoAriseCompensatedRealistic,) if cls.distribution in _table(COMPENSATED_FILE)}
 
 
 def strongest(distribution: str) -> type[EsoAriseTuned] | None:
@@ -145,3 +183,8 @@ def eso_arise_tpe_realistic(env: Any) -> EsoAriseTuned:
 def eso_arise_tpe_wide(env: Any) -> EsoAriseTuned:
     """Entry point of "eso-arise-tpe-wide" for `env` (single or vector)."""
     return _make(EsoAriseTpeWide, env)
+
+
+def eso_arise_compensated_realistic(env: Any) -> EsoAriseTuned:
+    """Entry point of "eso-arise-compensated-realistic" for `env` (single or vector)."""
+    return _make(EsoAriseCompensatedRealistic, env)

@@ -11,7 +11,7 @@ from test_dither import _observations as _dither_observations
 
 from agents import compensation
 from agents.residual import plant_kwargs
-from baselines import make_policy
+from baselines import list_controllers, make_policy, tuned
 from ehss_gym import EHSSVectorEnv
 
 REALISTIC = "ehss_gym/EHSS-Realistic-v0"
@@ -92,6 +92,34 @@ def test_study_ranks_by_the_objective_and_checks_the_winner_on_held_back_scenari
     assert result["holdout"]["seed"] == 4_000_037
     text = compensation.table(result)
     assert "| + dither 0, deadzone_ff 0 |" in text and text.index("| 0 | 0 |") < text.index("| 1 | 0 |")
+
+
+def test_install_writes_the_winner_beside_other_distributions_and_needs_the_references_base(tmp_path):
+    result = compensation.study(REALISTIC, BASE, {"deadzone_ff": [0.0, 0.05]}, n=2, holdout=1, progress=False)
+    path = tmp_path / "compensated.json"
+    path.write_text(json.dumps({"other": {"setting": {"dither": 1.0}}}))
+    compensation.install(result, "stem", path)
+    table = json.loads(path.read_text())
+    assert table["other"] == {"setting": {"dither": 1.0}}
+    entry = table[REALISTIC]
+    assert entry["setting"] == result["rows"][result["winner"]]["setting"] and entry["base"] == BASE
+    assert entry["holdout"]["winner"]["iqm"] == result["holdout"]["winner"]["iqm"] and entry["study"] == "stem"
+    with pytest.raises(ValueError, match="--install needs the base of a compensated reference"):
+        compensation.install({**result, "base": "eso-arise"}, "stem", path)
+
+
+def test_the_compensated_reference_is_the_rival_with_the_installed_compensations():
+    plant = EHSSVectorEnv(1, **plant_kwargs(REALISTIC))
+    rival = make_policy(BASE, plant)
+    reference = make_policy("eso-arise-compensated-realistic", plant)
+    setting = tuned.compensation(REALISTIC)
+    assert setting == json.loads(tuned.COMPENSATED_FILE.read_text())[REALISTIC]["setting"]
+    assert {key: getattr(reference, key) for key in setting} == setting
+    assert (reference.k3, reference.kr, reference.eso.omega0) == (rival.k3, rival.kr, rival.eso.omega0)
+    assert make_policy("eso-arise-compensated-realistic", plant, dither=0.0).dither == 0.0
+    assert "eso-arise-compensated-realistic" in list_controllers()
+    with pytest.raises(ValueError, match=r"no compensations for 'x' in .*; run `python -m agents.compensation"):
+        tuned.compensation("x")
 
 
 def test_command_line_writes_both_files_and_refuses_bad_grids(tmp_path, capsys):
