@@ -32,9 +32,14 @@ def list_rivals() -> list[str]:
     return list(RIVALS)
 
 
+def list_references() -> list[str]:
+    """Names of the compensated references `make_policy` also accepts (`baselines.tuned`; not rivals)."""
+    return list(COMPENSATED)
+
+
 def list_controllers() -> list[str]:
     """Every name `make_policy` accepts: the article's controllers, the tuned rivals, the compensated references."""
-    return list_policies() + list_rivals() + list(COMPENSATED)
+    return list_policies() + list_rivals() + list_references()
 
 
 def make_policy(name: str, env: Any, **kwargs: Any) -> BatchPolicy:
@@ -47,12 +52,12 @@ def make_policy(name: str, env: Any, **kwargs: Any) -> BatchPolicy:
     classes = {**_POLICIES, **RIVALS, **COMPENSATED}
     if name not in classes:
         raise ValueError(f"unknown policy {name!r}; valid names: {list_policies()}, the tuned rivals "
-                         f"{list_rivals()} and the compensated references {list(COMPENSATED)}")
+                         f"{list_rivals()} and the compensated references {list_references()}")
     base = env.unwrapped
     config = base.config
     num_envs = int(getattr(env, "num_envs", getattr(base, "num_envs", 1)))
     return classes[name](base.obs_index, config.sensors, config.dt, config.u_max, num_envs, **kwargs)
 
 
-__all__ = ["BPPID", "PI", "Arise", "BatchPolicy", "EsoArise", "ExtendedStateObserver", "list_policies",
-           "list_rivals", "make_policy"]
+__all__ = ["BPPID", "PI", "Arise", "BatchPolicy", "EsoArise", "ExtendedStateObserver", "list_controllers",
+           "list_policies", "list_references", "list_rivals", "make_policy"]

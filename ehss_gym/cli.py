@@ -375,7 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "
-                         "eso-arise-tuned-realistic, eso-arise-tuned-wide), module:factory, or an SB3 .zip")
+                         "eso-arise-tuned-realistic, eso-arise-tuned-wide, eso-arise-tpe, ...), the compensated "
+                         "reference eso-arise-compensated-realistic, module:factory, or an SB3 .zip")
     ev.add_argument("--suite", required=True, help="a suite name (ehss-gym suites) or a suite file")
     _add_run_options(ev, default_out=None, out_help="$XDG_CACHE_HOME or ~/.cache, under ehss-gym/eval")
     ev.add_argument("--chunk", type=_positive_int, default=None,

@@ -11,8 +11,9 @@ from test_dither import _observations as _dither_observations
 
 from agents import compensation
 from agents.residual import plant_kwargs
-from baselines import list_controllers, make_policy, tuned
+from baselines import list_controllers, list_references, make_policy, tuned
 from ehss_gym import EHSSVectorEnv
+from ehss_gym.benchmark.submissions import SubmissionError, load_policy
 
 REALISTIC = "ehss_gym/EHSS-Realistic-v0"
 BASE = "eso-arise-tuned-realistic"
@@ -117,7 +118,10 @@ def test_the_compensated_reference_is_the_rival_with_the_installed_compensations
     assert {key: getattr(reference, key) for key in setting} == setting
     assert (reference.k3, reference.kr, reference.eso.omega0) == (rival.k3, rival.kr, rival.eso.omega0)
     assert make_policy("eso-arise-compensated-realistic", plant, dither=0.0).dither == 0.0
-    assert "eso-arise-compensated-realistic" in list_controllers()
+    assert list_references() == ["eso-arise-compensated-realistic"] and list_references()[0] in list_controllers()
+    assert isinstance(load_policy("eso-arise-compensated-realistic", plant), tuned.EsoAriseCompensatedRealistic)
+    with pytest.raises(SubmissionError, match=r"a compensated reference \['eso-arise-compensated-realistic'\]"):
+        load_policy("eso-arise-compensated", plant)
     with pytest.raises(ValueError, match=r"no compensations for 'x' in .*; run `python -m agents.compensation"):
         tuned.compensation("x")
 

@@ -5,8 +5,8 @@ without unpickling anything.
 deterministic=True)` for a single env or a native vector env (observations (n_obs,) or (N, n_obs), actions (1,)
 or (N, 1)). `spec` is one of:
 
-- a registered baseline name (`baselines.list_policies()`) or a tuned rival's (`baselines.list_rivals()`),
-  built with `baselines.make_policy(name, env)`;
+- a registered baseline name (`baselines.list_policies()`), a tuned rival's (`baselines.list_rivals()`) or a
+  compensated reference's (`baselines.list_references()`), built with `baselines.make_policy(name, env)`;
 - `"package.module:factory"`: the module is imported and `factory(env)` is called. This runs the submitter's
   code with the evaluator's rights, by design: use it only for code you trust;
 - a path to an SB3 `.zip` (see below). Nothing in the zip is executed or unpickled.
@@ -156,7 +156,7 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
         SubmissionError: unknown name, entry point that cannot be imported or gives no `predict`, or a zip
             refused (see the module docstring).
     """
-    from baselines import list_controllers, list_policies, list_rivals, make_policy
+    from baselines import list_controllers, list_policies, list_references, list_rivals, make_policy
 
     if not isinstance(spec, str) or not spec:
         raise SubmissionError(f"policy spec must be a non-empty string, got {spec!r}")
@@ -167,7 +167,8 @@ def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
     if re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", spec):
         return _load_entry_point(spec, env)
     raise SubmissionError(f"unknown policy {spec!r}: expected a baseline name {list_policies()}, a tuned rival "
-                          f"{list_rivals()}, a 'module:factory' entry point, or a path to an SB3 .zip")
+                          f"{list_rivals()}, a compensated reference {list_references()}, a 'module:factory' entry "
+                          "point, or a path to an SB3 .zip")
 
 
 def _load_entry_point(spec: str, env: Any) -> Any:
