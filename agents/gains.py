@@ -47,7 +47,7 @@ gains off, never inject a high-frequency signal of its own.
 symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`, hf0 = `hf0`; v_hat, a_hat are
 the ESO's estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so
 that the scale does not move with the action). u_hf is the command through a causal 2nd-order Butterworth
-high-pass at 10 Hz (`agents.residual.CommandHighPass`; the evaluator's limit-cycle band,
+high-pass at 10 Hz (`ehss_gym.highpass.CommandHighPass`; the evaluator's limit-cycle band,
 `ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`, which filters the whole episode forwards and backwards), run over the
 episode from rest at its first command. The
 statistics of an episode's first observation are 0 (no steps yet); the first difference of an episode's first
@@ -99,10 +99,10 @@ from gymnasium.vector.utils import batch_space
 
 from baselines import EsoArise, make_policy
 from baselines.tuned import RIVALS, tuned_gains
+from ehss_gym.highpass import CommandHighPass
 
 from .residual import (
     DEFAULT_TASK,
-    CommandHighPass,
     PlantObservation,
     SingleEnv,
     _merge_final_info,

@@ -81,7 +81,7 @@ oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by up to 
 c_da only sees the decisions' changes, which the low-pass hides and which the default weight 0.01 prices at
 a few hundredths of a decade. The c_hf term prices only a loop that starts to oscillate: m_k is the running mean
 square (time constant `hf_tau`, 50 ms by default) of u_hf, the command through a causal 2nd-order Butterworth
-high-pass at 10 Hz (`CommandHighPass`; the evaluator flags a limit cycle when the command's RMS above 10 Hz
+high-pass at 10 Hz (`ehss_gym.highpass.CommandHighPass`; the evaluator flags a limit cycle when the command's RMS above 10 Hz
 exceeds 0.02), and it costs nothing up to hf0 (0.01 by default, half the flag's threshold; a smooth loop's
 noise-driven command stays below it) and c_hf at 2 hf0. Uncapped, a saturated limit cycle (u_hf RMS near 0.5) costs
 c_hf x 2400 per step, so that the few scenarios where the base itself chatters (5 % of EHSS-Realistic-v0's)
@@ -119,6 +119,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from baselines import EsoArise, make_policy
+from ehss_gym.highpass import CommandHighPass
 
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
 
@@ -275,72 +276,14 @@ class AppliedResidual:
         return self.value
 
 
-#: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]: the evaluator's
-#: limit-cycle band (`ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`)
-HF_CUTOFF = 10.0
-
-
-def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(b, a) of the 2nd-order Butterworth high-pass at `cutoff` [Hz] for the period `dt` [s] (bilinear
-    transform, prewarped; a[0] = 1): what `scipy.signal.butter(2, cutoff, "highpass", fs=1/dt)` returns."""
-    k = np.tan(np.pi * cutoff * dt)
-    norm = 1.0 / (1.0 + np.sqrt(2.0) * k + k * k)
-    return (np.array([norm, -2.0 * norm, norm]),
-            np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - np.sqrt(2.0) * k + k * k) * norm]))
-
-
-class CommandHighPass:
-    """The command's high-frequency part u_hf over N envs at the plant rate: a causal 2nd-order Butterworth
-    high-pass at `HF_CUTOFF`, at rest at each episode's first command (its output 0 there), and the running
-    mean square m_k = lam m_(k-1) + (1 - lam) u_hf,k^2, lam = exp(-dt / tau) (m = 0 at an episode's start).
-    The residual env and `ResidualPolicy` (and the gain scheduler's `DecisionWindow`) each advance one with the
-    commands they send, so that they compute bit for bit the same numbers.
-
-    Args:
-        dt: plant period [s].
-        num_envs: N.
-        tau: time constant of the running mean square [s]; 0: m_k = u_hf,k^2.
-    """
-
-    def __init__(self, dt: float, num_envs: int, tau: float = 0.0) -> None:
-        self._b, self._a = high_pass(HF_CUTOFF, dt)
-        self.lam = float(np.exp(-dt / tau)) if tau > 0 else 0.0
-        # the filter's state (transposed direct form II)
-        self._s1, self._s2 = np.zeros(num_envs), np.zeros(num_envs)
-        self.fresh = np.ones(num_envs, dtype=bool)
-        self.mean_square = np.zeros(num_envs)
-
-    def restart(self, mask: np.ndarray) -> None:
-        """The envs in `mask` start a new episode at their next command."""
-        self.fresh = self.fresh | mask
-        self.mean_square = np.where(mask, 0.0, self.mean_square)
-
-    def step(self, u: np.ndarray) -> np.ndarray:
-        """u_hf (N,) of the commands u (N,) [action units] applied over the next plant step."""
-        (b0, b1, b2), (_, a1, a2) = self._b, self._a
-        if self.fresh.any():
-            self._s1 = np.where(self.fresh, -b0 * u, self._s1)
-            self._s2 = np.where(self.fresh, b2 * u, self._s2)
-            self.fresh = np.zeros_like(self.fresh)
-        hf = b0 * u + self._s1
-        self._s1 = b1 * u - a1 * hf + self._s2
-        self._s2 = b2 * u - a2 * hf
-        self.mean_square = self.lam * self.mean_square + (1.0 - self.lam) * hf * hf
-        return hf
-
-    def authority(self, hf0: float, hf_guard: float) -> np.ndarray:
-        """clip((hf_guard - sqrt(m)) / (hf_guard - hf0), 0, 1) (N,): 1 up to a running RMS of hf0, 0 from
-        hf_guard [action units]."""
-        return np.clip((hf_guard - np.sqrt(self.mean_square)) / (hf_guard - hf0), 0.0, 1.0)
-
-    def hf_cost(self, hf0: float, cap: float = 0.0) -> np.ndarray:
-        """max(0, sqrt(m) / hf0 - 1)^2 (N,): 0 up to a running RMS of hf0 [action units], 1 at twice it; at most
-        `cap` (0: no cap)."""
-        return _capped(np.maximum(0.0, np.sqrt(self.mean_square) / hf0 - 1.0) ** 2, cap)
+def hf_hinge(high_pass: CommandHighPass, hf0: float, cap: float = 0.0) -> np.ndarray:
+    """max(0, sqrt(m) / hf0 - 1)^2 (N,) of `high_pass`'s running mean square m: 0 up to a running RMS of hf0
+    [action units], 1 at twice it; at most `cap` (0: no cap)."""
+    return _capped(np.maximum(0.0, np.sqrt(high_pass.mean_square) / hf0 - 1.0) ** 2, cap)
 
 
 def observed_hf_cost(hf_rms: np.ndarray, cap: float = 0.0) -> np.ndarray:
-    """`CommandHighPass.hf_cost` from the observation's "hf_rms" entries log10(1 + sqrt(m) / hf0) (any shape): what
+    """`hf_hinge` from the observation's "hf_rms" entries log10(1 + sqrt(m) / hf0) (any shape): what
     a learner that sees only its rollouts' observations can count."""
     return _capped(np.maximum(0.0, 10.0 ** np.asarray(hf_rms, dtype=np.float64) - 2.0) ** 2, cap)
 
@@ -653,7 +596,7 @@ class ResidualVectorEnv(VectorEnv):
                 du_cost += np.where(active, ((u_sent - self._u_last) / c.du_ref) ** 2, 0.0)
                 self._u_last = np.where(term | trunc, 0.0, u_sent)
             if c.c_hf > 0:
-                hf_cost += np.where(active, self.high_pass.hf_cost(c.hf0, c.hf_cap), 0.0)
+                hf_cost += np.where(active, hf_hinge(self.high_pass, c.hf0, c.hf_cap), 0.0)
             steps += active
             ended = (term | trunc) & active
             if ended.any():

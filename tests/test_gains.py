@@ -137,7 +137,7 @@ def test_high_pass_is_scipys_butterworth_and_measures_chatter():
     from scipy.signal import butter, sosfilt
 
     from agents.gains import DecisionWindow
-    from agents.residual import high_pass
+    from ehss_gym.highpass import high_pass
 
     b, a = high_pass(10.0, 1e-3)
     sos = butter(2, 10.0, "highpass", fs=1000.0, output="sos")[0]

@@ -13,15 +13,16 @@ import ehss_gym
 from agents.residual import (
     FEEDBACK_ENTRIES,
     AppliedResidual,
-    CommandHighPass,
     ResidualConfig,
     ResidualEnv,
     ResidualVectorEnv,
+    hf_hinge,
     observed_hf_cost,
     policy_from_submission,
     tracking_reward,
 )
 from baselines import make_policy
+from ehss_gym.highpass import CommandHighPass
 
 TASK = "ehss_gym/EHSS-Paper-Normal-v0"
 RANDOM_TASK = "ehss_gym/EHSS-v0"
@@ -231,7 +232,7 @@ def test_command_high_pass_is_butterworth_with_a_running_mean_square():
     # the 60 Hz oscillation of RMS 0.05 / sqrt(2) passes, the 1 Hz one does not
     assert np.sqrt(m[-1, 1]) == pytest.approx(0.05 / np.sqrt(2), rel=0.1) and np.sqrt(m[-1, 0]) < 0.005
     hp.mean_square = np.array([0.005, 0.02]) ** 2
-    np.testing.assert_allclose(hp.hf_cost(0.01), [0.0, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(hf_hinge(hp, 0.01), [0.0, 1.0], rtol=1e-12)
 
 
 def test_running_high_frequency_is_observed_and_priced_beyond_hf0():
