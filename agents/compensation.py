@@ -4,8 +4,9 @@ Gain tuning is exhausted on EHSS-Realistic-v0: optuna's TPE over all of ESO-ARIS
 the grid's rival (results/agents/rivals), and every learned residual that cut the error a lot did it with a limit
 cycle (results/agents/ablations/README.md). What the realistic plant has and the article's has not, a valve dead
 zone, Stribeck friction, spool dynamics and a one-sample delay, engineers answer with structure, not gains:
-a dither (`baselines.EsoArise`'s `dither`), a dead-zone feedforward on the reference's direction of motion
-(`deadzone_ff`) and dynamic pressure feedback (`pressure_feedback`); `baselines.eso_arise` gives the laws.
+a dither (`baselines.EsoArise`'s `dither`, optionally with a governor that backs it off where the loop amplifies
+it, `dither_limit`), a dead-zone feedforward on the reference's direction of motion (`deadzone_ff`) and dynamic
+pressure feedback (`pressure_feedback`); `baselines.eso_arise` gives the laws.
 
 This study runs the full factorial of the values given per option on fresh training scenarios (never a suite),
 scores each setting with the ablations' scorer (`agents.episodes.run_scenarios`), ranks the settings by the
@@ -17,8 +18,10 @@ distribution (`baselines.tuned`: eso-arise-compensated-realistic, on the realist
 check says: the reference is a classical controller to compare with, not a rival.
 
     python -m agents.compensation --env ehss_gym/EHSS-Realistic-v0 --base eso-arise-tuned-realistic \\
-        --grid dither=0,0.1,0.15,0.2 --grid deadzone_ff=0,0.05,0.08,0.12 --grid pressure_feedback=0,2e-7,3e-7 \\
-        --out results/agents/ablations/compensation-realistic --install
+        --grid dither=0.1,0.15,0.2 --grid dither_limit=0,0.016,0.018 --grid deadzone_ff=0.05,0.08,0.12 \\
+        --grid pressure_feedback=2e-7,3e-7 --out results/agents/ablations/compensation-realistic-governed --install
+
+(results/agents/ablations/README.md has the other two studies of the realistic rival and what each found.)
 """
 
 from __future__ import annotations
@@ -31,8 +34,9 @@ from typing import Any
 
 #: the ablations' training scenarios (as `agents.dither`), where the settings are ranked
 SCENARIOS, SEED = 64, 3_000_017
-#: the options this study varies (`baselines.EsoArise` keywords, in its units: V, V, V/Pa)
-OPTIONS = ("dither", "deadzone_ff", "pressure_feedback")
+#: the options this study varies (`baselines.EsoArise` keywords) and their units
+UNITS = {"dither": "V, at 250 Hz", "dither_limit": "u / u_max", "deadzone_ff": "V", "pressure_feedback": "V/Pa"}
+OPTIONS = tuple(UNITS)
 
 
 def objective(result: dict[str, Any]) -> float:
@@ -137,12 +141,13 @@ def _ratio(r: dict[str, Any]) -> str:
 def table(result: dict[str, Any]) -> str:
     """The study as Markdown: the held-back check of the winner, then every setting, best objective first."""
     names = list(result["rows"][0]["setting"])
+    units = ", ".join(f"{name} [{UNITS[name]}]" for name in names)
     held = result["holdout"]
     win = result["rows"][result["winner"]]
     head = "| IQM mean abs(e) [um] | median u_hf_rms | limit cycles | failures | objective | ratio to the base |"
     lines = [f"# Compensations on {result['base']} ({result['env_id']})", "",
-             f"Full factorial of {', '.join(names)} (`baselines.EsoArise` options: dither [V] at its default "
-             f"250 Hz, deadzone_ff [V], pressure_feedback [V/Pa]) on {result['scenarios']} training scenarios "
+             f"Full factorial of the `baselines.EsoArise` options {units} on {result['scenarios']} training "
+             "scenarios "
              f"(seeds {result['scenario_seed']} + i, not a suite). IQM of the per-scenario mean |e| after 1 s; limit "
              "cycle = the evaluator's flag (RMS of the command above 10 Hz over 0.02); objective = mean log10 of "
              "the scored error [m] + 2 per limit-cycle share (lower is better), on which the winner is picked; "

@@ -81,8 +81,8 @@ oscillation at 50 Hz, the evaluator's limit-cycle threshold, changes u by up to 
 c_da only sees the decisions' changes, which the low-pass hides and which the default weight 0.01 prices at
 a few hundredths of a decade. The c_hf term prices only a loop that starts to oscillate: m_k is the running mean
 square (time constant `hf_tau`, 50 ms by default) of u_hf, the command through a causal 2nd-order Butterworth
-high-pass at 10 Hz (`ehss_gym.highpass.CommandHighPass`; the evaluator flags a limit cycle when the command's RMS above 10 Hz
-exceeds 0.02), and it costs nothing up to hf0 (0.01 by default, half the flag's threshold; a smooth loop's
+high-pass at 10 Hz (`ehss_gym.highpass.CommandHighPass`; the evaluator flags a limit cycle when the command's RMS
+above 10 Hz exceeds 0.02), and it costs nothing up to hf0 (0.01 by default, half the flag's threshold; a smooth loop's
 noise-driven command stays below it) and c_hf at 2 hf0. Uncapped, a saturated limit cycle (u_hf RMS near 0.5) costs
 c_hf x 2400 per step, so that the few scenarios where the base itself chatters (5 % of EHSS-Realistic-v0's)
 dominate the rewards' spread; hf_cap = 1 prices such a step as one at 2 hf0. Unlike c_du, which prices every change

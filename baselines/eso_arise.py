@@ -54,6 +54,12 @@ the command (its RMS above 10 Hz over 0.02 u_max), so whether a dither trips it 
 on A. What a dither buys: results/agents/ablations/dither-realistic.md (and dither-wide.md, a plant without dead
 zone or friction, where it only harms).
 
+With `dither_limit` > 0 a governor scales the dither by g in [0, 1] (1 at an episode's start): each period, g
+falls by Ts / `dither_backoff` while the running RMS of the command above 10 Hz (`ehss_gym.highpass`, the causal
+filter of the limit-cycle band, 50 ms mean square) is above `dither_limit` [action units, u / u_max], and rises
+by Ts / `dither_recovery` otherwise. It takes the dither back where the loop amplifies it towards the flag and
+leaves it where it is not.
+
 ## Dead-zone feedforward and dynamic pressure feedback
 Two more of a hydraulics engineer's standard compensations, both off by default (the command is the law above,
 to the bit):
@@ -69,7 +75,7 @@ to the bit):
   without fighting a steady load. It needs the env's pressure sensors. The one-sample delay and the spool's
   dynamics are in its loop, which bounds the gain.
 The ESO is fed the applied command, compensations included. What they buy on EHSS-Realistic-v0, alone and with
-the dither: results/agents/ablations/compensation-realistic.md.
+the dither and its governor: results/agents/ablations/compensation-realistic*.md.
 """
 
 from __future__ import annotations
@@ -77,6 +83,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
+from ehss_gym.highpass import CommandHighPass
 
 from .base import BatchPolicy, Signals, as_vector, check_gain
 from .eso import ExtendedStateObserver, theta_from_alpha
@@ -93,6 +101,8 @@ REGRESSORS = ("phi2", "phi2_dot")
 #: Phi2' = [x_d'''', x_d', x_d'', x_d''']
 _PHI2_ROWS = [3, 0, 1, 2]
 _PHI2_DOT_ROWS = [4, 1, 2, 3]
+#: time constant of the running mean square the dither governor reads [s] (the residual task's `hf_tau`)
+DITHER_RMS_TAU = 0.05
 #: the gains `EsoArise.set_multipliers` schedules, in the order of its multipliers
 SCHEDULED = ("omega0", "k3", "kr")
 
@@ -116,6 +126,9 @@ class EsoArise(BatchPolicy):
         ramp_steps: control periods over which a `set_multipliers` change of k3, kr or omega0 is spread (>= 1).
         dither: amplitude of the dither added to the command [V] (0: none; module docstring).
         dither_frequency: its frequency f_d [Hz], below the Nyquist frequency 1 / (2 Ts) (250).
+        dither_limit: RMS of the command above 10 Hz [u / u_max] above which the governor backs the dither off
+            (0: no governor).
+        dither_backoff, dither_recovery: the governor's times from full dither to none and back [s] (0.05, 1).
         deadzone_ff: dead-zone feedforward d on the reference's direction of motion [V] (0: none).
         deadzone_ff_velocity: reference velocity over which it turns on, as tanh(x_d' / v0) [m/s] (0.003).
         pressure_feedback: gain of the dynamic pressure feedback [V/Pa] (0: none); needs pressure sensors.
@@ -138,7 +151,8 @@ class EsoArise(BatchPolicy):
                  beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
                  alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
                  gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10,
-                 dither: float = 0.0, dither_frequency: float = 250.0, deadzone_ff: float = 0.0,
+                 dither: float = 0.0, dither_frequency: float = 250.0, dither_limit: float = 0.0,
+                 dither_backoff: float = 0.05, dither_recovery: float = 1.0, deadzone_ff: float = 0.0,
                  deadzone_ff_velocity: float = 0.003, pressure_feedback: float = 0.0,
                  pressure_feedback_tau: float = 0.005) -> None:
         super().__init__(obs_index, sensors, dt, u_max, num_envs)
@@ -168,6 +182,9 @@ class EsoArise(BatchPolicy):
             # at the Nyquist frequency the samples of the sine are all 0: the dither would silently be none
             raise ValueError(f"dither_frequency must lie in (0, {0.5 / dt:g}) Hz (below the Nyquist frequency of "
                              f"the control period {dt:g} s), got {dither_frequency!r}")
+        self.dither_limit = check_gain(dither_limit, "dither_limit")
+        self.dither_backoff = check_gain(dither_backoff, "dither_backoff", positive=True)
+        self.dither_recovery = check_gain(dither_recovery, "dither_recovery", positive=True)
         self.deadzone_ff = check_gain(deadzone_ff, "deadzone_ff")
         self.deadzone_ff_velocity = check_gain(deadzone_ff_velocity, "deadzone_ff_velocity", positive=True)
         self.pressure_feedback = check_gain(pressure_feedback, "pressure_feedback")
@@ -196,6 +213,8 @@ class EsoArise(BatchPolicy):
         self._dither_k = np.zeros(n)
         self._pl_hp = np.zeros(n)
         self._pl_prev = np.zeros(n)
+        self._dither_gain = np.ones(n)
+        self._command_hf = CommandHighPass(dt, n, DITHER_RMS_TAU) if self.dither_limit > 0 else None
 
     @property
     def u_s2(self) -> np.ndarray:
@@ -284,6 +303,9 @@ class EsoArise(BatchPolicy):
         self._ramp_left[mask] = 0
         self._k3[mask], self._kr[mask] = self.k3, self.kr
         self._dither_k[mask] = 0.0
+        if self._command_hf is not None:
+            self._dither_gain[mask] = 1.0
+            self._command_hf.restart(mask)
         if self.pressure_feedback > 0:
             self._pl_hp[mask] = 0.0
             self._pl_prev[mask] = (s.P1 - s.P2)[mask]
@@ -314,7 +336,13 @@ class EsoArise(BatchPolicy):
         self._z3_prev = z3
         self._reg_prev = self._regressor(s)
         if self.dither > 0:
-            u = u + self.dither * np.sin((2.0 * np.pi * self.dither_frequency * self.dt) * self._dither_k)
+            amplitude = self.dither
+            if self._command_hf is not None:
+                loud = np.sqrt(self._command_hf.mean_square) > self.dither_limit
+                self._dither_gain = np.clip(self._dither_gain + np.where(loud, -self.dt / self.dither_backoff,
+                                                                         self.dt / self.dither_recovery), 0.0, 1.0)
+                amplitude = self.dither * self._dither_gain
+            u = u + amplitude * np.sin((2.0 * np.pi * self.dither_frequency * self.dt) * self._dither_k)
             self._dither_k += 1.0
         if self.deadzone_ff > 0:
             u = u + self.deadzone_ff * np.tanh(s.xd[1] / self.deadzone_ff_velocity)
@@ -324,4 +352,7 @@ class EsoArise(BatchPolicy):
             self._pl_hp = self._hp_a * (self._pl_hp + p_l - self._pl_prev)
             self._pl_prev = p_l
             u = u - self.pressure_feedback * self._pl_hp
+        if self._command_hf is not None:
+            # the governor watches the command the valve gets: the action predict returns
+            self._command_hf.step(np.minimum(np.maximum(u / self.u_max, -1.0), 1.0))
         return u

@@ -13,10 +13,10 @@ Two tunings, both on the training env's scenarios only, never on a benchmark sui
 grid's.
 
 Beside the rivals, a classical reference that is not one: eso-arise-compensated-realistic, the realistic grid
-rival with the dither, dead-zone feedforward and pressure feedback that `python -m agents.compensation
+rival with the governed dither, dead-zone feedforward and pressure feedback that `python -m agents.compensation
 --install` chose on training scenarios (settings in `compensated.json`). On held-back training scenarios it has
-more limit cycles than the rival, which the rule the TPE rivals are installed by does not allow
-(results/agents/ablations/compensation-realistic.md), so the goals never refer to it.
+one limit cycle more than the rival (9 of 128 against 8), which the rule the TPE rivals are installed by does not
+allow (results/agents/ablations/compensation-realistic-governed.md), so the goals never refer to it.
 
 `baselines.make_policy` takes the names, the evaluator (`ehss-gym evaluate --policy ...`) the entry points:
 
@@ -64,7 +64,7 @@ def tuned_gains(env_id: str, path: Path = GAINS_FILE) -> dict[str, Any]:
 
 
 def compensation(env_id: str, path: Path = COMPENSATED_FILE) -> dict[str, Any]:
-    """The compensations (`EsoArise` keyword arguments: dither, deadzone_ff, pressure_feedback) chosen on
+    """The compensations (`EsoArise` keyword arguments: dither, dither_limit, deadzone_ff, pressure_feedback) chosen on
     `env_id`, from `path`."""
     table = _table(Path(path))
     if env_id not in table:

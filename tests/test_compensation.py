@@ -14,6 +14,7 @@ from agents.residual import plant_kwargs
 from baselines import list_controllers, list_references, make_policy, tuned
 from ehss_gym import EHSSVectorEnv
 from ehss_gym.benchmark.submissions import SubmissionError, load_policy
+from ehss_gym.highpass import CommandHighPass
 
 REALISTIC = "ehss_gym/EHSS-Realistic-v0"
 BASE = "eso-arise-tuned-realistic"
@@ -57,6 +58,35 @@ def test_pressure_feedback_is_a_high_pass_of_the_load_pressure_restarted_per_epi
     assert fed[203, 1] == plain[203, 1] and np.abs(fed - plain).max() > 0.001
 
 
+def test_the_dither_governor_backs_off_while_the_command_is_loud_and_restarts_per_episode():
+    observations, starts, plant = _observations()
+    kwargs = {"dither": 0.3, "dither_frequency": 150.0}
+    plain = _replay(make_policy(BASE, plant), observations, starts)
+    full = _replay(make_policy(BASE, plant, **kwargs), observations, starts)
+    governed = _replay(make_policy(BASE, plant, **kwargs, dither_limit=0.02, dither_backoff=0.01,
+                                   dither_recovery=0.2), observations, starts)
+    dt, amplitude = plant.config.dt, 0.3 / plant.config.u_max
+    hp, g, k = CommandHighPass(dt, 2, 0.05), np.ones(2), np.zeros(2)
+    expected = np.empty_like(plain)
+    for step, start in enumerate(starts):
+        hp.restart(start)
+        g[start], k[start] = 1.0, 0.0
+        g = np.clip(g + np.where(np.sqrt(hp.mean_square) > 0.02, -dt / 0.01, dt / 0.2), 0.0, 1.0)
+        expected[step] = np.clip(plain[step] + g * amplitude * np.sin(2 * np.pi * 150.0 * dt * k), -1, 1)
+        hp.step(expected[step])
+        k += 1
+    np.testing.assert_allclose(governed, expected, atol=1e-6)
+    assert np.abs(governed - full).max() > 0.01 and governed[203, 1] == full[203, 1]
+
+
+def test_a_governor_that_never_fires_leaves_the_dither_to_the_bit():
+    observations, starts, plant = _observations(100)
+    kwargs = {"dither": 0.15, "deadzone_ff": 0.05}
+    full = _replay(make_policy(BASE, plant, **kwargs), observations, starts)
+    quiet = _replay(make_policy(BASE, plant, **kwargs, dither_limit=10.0), observations, starts)
+    assert quiet.tobytes() == full.tobytes()
+
+
 def test_off_they_are_the_law_to_the_bit():
     observations, starts, plant = _observations(50)
     plain = _replay(make_policy("eso-arise", plant), observations, starts)
@@ -68,7 +98,10 @@ def test_off_they_are_the_law_to_the_bit():
 @pytest.mark.parametrize("kwargs, match", [({"deadzone_ff": -0.1}, "deadzone_ff must be a finite number >= 0"),
                                            ({"deadzone_ff_velocity": 0.0}, "deadzone_ff_velocity must be .* > 0"),
                                            ({"pressure_feedback": float("nan")}, "pressure_feedback must be"),
-                                           ({"pressure_feedback_tau": -1.0}, "pressure_feedback_tau must be")])
+                                           ({"pressure_feedback_tau": -1.0}, "pressure_feedback_tau must be"),
+                                           ({"dither_limit": -0.01}, "dither_limit must be a finite number >= 0"),
+                                           ({"dither_backoff": 0.0}, "dither_backoff must be .* > 0"),
+                                           ({"dither_recovery": float("inf")}, "dither_recovery must be")])
 def test_bad_settings_are_refused(kwargs, match):
     plant = EHSSVectorEnv(1, **plant_kwargs(REALISTIC))
     with pytest.raises(ValueError, match=match):
