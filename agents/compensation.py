@@ -102,21 +102,25 @@ def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARI
                         "winner": {**held, "objective": objective(held), "vs_base": held_ratio}}}
 
 
+def check_installable(env_id: str, base: str) -> None:
+    """Refuse a study whose winner `install` could not install: `base` on `env_id` must be the rival of a
+    compensated reference of `baselines.tuned`."""
+    from baselines.tuned import REFERENCES
+
+    if not any(cls.distribution == env_id and cls.rival == base for cls in REFERENCES):
+        known = {cls.distribution: cls.rival for cls in REFERENCES}
+        raise ValueError(f"--install needs the base of a compensated reference (distribution -> base: {known}), "
+                         f"got {base!r} on {env_id!r}")
+
+
 def install(result: dict[str, Any], out: str, path: Path | None = None) -> Path:
     """Write the winner's setting of `result` as the compensations of its distribution into `path` (default
-    `baselines.tuned.COMPENSATED_FILE`, other distributions' entries kept); refused unless the study's base is
-    the base of that distribution's compensated reference."""
-    from baselines.tuned import COMPENSATED_FILE, EsoAriseCompensatedRealistic
+    `baselines.tuned.COMPENSATED_FILE`, other distributions' entries kept); `check_installable` first."""
+    from baselines.tuned import COMPENSATED_FILE
     from ehss_gym.io import write_json
 
+    check_installable(result["env_id"], result["base"])
     path = COMPENSATED_FILE if path is None else Path(path)
-    references = {cls.distribution: cls for cls in (EsoAriseCompensatedRealistic,)}
-    cls = references.get(result["env_id"])
-    parent = cls.__mro__[1].name if cls is not None else None
-    if result["base"] != parent:
-        known = {env: c.__mro__[1].name for env, c in references.items()}
-        raise ValueError(f"--install needs the base of a compensated reference (distribution -> base: {known}), "
-                         f"got {result['base']!r} on {result['env_id']!r}")
     win = result["rows"][result["winner"]]
     held = result["holdout"]
     table = json.loads(path.read_text()) if path.is_file() else {}
@@ -192,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="write the winner to baselines/compensated.json (the compensated reference)")
 
     def run(args: argparse.Namespace) -> dict[str, Any]:
+        if args.install:
+            check_installable(args.env, args.base)
         result = study(args.env, args.base, _grid(args.grid), args.scenarios, args.seed, args.holdout,
                        progress=not args.quiet)
         if args.install:

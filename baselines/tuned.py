@@ -124,6 +124,8 @@ class EsoAriseCompensatedRealistic(EsoAriseTunedRealistic):
 
     name = "eso-arise-compensated-realistic"
     entry_point = "baselines.tuned:eso_arise_compensated_realistic"
+    #: the rival whose gains it keeps, the base `agents.compensation` studies its compensations on
+    rival = EsoAriseTunedRealistic.name
 
     def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1,
                  **gains: Any) -> None:
@@ -138,9 +140,11 @@ TPE_RIVALS = tuple(cls for cls in (EsoAriseTpe, EsoAriseTpeRealistic, EsoAriseTp
 RIVALS: dict[str, type[EsoAriseTuned]] = {cls.name: cls for cls in GRID_RIVALS + TPE_RIVALS}
 
 
+#: the compensated references, one per distribution at most
+REFERENCES = (EsoAriseCompensatedRealistic,)
 #: name -> class of the compensated references whose settings `COMPENSATED_FILE` holds
 COMPENSATED: dict[str, type[EsoAriseTuned]] = {
-    cls.name: cls for cls in (EsoAriseCompensatedRealistic,) if cls.distribution in _table(COMPENSATED_FILE)}
+    cls.name: cls for cls in REFERENCES if cls.distribution in _table(COMPENSATED_FILE)}
 
 
 def strongest(distribution: str) -> type[EsoAriseTuned] | None:
