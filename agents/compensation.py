@@ -134,7 +134,7 @@ def install(result: dict[str, Any], out: str, path: Path | None = None) -> Path:
 
 
 def _cells(s: dict[str, Any]) -> str:
-    return (f"{s['iqm'] * 1e6:.1f} | {s['median_u_hf_rms']:.4f} | {s['limit_cycle_rate']:.1%} | {s['failures']:.0%} | "
+    return (f"{s['iqm'] * 1e6:.4g} | {s['median_u_hf_rms']:.4f} | {s['limit_cycle_rate']:.1%} | {s['failures']:.0%} | "
             f"{s['objective']:.3f}")
 
 
