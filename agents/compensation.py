@@ -32,8 +32,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-#: the ablations' training scenarios (as `agents.dither`), where the settings are ranked
-SCENARIOS, SEED = 64, 3_000_017
+# the settings are ranked on the ablations' training scenarios, the dither study's
+from .dither import SCENARIOS, SEED
+
 #: the options this study varies (`baselines.EsoArise` keywords) and their units
 UNITS = {"dither": "V, at 250 Hz", "dither_limit": "u / u_max", "deadzone_ff": "V", "pressure_feedback": "V/Pa"}
 OPTIONS = tuple(UNITS)

@@ -214,7 +214,9 @@ class EsoArise(BatchPolicy):
         self._pl_hp = np.zeros(n)
         self._pl_prev = np.zeros(n)
         self._dither_gain = np.ones(n)
-        self._command_hf = CommandHighPass(dt, n, DITHER_RMS_TAU) if self.dither_limit > 0 else None
+        # the governor's filter runs only where there is a dither to govern
+        governed = self.dither > 0 and self.dither_limit > 0
+        self._command_hf = CommandHighPass(dt, n, DITHER_RMS_TAU) if governed else None
 
     @property
     def u_s2(self) -> np.ndarray:
