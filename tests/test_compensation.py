@@ -171,7 +171,9 @@ def test_command_line_writes_both_files_and_refuses_bad_grids(tmp_path, capsys):
                           (["--grid", "dither=0.1", "--grid", "dither=0.2", "--scenarios", "1"], "more than once"),
                           (["--grid", "dither=0.1", "--base", "pi", "--scenarios", "1"], "the base 'pi' takes none"),
                           (["--grid", "dither=-1", "--scenarios", "1"], "dither must be a finite number >= 0"),
-                          (["--grid", "dither=0.1", "--base", "eso-arise", "--install"], "--install needs the base"),
+                          # refused before the study: it would have refused 0 scenarios first
+                          (["--grid", "dither=0.1", "--base", "eso-arise", "--install", "--scenarios", "0"],
+                           "--install needs the base"),
                           (["--grid", "pressure_feedback=1e-7,-1", "--scenarios", "1"],
                            "pressure_feedback must be a finite number >= 0")]:
         with pytest.raises(SystemExit):
