@@ -294,7 +294,8 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, o
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1, or on the GPU")
+    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1 and where a vector "
+                                         "step's time goes, or on the GPU")
     bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
     bench.add_argument("--sizes", type=_positive_int, nargs="+", default=None,
                        help="vector env sizes to measure (default: 1 64 1024 4096 16384 on the CPU, 1024 and 4096 "

@@ -12,13 +12,38 @@ import numpy as np
 
 import ehss_gym
 
+from .distributions import TRAINING_ENVS
 from .task import max_threads
+from .vector_env import EHSSVectorEnv
 
 VECTOR_SIZES = (1, 64, 1024, 4096, 16384)
 CUDA_SIZES = (2**16, 2**18, 2**20)
 #: what the ratios should reach on a 2-core machine (see format_markdown)
 TARGETS = {"single_vs_cartpole": 3.0, "vector1024_vs_cartpole_vector1024": 1.0,
            "vector1024_1thread_vs_cartpole_vector1024": 0.5, "vector4096_vs_vector1024_per_env": 1.0}
+
+
+#: envs of the breakdown (`run_breakdown`): the size of the vector-env targets
+BREAKDOWN_ENVS = 1024
+_NO_NOISE = {"noise_x": 0.0, "noise_P": 0.0}
+#: EHSS-v0's per-step work with one part taken away at a time (overrides of its TaskConfig), then all four: the
+#: external force (mixed: up to 10 sines, or up to 6 tanh steps, evaluated at 2 stage times per RK4 substep); the
+#: mixed reference (its 5-derivative jet at every step) against the article's one atan-sine; the Gaussian sensor
+#: noise (3 draws a step); the randomised plant, whose stiffer oil needs up to 4 substeps where the nominal needs 2
+BREAKDOWN = {
+    "EHSS-v0 (the full task)": {},
+    "without the external force": {"force": "none"},
+    "with the article's reference instead of the mixed ones": {"trajectory": "normal"},
+    "without sensor noise": {"params": _NO_NOISE},
+    "with the nominal plant (no randomisation)": {"randomize": False},
+    "all four taken away": {"force": "none", "trajectory": "normal", "params": _NO_NOISE, "randomize": False},
+}
+
+
+def breakdown_kwargs(overrides: dict[str, Any]) -> dict[str, Any]:
+    """EHSS-v0's env kwargs with `overrides` (a `BREAKDOWN` entry); its "params" overrides fields of the plant."""
+    kwargs = TRAINING_ENVS["ehss_gym/EHSS-v0"]
+    return {**kwargs, **overrides, "params": {**kwargs.get("params", {}), **overrides.get("params", {})}}
 
 
 def _timed_round(run_block: Callable[[int], None], block: int, per_step: int) -> Callable[[float], float]:
@@ -58,6 +83,17 @@ def _vector_round(env: gym.vector.VectorEnv, actions: np.ndarray) -> Callable[[f
     def run_block(k: int) -> None:
         for j in range(20):
             env.step(actions[(k + j) % n])
+    return _timed_round(run_block, 20, env.num_envs)
+
+
+def _kernel_round(env: EHSSVectorEnv) -> Callable[[float], float]:
+    """`_timed_round` of `env`'s kernel alone (the step's compiled call, without its Python side), under the
+    actions of its last step."""
+    batch = env._batch
+
+    def run_block(k: int) -> None:
+        for _ in range(20):
+            batch.run(0)
     return _timed_round(run_block, 20, env.num_envs)
 
 
@@ -126,7 +162,31 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
             ratios["vector4096_vs_vector1024_per_env"] = (rates[f"ehss_vector_4096_{top}"]
                                                           / rates[f"ehss_vector_1024_{top}"])
     return {"steps_per_second": rates, "ratios": ratios, "targets": dict(TARGETS), "machine": _machine(),
-            "seconds_per_measurement": seconds}
+            "seconds_per_measurement": seconds, "breakdown": run_breakdown(seconds, progress)}
+
+
+def run_breakdown(seconds: float = 3.0, progress: bool = True) -> dict[str, Any]:
+    """Where a vector env's step goes: ns per env-step of EHSSVectorEnv at BREAKDOWN_ENVS envs on one thread for
+    each `BREAKDOWN` variant of EHSS-v0, of the full task's kernel alone, and of CartPole-v1's native vector env at
+    the same size, all taking turns round by round (`_best_interleaved`, about `seconds` each)."""
+    rng = np.random.default_rng(0)
+    n = BREAKDOWN_ENVS
+    actions = rng.uniform(-1, 1, (64, n, 1))
+    rounds: dict[str, Callable[[float], float]] = {}
+    for label, overrides in BREAKDOWN.items():
+        env = EHSSVectorEnv(n, num_threads=1, **breakdown_kwargs(overrides))
+        rounds[label] = _vector_round(env, actions)
+        if not overrides:
+            rounds["kernel"] = _kernel_round(env)
+    cartpole = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+    rounds["cartpole"] = _vector_round(cartpole, rng.integers(0, 2, (64, n)))
+    if progress:
+        print(f"bench: where the time goes, {len(rounds)} measurements at {n} envs", flush=True)
+    rates = _best_interleaved(rounds, seconds)
+    cartpole.close()
+    ns = {label: 1e9 / rate for label, rate in rates.items()}
+    return {"envs": n, "ns_per_env_step": {label: ns[label] for label in BREAKDOWN},
+            "kernel_ns_per_env_step": ns["kernel"], "cartpole_ns_per_env_step": ns["cartpole"]}
 
 
 def _machine() -> dict[str, Any]:
@@ -198,6 +258,8 @@ def format_markdown(result: dict[str, Any]) -> str:
                   "| ratio | measured | target |", "|---|---:|---:|"]
         for key, value in q.items():
             lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
+    if "breakdown" in result:
+        lines += _breakdown_markdown(result["breakdown"], q.get("vector1024_1thread_vs_cartpole_vector1024"))
     m = result["machine"]
     lines += ["", f"Machine: Python {m['python']} on {m['processor']}, {m['threads']} threads, numpy "
               f"{m['numpy']}, gymnasium {m['gymnasium']}, ehss-gym {m['ehss_gym']}; "
@@ -205,3 +267,26 @@ def format_markdown(result: dict[str, Any]) -> str:
               "ratio taking turns round by round. Timings on a shared 2-core machine vary from run to run; the "
               "ratios, measured in the same run, vary less.", ""]
     return "\n".join(lines)
+
+
+def _breakdown_markdown(b: dict[str, Any], ratio_1thread: float | None) -> list[str]:
+    ns, n = b["ns_per_env_step"], b["envs"]
+    full = ns[next(iter(BREAKDOWN))]
+    budget = 2.0 * b["cartpole_ns_per_env_step"]
+    lines = ["", f"## Where the time goes: EHSSVectorEnv at {n} envs on one thread", "",
+             "Each row is EHSS-v0 with a part of its per-step work taken away (`ehss_gym.throughput.BREAKDOWN`), "
+             "under the same random actions (they drive the cylinder to a stroke end within hundreds of steps, so "
+             "the step's Python side includes drawing the next scenarios); the rows take turns round by round "
+             "with CartPole-v1's native vector env.", "",
+             "| EHSS-v0 | ns per env-step | saved |", "|---|---:|---:|"]
+    for label, value in ns.items():
+        lines.append(f"| {label} | {value:,.0f} | {'' if value == full else f'{full - value:,.0f}'} |")
+    kernel = b["kernel_ns_per_env_step"]
+    lines += [f"| the full task's kernel alone (no Python side: actions, outputs, info, scenario draws) | "
+              f"{kernel:,.0f} | {full - kernel:,.0f} |",
+              f"| CartPole-v1 native vector env, {n} envs | {b['cartpole_ns_per_env_step']:,.0f} | |", "",
+              f"The one-thread target (half CartPole's native vector env at {n} envs) leaves {budget:,.0f} ns per "
+              f"env-step; the full task takes {full / budget:.1f}x that"
+              + ("" if ratio_1thread is None else f" (measured above: {ratio_1thread:.2f} of CartPole's rate)")
+              + f", and with all four parts taken away it still takes {ns['all four taken away'] / budget:.1f}x."]
+    return lines

@@ -6,8 +6,12 @@ import json
 
 import pytest
 
+from ehss_gym import layout as L
 from ehss_gym.cli import main
+from ehss_gym.signals import KIND_ATAN_SINE, KIND_CONSTANT
 from ehss_gym.task import max_threads
+from ehss_gym.throughput import BREAKDOWN, breakdown_kwargs
+from ehss_gym.vector_env import EHSSVectorEnv
 
 
 def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
@@ -28,6 +32,39 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     # the target column is explained where it is printed
     assert "target: the project's speed goal for that ratio (met when measured >= target)" in markdown
     assert markdown.strip() in capsys.readouterr().out
+    breakdown = result["breakdown"]
+    assert breakdown["envs"] == 1024 and set(breakdown["ns_per_env_step"]) == set(BREAKDOWN)
+    assert all(ns > 0 for ns in breakdown["ns_per_env_step"].values())
+    assert breakdown["kernel_ns_per_env_step"] > 0 and breakdown["cartpole_ns_per_env_step"] > 0
+    assert "## Where the time goes: EHSSVectorEnv at 1024 envs on one thread" in markdown
+    assert "| without the external force |" in markdown and "| all four taken away |" in markdown
+
+
+def _columns(overrides):
+    env = EHSSVectorEnv(8, **breakdown_kwargs(overrides))
+    env.reset(seed=3)
+    return env._batch
+
+
+def test_each_breakdown_variant_takes_away_what_it_names():
+    full, parts = _columns({}), {label: _columns(o) for label, o in BREAKDOWN.items() if o}
+    # sig rows: 0 the reference, 1 the external force
+    no_force = parts["without the external force"]
+    assert (no_force.sig[1, :, 0] == KIND_CONSTANT).all() and (no_force.sig[1, :, 3] == 0.0).all()
+    assert not (full.sig[1, :, 3] == 0.0).all()
+    assert (parts["with the article's reference instead of the mixed ones"].sig[0, :, 0] == KIND_ATAN_SINE).all()
+    assert (full.sig[0, :, 0] != KIND_ATAN_SINE).any()
+    quiet = parts["without sensor noise"]
+    assert (quiet.buf[[L.Plant.noise_x, L.Plant.noise_P]] == 0.0).all()
+    assert (full.buf[L.Plant.noise_x] == 2e-7).all() and (full.buf[L.Plant.noise_P] == 1e4).all()
+    # the quantisation stays: only the noise draws go
+    assert (quiet.buf[L.Plant.quant_x] == full.buf[L.Plant.quant_x]).all()
+    nominal = parts["with the nominal plant (no randomisation)"]
+    assert (nominal.buf[L.Plant.m_p] == nominal.buf[L.Plant.m_p, 0]).all()
+    assert len(set(full.buf[L.Plant.m_p])) == 8
+    bare = parts["all four taken away"]
+    assert (bare.sig[1, :, 3] == 0.0).all() and (bare.sig[0, :, 0] == KIND_ATAN_SINE).all()
+    assert (bare.buf[L.Plant.noise_x] == 0.0).all() and (bare.buf[L.Plant.m_p] == nominal.buf[L.Plant.m_p]).all()
 
 
 @pytest.mark.parametrize(("argv", "message"), [
