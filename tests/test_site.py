@@ -178,8 +178,9 @@ def test_sorting_a_column_orders_the_rows_both_ways(page, committed_site):
 
 def test_policy_families():
     assert [family(spec) for spec in ("pi", "eso-arise", "baselines.tuned:eso_arise_tuned_wide", "eso-arise-tuned",
-                                      "results/agents/x/model.zip", "my_module:make")] == [
-        "article", "article", "rival", "rival", "learned", "other"]
+                                      "results/agents/x/model.zip", "baselines.tuned:eso_arise_compensated_realistic",
+                                      "eso-arise-compensated-realistic", "my_module:make")] == [
+        "article", "article", "rival", "rival", "learned", "reference", "reference", "other"]
 
 
 def test_the_family_filter_hides_and_shows_a_family(page, committed_site):

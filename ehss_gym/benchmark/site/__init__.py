@@ -25,7 +25,7 @@ from ..scoring import FAIL_MM, scored_error
 ASSETS = Path(__file__).parent
 #: policy families, as the page's filter names them
 FAMILIES = {"article": "article baselines", "rival": "tuned rivals", "learned": "learned agents",
-            "other": "other submissions"}
+            "reference": "compensated references", "other": "other submissions"}
 FIGURE_KINDS = ("bars", "errors", "profile")
 #: Debian's Chromium, which `take_screenshot` and the browser tests drive (playwright's own browser download is
 #: not used), and its flags for a headless run that contacts nothing by itself
@@ -37,12 +37,14 @@ CHROMIUM_ARGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-backg
 def family(spec: str) -> str:
     """The family of a leaderboard row's policy spec: one of `FAMILIES`."""
     import baselines
-    from baselines.tuned import RIVALS
+    from baselines.tuned import COMPENSATED, RIVALS
 
     if spec in baselines.list_policies():
         return "article"
     if spec in RIVALS or spec in {cls.entry_point for cls in RIVALS.values()}:
         return "rival"
+    if spec in COMPENSATED or spec in {cls.entry_point for cls in COMPENSATED.values()}:
+        return "reference"
     # a model file (load_policy reads SB3 zips); an entry point has a ':' and no file suffix
     if spec.endswith(".zip"):
         return "learned"
