@@ -179,6 +179,46 @@ def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_
                                                             rel=1e-5)
 
 
+_WORKERS_AFTER_TORCH = """
+import json, sys
+import torch
+from ehss_gym.benchmark import backends
+from ehss_gym.benchmark.suite import load_suite
+torch.set_num_threads(2)
+torch.ones(256, 256) @ torch.ones(256, 256)  # torch's thread pool runs, as after the evaluator loaded the zip
+suite, path = load_suite(sys.argv[1]), sys.argv[2]
+parts = backends.run_chunks(suite, path, backends.split([0, 1, 2], 2, None), workers=2)
+print(json.dumps({ep["index"]: ep["mu_mm"] for part in parts for ep in part}))
+"""
+
+
+def test_local_workers_run_an_sb3_policy_after_the_parent_used_torch(tmp_path):
+    """Workers forked from the evaluating process hung forever on an SB3 zip once the process had used torch
+    (`evaluate` loads every policy before running it); they now start from a fork server. Run in a subprocess
+    with a timeout, so that a hang fails the test instead of stalling the suite."""
+    import subprocess
+    import sys
+
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from ehss_gym.benchmark.submissions import export_sb3_model
+
+    suite = tiny_suite(n=3, t1=0.2)
+    suite_path = tmp_path / "tiny.json"
+    suite_path.write_text(suite_text(suite.to_dict()))
+    model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
+    path = str(export_sb3_model(model, tmp_path / "ppo.zip"))
+    run = subprocess.run([sys.executable, "-c", _WORKERS_AFTER_TORCH, str(suite_path), path], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    split = {int(i): mu for i, mu in json.loads(run.stdout.strip().splitlines()[-1]).items()}
+    one = run_episodes(suite, path, range(3))
+    assert sorted(split) == [0, 1, 2]
+    for ep in one:
+        assert split[ep["index"]] == pytest.approx(ep["mu_mm"], rel=1e-4)
+
+
 def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
     """Matrix products of a network depend on the batch size in their last bits, so a split batch is not
     bit-identical for an SB3 policy; measured relative differences of mean |e|: 2e-8 here, 2e-6 over 32

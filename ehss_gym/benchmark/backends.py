@@ -7,6 +7,7 @@ contiguous slices; with `chunk=None` there is one chunk per worker (one batch wh
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import re
 import socket
@@ -54,10 +55,22 @@ def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int 
         for part in chunks:
             yield run_episodes(suite, policy, part, progress=on_steps)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=worker_context()) as pool:
             futures = [pool.submit(run_episodes, suite, policy, part) for part in chunks]
             for future in as_completed(futures):
                 yield future.result()
+
+
+def worker_context() -> multiprocessing.context.BaseContext:
+    """How local workers start: forked from a fork server that has imported the episode runner and nothing else
+    (spawned where there is no fork server). Forked from the evaluating process itself, they hung forever once it
+    had loaded an SB3 policy: torch's thread pool does not survive a fork. The server is started once per
+    process, so a pool costs a fork per worker, not an interpreter's start-up and imports."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["ehss_gym.benchmark.runner"])
+    return context
 
 
 def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, address: str | None
