@@ -12,6 +12,7 @@ import numpy as np
 
 import ehss_gym
 
+from . import layout as L
 from .distributions import TRAINING_ENVS
 from .task import max_threads
 from .vector_env import EHSSVectorEnv
@@ -86,14 +87,17 @@ def _vector_round(env: gym.vector.VectorEnv, actions: np.ndarray) -> Callable[[f
     return _timed_round(run_block, 20, env.num_envs)
 
 
-def _kernel_round(env: EHSSVectorEnv) -> Callable[[float], float]:
-    """`_timed_round` of `env`'s kernel alone (the step's compiled call, without its Python side), under the
-    actions of its last step."""
-    batch = env._batch
+def _kernel_round(env: EHSSVectorEnv, actions: np.ndarray) -> Callable[[float], float]:
+    """`_timed_round` of `env`'s kernel calls alone under `actions` (n_steps, num_envs, 1) in turn: no scenario
+    draws, outputs or info; an env whose episode ended starts its scenario again within the next call."""
+    env.reset(seed=0)
+    batch, n = env._batch, len(actions)
+    ended = batch.buf[L.Out.terminated:L.Out.truncated + 1]
 
     def run_block(k: int) -> None:
-        for _ in range(20):
-            batch.run(0)
+        for j in range(20):
+            batch.act[:] = actions[(k + j) % n, :, 0]
+            batch.run(0, reset=ended.any(axis=0))
     return _timed_round(run_block, 20, env.num_envs)
 
 
@@ -114,7 +118,8 @@ def run_bench(seconds: float = 3.0, sizes: tuple[int, ...] = VECTOR_SIZES, progr
     and on all (`task.max_threads()`), of EHSS-Paper-Normal-v0 at 1024 envs on all threads (nominal plant, fixed
     signals: the cheapest task), and CartPole-v1 (gym.make and its native vector env at 1024 envs), each for
     about `seconds`; the measurements of a group take turns round by round (`_best_interleaved`): the single envs,
-    the envs at 1024 with CartPole's vector env, and each other size. Returns the figures and ratios."""
+    the envs at 1024 with CartPole's vector env, and each other size. Returns the figures, the ratios and, under
+    "breakdown", `run_breakdown`'s figures."""
     rng = np.random.default_rng(0)
     threads = sorted({1, max_threads()})
     at_1024 = [(f"ehss_paper_vector_1024_threads_{threads[-1]}", 1024, threads[-1]), ("cartpole_vector_1024", 1024, 1)]
@@ -174,10 +179,8 @@ def run_breakdown(seconds: float = 3.0, progress: bool = True) -> dict[str, Any]
     actions = rng.uniform(-1, 1, (64, n, 1))
     rounds: dict[str, Callable[[float], float]] = {}
     for label, overrides in BREAKDOWN.items():
-        env = EHSSVectorEnv(n, num_threads=1, **breakdown_kwargs(overrides))
-        rounds[label] = _vector_round(env, actions)
-        if not overrides:
-            rounds["kernel"] = _kernel_round(env)
+        rounds[label] = _vector_round(EHSSVectorEnv(n, num_threads=1, **breakdown_kwargs(overrides)), actions)
+    rounds["kernel"] = _kernel_round(EHSSVectorEnv(n, num_threads=1, **breakdown_kwargs({})), actions)
     cartpole = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
     rounds["cartpole"] = _vector_round(cartpole, rng.integers(0, 2, (64, n)))
     if progress:
@@ -282,7 +285,8 @@ def _breakdown_markdown(b: dict[str, Any], ratio_1thread: float | None) -> list[
     for label, value in ns.items():
         lines.append(f"| {label} | {value:,.0f} | {'' if value == full else f'{full - value:,.0f}'} |")
     kernel = b["kernel_ns_per_env_step"]
-    lines += [f"| the full task's kernel alone (no Python side: actions, outputs, info, scenario draws) | "
+    lines += [f"| the full task's kernel calls alone (no scenario draws, outputs or info; an ended episode restarts "
+              f"its scenario) | "
               f"{kernel:,.0f} | {full - kernel:,.0f} |",
               f"| CartPole-v1 native vector env, {n} envs | {b['cartpole_ns_per_env_step']:,.0f} | |", "",
               f"The one-thread target (half CartPole's native vector env at {n} envs) leaves {budget:,.0f} ns per "

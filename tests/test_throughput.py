@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from ehss_gym import layout as L
@@ -75,3 +76,16 @@ def test_bench_rejects_bad_arguments(argv, message, capsys):
     with pytest.raises(SystemExit):
         main(argv)
     assert message in capsys.readouterr().err
+
+
+def test_the_kernel_round_restarts_ended_episodes():
+    """The breakdown's kernel-only measurement keeps its envs in the task: an episode that ends (here at the stroke
+    end, the valve held fully open) starts its scenario again instead of running on past the stroke."""
+    from ehss_gym.throughput import _kernel_round
+
+    env = EHSSVectorEnv(4, num_threads=1, **breakdown_kwargs({}))
+    round_ = _kernel_round(env, np.ones((1, 4, 1)))
+    round_(0.3)
+    buf = env._batch.buf
+    assert buf[L.State.k].max() < 3000  # steps since the last reset
+    assert (np.abs(buf[L.State.x]) < 1.05 * buf[L.Plant.x_stroke]).all()
