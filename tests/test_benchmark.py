@@ -196,6 +196,8 @@ def test_local_workers_run_an_sb3_policy_after_the_parent_used_torch(tmp_path):
     """Workers forked from the evaluating process hung forever on an SB3 zip once the process had used torch
     (`evaluate` loads every policy before running it); they now start from a fork server. Run in a subprocess
     with a timeout, so that a hang fails the test instead of stalling the suite."""
+    import os
+    import signal
     import subprocess
     import sys
 
@@ -209,10 +211,17 @@ def test_local_workers_run_an_sb3_policy_after_the_parent_used_torch(tmp_path):
     suite_path.write_text(suite_text(suite.to_dict()))
     model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
     path = str(export_sb3_model(model, tmp_path / "ppo.zip"))
-    run = subprocess.run([sys.executable, "-c", _WORKERS_AFTER_TORCH, str(suite_path), path], capture_output=True,
-                         text=True, timeout=120)
-    assert run.returncode == 0, run.stderr[-2000:]
-    split = {int(i): mu for i, mu in json.loads(run.stdout.strip().splitlines()[-1]).items()}
+    # a session of its own, so that a hang's workers go with it
+    run = subprocess.Popen([sys.executable, "-c", _WORKERS_AFTER_TORCH, str(suite_path), path], text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        out, err = run.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(run.pid, signal.SIGKILL)
+        run.communicate()
+        pytest.fail("2 local workers did not finish an SB3 zip's 3 short episodes within 120 s")
+    assert run.returncode == 0, err[-2000:]
+    split = {int(i): mu for i, mu in json.loads(out.strip().splitlines()[-1]).items()}
     one = run_episodes(suite, path, range(3))
     assert sorted(split) == [0, 1, 2]
     for ep in one:
