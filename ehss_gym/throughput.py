@@ -274,7 +274,8 @@ def format_markdown(result: dict[str, Any]) -> str:
 
 def _breakdown_markdown(b: dict[str, Any], ratio_1thread: float | None) -> list[str]:
     ns, n = b["ns_per_env_step"], b["envs"]
-    full = ns[next(iter(BREAKDOWN))]
+    full_label = next(iter(BREAKDOWN))
+    full = ns[full_label]
     budget = 2.0 * b["cartpole_ns_per_env_step"]
     lines = ["", f"## Where the time goes: EHSSVectorEnv at {n} envs on one thread", "",
              "Each row is EHSS-v0 with a part of its per-step work taken away (`ehss_gym.throughput.BREAKDOWN`), "
@@ -283,7 +284,7 @@ def _breakdown_markdown(b: dict[str, Any], ratio_1thread: float | None) -> list[
              "with CartPole-v1's native vector env.", "",
              "| EHSS-v0 | ns per env-step | saved |", "|---|---:|---:|"]
     for label, value in ns.items():
-        lines.append(f"| {label} | {value:,.0f} | {'' if value == full else f'{full - value:,.0f}'} |")
+        lines.append(f"| {label} | {value:,.0f} | {'' if label == full_label else f'{full - value:,.0f}'} |")
     kernel = b["kernel_ns_per_env_step"]
     lines += [f"| the full task's kernel calls alone (no scenario draws, outputs or info; an ended episode restarts "
               f"its scenario) | "

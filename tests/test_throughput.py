@@ -39,6 +39,10 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     assert breakdown["kernel_ns_per_env_step"] > 0 and breakdown["cartpole_ns_per_env_step"] > 0
     assert "## Where the time goes: EHSSVectorEnv at 1024 envs on one thread" in markdown
     assert "| without the external force |" in markdown and "| all four taken away |" in markdown
+    rows = {line.split(" | ")[0]: line for line in markdown.splitlines() if line.startswith("| ")}
+    # the saving is against the full task: blank on its own row, a number on the others
+    assert rows["| EHSS-v0 (the full task)"].endswith("|  |")
+    assert not rows["| without the external force"].endswith("|  |")
 
 
 def _columns(overrides):
