@@ -83,7 +83,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from tqdm import tqdm
 
 import ehss_gym
-from ehss_gym.benchmark.submissions import SubmittedPolicy, export_sb3_model, normalization_metadata
+from ehss_gym.benchmark.network import Network
+from ehss_gym.benchmark.submissions import ALGORITHMS, SubmittedPolicy, export_sb3_model, normalization_metadata
 from ehss_gym.io import write_atomic, write_json
 
 from . import gains, residual
@@ -256,12 +257,13 @@ def make_env(config: dict[str, Any], seed: int) -> VecEnv:
     return VecNormalize(monitored, gamma=config["algo_kwargs"].get("gamma", 0.99), **normalize)
 
 
-def actor(model: Any) -> Any:
-    """The model's policy as the task sees it: behind its env's observation normalisation, if any."""
+def actor(model: Any) -> SubmittedPolicy:
+    """The model's policy as the benchmark scores its zip: a snapshot of its network, computed in float64
+    (`ehss_gym.benchmark.network`), behind its env's observation normalisation, if any."""
+    algo = next(c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS)  # CapsSAC is a SAC
     venv = model.get_env()
-    if not isinstance(venv, VecNormalize):
-        return model.policy
-    return SubmittedPolicy(type(model).__name__, model.policy, {"obs_normalization": normalization_metadata(venv)})
+    metadata = {"obs_normalization": normalization_metadata(venv)} if isinstance(venv, VecNormalize) else {}
+    return SubmittedPolicy(algo, model.policy, metadata, network=Network.from_sb3(algo, model.policy))
 
 
 def make_model(config: dict[str, Any], env: VecEnv, tensorboard_log: str | None) -> Any:

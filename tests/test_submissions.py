@@ -61,6 +61,13 @@ def _observations(env: gym.Env, n: int = 16) -> np.ndarray:
     return rng.normal(size=(n,) + env.observation_space.shape).astype(np.float32)
 
 
+def _agree(actions: np.ndarray, sb3_actions: np.ndarray) -> None:
+    """A loaded zip's actions (float64 forward pass) against SB3's own (float32): equal to float32 rounding."""
+    assert actions.shape == sb3_actions.shape and actions.dtype == sb3_actions.dtype
+    np.testing.assert_allclose(actions, sb3_actions, rtol=0, atol=1e-6)
+    assert not np.allclose(actions, 0.0)
+
+
 def _rewrite(src: Path, dst: Path, replace: dict[str, bytes | None] = (), add: dict[str, bytes] = ()) -> Path:
     """A copy of the zip `src` with members replaced (None: removed) and members added."""
     replace, add = dict(replace), dict(add)
@@ -100,14 +107,14 @@ def test_exported_model_predicts_as_sb3(algo: str, env: gym.Env, models: dict, t
     actions, _ = policy.predict(obs)
     assert policy.algo == algo
     assert actions.shape == (len(obs), 1)
-    assert np.array_equal(actions, expected)
+    _agree(actions, expected)
     assert np.ptp(actions) > 0  # the comparison covers unsaturated, distinct actions
     single, _ = policy.predict(obs[0])
-    assert single.shape == (1,) and np.array_equal(single, model.predict(obs[0], deterministic=True)[0])
+    assert single.shape == (1,) and np.array_equal(single, actions[0])
     # the plain SB3 zip (no metadata) loads too, and a native vector env is accepted
     model.save(tmp_path / "plain.zip")
     venv = gym.make_vec(ENV_ID, num_envs=4, vectorization_mode="vector_entry_point")
-    assert np.array_equal(load_policy(str(tmp_path / "plain.zip"), venv).predict(obs[:4])[0], expected[:4])
+    assert np.array_equal(load_policy(str(tmp_path / "plain.zip"), venv).predict(obs[:4])[0], actions[:4])
 
 
 def test_declared_activation_and_gsde_rebuilt(env: gym.Env, tmp_path: Path) -> None:
@@ -117,7 +124,7 @@ def test_declared_activation_and_gsde_rebuilt(env: gym.Env, tmp_path: Path) -> N
     path = export_sb3_model(model, tmp_path / "gsde.zip")
     assert ":serialized:" in _data(path)["policy_kwargs"]
     obs = _observations(env)
-    assert np.array_equal(load_policy(str(path), env).predict(obs)[0], model.predict(obs, deterministic=True)[0])
+    _agree(load_policy(str(path), env).predict(obs)[0], model.predict(obs, deterministic=True)[0])
     data = _data(path)
     data["policy_kwargs"]["activation_fn"] = "<class 'evil.Activation'>"
     bad = _rewrite(path, tmp_path / "bad.zip", {"data": json.dumps(data).encode()})
@@ -132,7 +139,7 @@ def test_normalization_statistics_applied_as_vecnormalize(tmp_path: Path) -> Non
     policy = load_policy(str(path), gym.make(ENV_ID))
     raw = np.stack([venv.get_original_obs()[0] * s for s in (0.5, 1.0, 2.0, 50.0)]).astype(np.float32)
     expected, _ = model.predict(venv.normalize_obs(raw), deterministic=True)
-    assert np.array_equal(policy.predict(raw)[0], expected)
+    _agree(policy.predict(raw)[0], expected)
     assert not np.array_equal(model.predict(raw, deterministic=True)[0], expected)  # statistics matter here
 
 
@@ -144,7 +151,7 @@ def test_pickle_in_data_never_runs(sac_zip: Path, env: gym.Env, models: dict, tm
     kept = _rewrite(sac_zip, tmp_path / "kept.zip", {"data": json.dumps(data).encode()})
     obs = _observations(env)
     expected, _ = models["SAC"].predict(obs, deterministic=True)
-    assert np.array_equal(load_policy(str(kept), env).predict(obs)[0], expected)
+    _agree(load_policy(str(kept), env).predict(obs)[0], expected)
     data["observation_space"] = {":type:": "<class 'gymnasium.spaces.box.Box'>", ":serialized:": payload}
     opaque = _rewrite(sac_zip, tmp_path / "opaque.zip", {"data": json.dumps(data).encode()})
     with pytest.raises(SubmissionError, match="observation_space must declare a flat _shape"):

@@ -71,6 +71,7 @@ import numpy as np
 
 from ..extras import require
 from ..io import write_atomic
+from .network import Network
 
 #: policy_class.__module__ written by SB3 -> algorithm name (A2C and PPO share ActorCriticPolicy)
 _MODULES = {"stable_baselines3.sac.policies": "SAC", "stable_baselines3.td3.policies": "TD3",
@@ -115,13 +116,19 @@ class SubmissionError(ValueError):
 class SubmittedPolicy:
     """An SB3 policy rebuilt from a zip's weights, behind the observation normalisation its metadata declares.
 
-    Attributes: `algo` (str), `policy` (the SB3 policy module, eval mode, CPU), `observation_space`,
-    `action_space` (the network's), `metadata` (parsed `ehss_gym.json`, {} if absent).
+    With `network` (what `load_sb3_zip` passes), `predict` computes the deterministic action with it: float64 in
+    one fixed order (`ehss_gym.benchmark.network`), the same on every CPU and for every batch size. Without it,
+    `predict` is the SB3 policy's own (torch, float32): what a model still training is scored with.
+
+    Attributes: `algo` (str), `policy` (the SB3 policy module, eval mode, CPU), `network` (a
+    `network.Network` or None), `observation_space`, `action_space` (the network's), `metadata` (parsed
+    `ehss_gym.json`, {} if absent).
     """
 
-    def __init__(self, algo: str, policy: Any, metadata: dict[str, Any]) -> None:
+    def __init__(self, algo: str, policy: Any, metadata: dict[str, Any], network: Network | None = None) -> None:
         self.algo = algo
         self.policy = policy
+        self.network = network
         self.metadata = metadata
         self.observation_space = policy.observation_space
         self.action_space = policy.action_space
@@ -139,8 +146,16 @@ class SubmittedPolicy:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """As SB3's `predict`: actions of shape (1,) for one observation, (N, 1) for a batch of N."""
-        return self.policy.predict(self.normalize(np.asarray(observation)), state, episode_start, deterministic)
+        """As SB3's `predict`: actions of shape (1,) for one observation, (N, 1) for a batch of N, of the action
+        space's dtype. With `network`, only deterministic actions exist: `deterministic=False` is refused."""
+        x = self.normalize(np.asarray(observation))
+        if self.network is None:
+            return self.policy.predict(x, state, episode_start, deterministic)
+        if not deterministic:
+            raise ValueError("a loaded network policy acts deterministically only; got deterministic=False")
+        single = x.ndim == 1
+        actions = self.network(x.reshape(1, -1) if single else x).astype(self.action_space.dtype)
+        return (actions[0] if single else actions), None
 
 
 def load_policy(spec: str, env: Any, algo: str | None = None) -> Any:
@@ -221,7 +236,7 @@ def load_sb3_zip(path: str | os.PathLike, env: Any, algo: str | None = None) -> 
                               f"observation has {obs_space.shape[0]}")
     state = _load_state_dict(members["policy.pth"], where)
     policy = _build_policy(algo, data, state, obs_space, act_space, where)
-    net = SubmittedPolicy(algo, policy, metadata)
+    net = SubmittedPolicy(algo, policy, metadata, network=Network.from_sb3(algo, policy))
     if wrapper is None:
         return net
     factory = _import_callable(WRAPPERS[wrapper], f"{where} wrapper {wrapper!r} ({WRAPPERS[wrapper]})")
