@@ -179,6 +179,40 @@ def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_
                                                             rel=1e-5)
 
 
+def test_a_model_file_s_episodes_of_another_forward_pass_are_recomputed(tmp_path, monkeypatch):
+    """Result files of a zip record how its actions were computed; those of the float32 torch forward pass that
+    came before (no "network_forward") are not reused, while classical policies' files carry no such entry."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from ehss_gym.benchmark.network import FORWARD
+    from ehss_gym.benchmark.submissions import export_sb3_model
+
+    suite = tiny_suite(n=3, t1=0.2)
+    model = PPO("MlpPolicy", gym.make("ehss_gym/EHSS-v0"), policy_kwargs={"net_arch": [16]}, seed=0, device="cpu")
+    path = str(export_sb3_model(model, tmp_path / "ppo.zip"))
+    first = evaluate(suite, path, out=tmp_path / "out", progress=False)
+    assert first["network_forward"] == FORWARD
+    ran = []
+
+    def counting(suite_, policy, indices, progress=None):
+        ran.append((policy, list(indices)))
+        return run_episodes(suite_, policy, indices, progress)
+
+    monkeypatch.setattr(backends, "run_episodes", counting)
+    evaluate(suite, path, out=tmp_path / "out", progress=False)
+    assert ran == []
+    file = tmp_path / "out" / suite.name / f"{first['policy_key']}.json"
+    earlier = json.loads(file.read_text())
+    del earlier["network_forward"]
+    earlier["episodes"][0]["mu_mm"] = 123.0
+    file.write_text(json.dumps(earlier))
+    again = evaluate(suite, path, out=tmp_path / "out", progress=False)
+    assert ran == [(path, [0, 1, 2])]
+    assert _deterministic(again["episodes"]) == _deterministic(first["episodes"])
+    assert "network_forward" not in json.loads((tmp_path / "out" / suite.name / "pi.json").read_text())
+
+
 _WORKERS_AFTER_TORCH = """
 import json, sys
 import torch
@@ -225,13 +259,13 @@ def test_local_workers_run_an_sb3_policy_after_the_parent_used_torch(tmp_path):
     one = run_episodes(suite, path, range(3))
     assert sorted(split) == [0, 1, 2]
     for ep in one:
-        assert split[ep["index"]] == pytest.approx(ep["mu_mm"], rel=1e-4)
+        assert split[ep["index"]] == ep["mu_mm"]  # to the bit: the network's action does not depend on the batch
 
 
-def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
-    """Matrix products of a network depend on the batch size in their last bits, so a split batch is not
-    bit-identical for an SB3 policy; measured relative differences of mean |e|: 2e-8 here, 2e-6 over 32
-    scenarios of `wide` (5 s; SAC [64, 64]). Asserted: below 1e-4."""
+def test_a_network_policy_split_gives_the_per_episode_results_of_one_batch(tmp_path):
+    """torch's float32 products rounded differently for different batch sizes (mean |e| of a split run moved by
+    up to 2e-6 relative over 32 scenarios of `wide`); a loaded zip's float64 forward pass sums in one order
+    whatever the batch, so a split run is bit-identical to one batch, as for the baselines."""
     import gymnasium as gym
     from stable_baselines3 import SAC
 
@@ -243,9 +277,7 @@ def test_a_network_policy_split_agrees_to_float32_rounding(tmp_path):
     path = str(export_sb3_model(model, tmp_path / "sac.zip"))
     one = run_episodes(suite, path, range(6))
     split = [ep for part in backends.run_chunks(suite, path, backends.split(list(range(6)), 1, 4)) for ep in part]
-    for a, b in zip(one, sorted(split, key=lambda ep: ep["index"]), strict=True):
-        assert b["mu_mm"] == pytest.approx(a["mu_mm"], rel=1e-4)
-        assert b["failure"] == a["failure"]
+    assert _deterministic(sorted(split, key=lambda ep: ep["index"])) == _deterministic(one)
 
 
 def test_network_policies_are_scored_on_one_torch_thread_and_the_count_restored():

@@ -4,7 +4,9 @@ The result file holds the per-episode metrics (`ehss_gym.benchmark.runner`), the
 (`ehss_gym.benchmark.scoring`, against the references PI and ESO-ARISE run on the same scenarios into the same
 folder) and the provenance (suite hash, git commit, package versions, seeds, wall time). It is rewritten
 atomically after every finished chunk of scenarios, so an interrupted run resumes from the episodes already
-done; episodes are only reused when the file's suite hash and policy key match. A finished result whose
+done; episodes are only reused when the file's suite hash and policy key match and, for a model file, its
+"network_forward" is the one this version computes actions with (`network.FORWARD`: a file of the float32 torch
+forward pass that preceded it is recomputed, not mixed in). A finished result whose
 episodes and summary a new call would give unchanged is left as it is, provenance included: it records the
 commit and machine its episodes were computed on, not the last call that read them back.
 """
@@ -25,6 +27,7 @@ from .. import __version__
 from ..extras import require
 from ..io import write_json
 from .backends import run_chunks, split
+from .network import FORWARD
 from .suite import Suite, build_suite, content_hash, list_suites, load_suite, suite_from_dict
 
 #: the two policies that anchor the normalised score (`ehss_gym.benchmark.scoring`)
@@ -112,15 +115,24 @@ def provenance() -> dict[str, Any]:
             "versions": versions}
 
 
-def _read_done(path: Path, suite: Suite, key: str) -> tuple[dict[int, dict[str, Any]], float]:
-    """Episodes already in `path` for this suite hash and policy key, and their wall time."""
+def network_forward(policy: str) -> str | None:
+    """`network.FORWARD` for a model file (how its actions are computed), None for any other policy."""
+    from baselines import list_controllers
+
+    return FORWARD if policy not in list_controllers() and Path(policy).is_file() else None
+
+
+def _read_done(path: Path, suite: Suite, key: str, forward: str | None) -> tuple[dict[int, dict[str, Any]], float]:
+    """Episodes already in `path` for this suite hash, policy key and network forward pass, and their wall
+    time."""
     import json
 
     if not path.is_file():
         return {}, 0.0
     try:
         old = json.loads(path.read_text())
-        if old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key:
+        if (old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key
+                or old.get("network_forward") != forward):
             return {}, 0.0
         return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
     except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, KeyError, TypeError) as exc:
@@ -136,7 +148,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
     Returns the episodes in index order and the total wall time spent on them [s]. The progress bar, named
     "<label (default: the suite's name)>: <policy>", stays on the terminal when done."""
     key = policy_key(policy)
-    done, wall = _read_done(path, suite, key)
+    done, wall = _read_done(path, suite, key, network_forward(policy))
     todo = [i for i in range(len(suite)) if i not in done]
     if todo:
         chunks = split(todo, workers, chunk)
@@ -147,7 +159,8 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
             steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
             bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=True,
                        unit="step" if in_process else "episode", desc=f"{label or suite.name}: {policy}")
-        base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key}
+        base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key,
+                **_stamp(policy)}
         tic = time.perf_counter()
         on_steps = bar.update if bar is not None and in_process else None
         try:
@@ -198,6 +211,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
                   "n_scenarios": len(suite), "training_env": suite.training_env},
         "policy": policy,
         "policy_key": keys[policy],
+        **_stamp(policy),
         "complete": True,
         "summary": summary,
         "episodes": runs[policy],
@@ -206,12 +220,18 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
     }
     path = folder / f"{keys[policy]}.json"
     old = _finished_result(path)
-    if old is not None and all(_same_json(old.get(k), result[k]) for k in ("suite", "policy_key", "summary",
-                                                                            "episodes")):
+    if old is not None and all(_same_json(old.get(k), result.get(k)) for k in ("suite", "policy_key", "network_forward",
+                                                                                "summary", "episodes")):
         # read back, not recomputed: its provenance says where its episodes ran; a rewrite would claim this commit
         return old
     write_json(path, result)
     return result
+
+
+def _stamp(policy: str) -> dict[str, str]:
+    """The result file's "network_forward" entry: a model file's only, so that other files stay as they were."""
+    forward = network_forward(policy)
+    return {} if forward is None else {"network_forward": forward}
 
 
 def _finished_result(path: Path) -> dict[str, Any] | None:

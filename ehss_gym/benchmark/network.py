@@ -22,6 +22,10 @@ from typing import Any
 import numba
 import numpy as np
 
+#: what a result file of a model's episodes records as its "network_forward" (ehss_gym.benchmark.evaluate): a
+#: change to how this module computes an action must change it, so that no earlier episodes are reused
+FORWARD = "float64-left-to-right-v1"
+
 #: activation name (torch.nn class) -> code of `_activate`; 0 is the identity
 ACTIVATIONS = {"ReLU": 1, "Tanh": 2, "ELU": 3, "LeakyReLU": 4, "GELU": 5, "SiLU": 6, "Sigmoid": 7, "Softplus": 8,
                "Mish": 9, "Hardtanh": 10}
