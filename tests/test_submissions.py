@@ -322,3 +322,15 @@ def test_names_and_entry_points(env: gym.Env, tmp_path: Path, monkeypatch: pytes
         load_policy("my_agent:missing", env)
     with pytest.raises(SubmissionError, match="returned int, which has no predict"):
         load_policy("my_agent:broken", env)
+
+
+def test_a_network_the_forward_pass_cannot_compute_is_refused_on_one_line(sac_zip: Path, env: gym.Env,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    from ehss_gym.benchmark.network import NetworkError
+
+    def refuse(algo: str, policy: object) -> None:
+        raise NetworkError("module Conv1d is not one of the layers the forward pass computes")
+
+    monkeypatch.setattr(submissions.Network, "from_sb3", staticmethod(refuse))
+    with pytest.raises(SubmissionError, match=r"sac\.zip: module Conv1d is not one of"):
+        load_policy(str(sac_zip), env)

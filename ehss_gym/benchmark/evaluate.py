@@ -115,7 +115,7 @@ def provenance() -> dict[str, Any]:
             "versions": versions}
 
 
-def network_forward(policy: str) -> str | None:
+def _network_forward(policy: str) -> str | None:
     """`network.FORWARD` for a model file (how its actions are computed), None for any other policy."""
     from baselines import list_controllers
 
@@ -148,7 +148,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
     Returns the episodes in index order and the total wall time spent on them [s]. The progress bar, named
     "<label (default: the suite's name)>: <policy>", stays on the terminal when done."""
     key = policy_key(policy)
-    done, wall = _read_done(path, suite, key, network_forward(policy))
+    done, wall = _read_done(path, suite, key, _network_forward(policy))
     todo = [i for i in range(len(suite)) if i not in done]
     if todo:
         chunks = split(todo, workers, chunk)
@@ -230,7 +230,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
 
 def _stamp(policy: str) -> dict[str, str]:
     """The result file's "network_forward" entry: a model file's only, so that other files stay as they were."""
-    forward = network_forward(policy)
+    forward = _network_forward(policy)
     return {} if forward is None else {"network_forward": forward}
 
 

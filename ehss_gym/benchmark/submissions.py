@@ -71,7 +71,7 @@ import numpy as np
 
 from ..extras import require
 from ..io import write_atomic
-from .network import Network
+from .network import Network, NetworkError
 
 #: policy_class.__module__ written by SB3 -> algorithm name (A2C and PPO share ActorCriticPolicy)
 _MODULES = {"stable_baselines3.sac.policies": "SAC", "stable_baselines3.td3.policies": "TD3",
@@ -236,7 +236,11 @@ def load_sb3_zip(path: str | os.PathLike, env: Any, algo: str | None = None) -> 
                               f"observation has {obs_space.shape[0]}")
     state = _load_state_dict(members["policy.pth"], where)
     policy = _build_policy(algo, data, state, obs_space, act_space, where)
-    net = SubmittedPolicy(algo, policy, metadata, network=Network.from_sb3(algo, policy))
+    try:
+        network = Network.from_sb3(algo, policy)
+    except NetworkError as exc:
+        raise SubmissionError(f"{where} {exc}") from exc
+    net = SubmittedPolicy(algo, policy, metadata, network=network)
     if wrapper is None:
         return net
     factory = _import_callable(WRAPPERS[wrapper], f"{where} wrapper {wrapper!r} ({WRAPPERS[wrapper]})")
