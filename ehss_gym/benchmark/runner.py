@@ -109,9 +109,10 @@ def episode_metrics(t: np.ndarray, error: np.ndarray, action: np.ndarray, failur
 
 @contextmanager
 def one_torch_thread() -> Iterator[None]:
-    """Run network policies on one torch thread (restored afterwards): their batched predict is small matrix
-    products, which torch's default threads slowed down about 6x on this project's shared 2-core machines, and
-    `predict_us` is only comparable between policies and machines with a fixed thread count."""
+    """Run policies that call torch on one torch thread (restored afterwards): a loaded zip no longer does
+    (`network.py`), but an entry point may; its batched predict is small matrix products, which torch's default
+    threads slowed down about 6x on this project's shared 2-core machines, and `predict_us` is only comparable
+    between policies and machines with a fixed thread count."""
     torch = sys.modules.get("torch")
     if torch is None:
         yield
