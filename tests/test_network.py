@@ -125,3 +125,27 @@ def test_deterministic_action_as_sb3(case: str) -> None:
     assert policy.predict(obs)[0].dtype == expected.dtype
     with pytest.raises(ValueError, match="deterministic=False"):
         policy.predict(obs, deterministic=False)
+
+
+@pytest.mark.parametrize("algo", ["PPO", "SAC"])
+def test_actions_mapped_onto_bounds_other_than_one(algo: str) -> None:
+    """Pendulum's torque is in [-2, 2]: SAC's tanh output is mapped onto the bounds, PPO's mean is clipped to
+    them, as SB3 does (on the EHSS envs' [-1, 1] both are the identity)."""
+    env = gym.make("Pendulum-v1")
+    if algo == "PPO":
+        model = PPO("MlpPolicy", env, seed=0, device="cpu", n_steps=32, batch_size=16, n_epochs=1,
+                    policy_kwargs={"net_arch": [16]}).learn(32)
+        head, widen = model.policy.action_net, 300.0  # its init gain is 0.01: means beyond the bounds
+    else:
+        model = SAC("MlpPolicy", env, seed=0, device="cpu", learning_starts=16, batch_size=16, buffer_size=1000,
+                    policy_kwargs={"net_arch": [16]}).learn(48)
+        head, widen = model.policy.actor.mu, 30.0  # tanh's input of order 1, where it is not saturated
+    with torch.no_grad():
+        head.weight.mul_(widen)
+    obs = np.random.default_rng(3).normal(size=(64, 3)).astype(np.float32)
+    expected, _ = model.predict(obs, deterministic=True)
+    got = Network.from_sb3(algo, model.policy)(obs)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=2e-6)
+    assert np.abs(got).max() > 1.2 and np.abs(got).max() <= 2.0  # beyond [-1, 1], inside the bounds
+    if algo == "PPO":
+        assert np.any(np.abs(got) == 2.0)  # some means beyond the bounds, clipped
