@@ -84,7 +84,7 @@ from tqdm import tqdm
 
 import ehss_gym
 from ehss_gym.benchmark.network import Network
-from ehss_gym.benchmark.submissions import ALGORITHMS, SubmittedPolicy, export_sb3_model, normalization_metadata
+from ehss_gym.benchmark.submissions import SubmittedPolicy, export_sb3_model, model_algorithm, normalization_metadata
 from ehss_gym.io import write_atomic, write_json
 
 from . import gains, residual
@@ -260,7 +260,7 @@ def make_env(config: dict[str, Any], seed: int) -> VecEnv:
 def actor(model: Any) -> SubmittedPolicy:
     """The model's policy as the benchmark scores its zip: a snapshot of its network, computed in float64
     (`ehss_gym.benchmark.network`), behind its env's observation normalisation, if any."""
-    algo = next(c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS)  # CapsSAC is a SAC
+    algo = model_algorithm(model)
     venv = model.get_env()
     metadata = {"obs_normalization": normalization_metadata(venv)} if isinstance(venv, VecNormalize) else {}
     return SubmittedPolicy(algo, model.policy, metadata, network=Network.from_sb3(algo, model.policy))

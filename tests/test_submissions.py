@@ -334,3 +334,12 @@ def test_a_network_the_forward_pass_cannot_compute_is_refused_on_one_line(sac_zi
     monkeypatch.setattr(submissions.Network, "from_sb3", staticmethod(refuse))
     with pytest.raises(SubmissionError, match=r"sac\.zip: module Conv1d is not one of"):
         load_policy(str(sac_zip), env)
+
+
+def test_only_sb3_algorithms_are_exported(tmp_path: Path) -> None:
+    from agents.caps import CapsSAC
+
+    assert submissions.model_algorithm(CapsSAC("MlpPolicy", gym.make(ENV_ID), device="cpu")) == "SAC"
+    with pytest.raises(ValueError, match=r"model must be one of \['SAC', 'TD3', 'PPO', 'TQC'\], got object"):
+        export_sb3_model(object(), tmp_path / "x.zip")
+    assert not (tmp_path / "x.zip").exists()

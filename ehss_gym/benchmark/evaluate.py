@@ -62,9 +62,7 @@ def policy_key(policy: str) -> str:
     """A file-name-safe key of a policy spec; a model file's key (a .zip, or any file `load_policy` reads as
     one) carries the start of its sha256, so that a changed file is never mistaken for results already
     computed."""
-    from baselines import list_controllers
-
-    if policy not in list_controllers() and Path(policy).is_file():
+    if _is_model_file(policy):
         digest = hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:12]
         key = f"{Path(policy).stem}-{digest}"
     else:
@@ -115,16 +113,22 @@ def provenance() -> dict[str, Any]:
             "versions": versions}
 
 
-def _network_forward(policy: str) -> str | None:
-    """`network.FORWARD` for a model file (how its actions are computed), None for any other policy."""
+def _is_model_file(policy: str) -> bool:
+    """Whether `load_policy` reads `policy` as a model file (a path, not a registered name)."""
     from baselines import list_controllers
 
-    return FORWARD if policy not in list_controllers() and Path(policy).is_file() else None
+    return policy not in list_controllers() and Path(policy).is_file()
 
 
-def _read_done(path: Path, suite: Suite, key: str, forward: str | None) -> tuple[dict[int, dict[str, Any]], float]:
-    """Episodes already in `path` for this suite hash, policy key and network forward pass, and their wall
-    time."""
+def _stamp(policy: str) -> dict[str, str]:
+    """The result file's "network_forward" entry (`network.FORWARD`, how a model's actions are computed): a model
+    file's only, so that other policies' files stay as they were."""
+    return {"network_forward": FORWARD} if _is_model_file(policy) else {}
+
+
+def _read_done(path: Path, suite: Suite, key: str, stamp: dict[str, str]) -> tuple[dict[int, dict[str, Any]], float]:
+    """Episodes already in `path` for this suite hash, policy key and network forward pass (`_stamp`), and their
+    wall time."""
     import json
 
     if not path.is_file():
@@ -132,7 +136,7 @@ def _read_done(path: Path, suite: Suite, key: str, forward: str | None) -> tuple
     try:
         old = json.loads(path.read_text())
         if (old.get("suite", {}).get("sha256") != suite.sha256 or old.get("policy_key") != key
-                or old.get("network_forward") != forward):
+                or old.get("network_forward") != stamp.get("network_forward")):
             return {}, 0.0
         return {ep["index"]: ep for ep in old["episodes"]}, float(old["provenance"].get("wall_s", 0.0))
     except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, KeyError, TypeError) as exc:
@@ -147,8 +151,8 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
     """All episodes of `policy` on `suite`, resumed from `path` and checkpointed there after every chunk.
     Returns the episodes in index order and the total wall time spent on them [s]. The progress bar, named
     "<label (default: the suite's name)>: <policy>", stays on the terminal when done."""
-    key = policy_key(policy)
-    done, wall = _read_done(path, suite, key, _network_forward(policy))
+    key, stamp = policy_key(policy), _stamp(policy)
+    done, wall = _read_done(path, suite, key, stamp)
     todo = [i for i in range(len(suite)) if i not in done]
     if todo:
         chunks = split(todo, workers, chunk)
@@ -159,8 +163,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
             steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
             bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=True,
                        unit="step" if in_process else "episode", desc=f"{label or suite.name}: {policy}")
-        base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key,
-                **_stamp(policy)}
+        base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key, **stamp}
         tic = time.perf_counter()
         on_steps = bar.update if bar is not None and in_process else None
         try:
@@ -226,12 +229,6 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
         return old
     write_json(path, result)
     return result
-
-
-def _stamp(policy: str) -> dict[str, str]:
-    """The result file's "network_forward" entry: a model file's only, so that other files stay as they were."""
-    forward = _network_forward(policy)
-    return {} if forward is None else {"network_forward": forward}
 
 
 def _finished_result(path: Path) -> dict[str, Any] | None:

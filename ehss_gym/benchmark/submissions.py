@@ -520,16 +520,22 @@ def normalization_metadata(vec_normalize: Any) -> dict[str, Any]:
             "clip_obs": float(vec_normalize.clip_obs), "epsilon": float(vec_normalize.epsilon)}
 
 
+def model_algorithm(model: Any) -> str:
+    """The `ALGORITHMS` name of an SB3 model; a subclass (e.g. agents.caps.CapsSAC, whose policy is SAC's) is the
+    algorithm it extends. Raises ValueError for any other model."""
+    algo = next((c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS), type(model).__name__)
+    if algo not in ALGORITHMS:
+        raise ValueError(f"model must be one of {list(ALGORITHMS)}, got {algo}")
+    return algo
+
+
 def export_sb3_model(model: Any, path: str | os.PathLike, metadata: dict[str, Any] | None = None) -> Path:
     """Write `model` (an SB3 SAC, TD3, PPO or TQC model) as SB3's zip plus an `ehss_gym.json` member.
 
     `metadata` follows the `ehss_gym.json` format; "format" and "algo" are filled in when absent. The file is
     written atomically; the zip stays loadable by SB3's own `load` (for trusted resumption of training).
     """
-    # a subclass (e.g. agents.caps.CapsSAC, whose policy is SAC's) is exported as the algorithm it extends
-    algo = next((c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS), type(model).__name__)
-    if algo not in ALGORITHMS:
-        raise ValueError(f"model must be one of {list(ALGORITHMS)}, got {algo}")
+    algo = model_algorithm(model)
     meta = parse_metadata({"format": METADATA_FORMAT, "algo": algo, **(metadata or {})}, "metadata:")
     if meta["algo"] != algo:
         raise ValueError(f"metadata algo {meta['algo']!r} differs from the model's {algo!r}")

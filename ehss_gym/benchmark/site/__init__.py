@@ -41,10 +41,9 @@ def family(spec: str) -> str:
 
     if spec in baselines.list_policies():
         return "article"
-    if spec in RIVALS or spec in {cls.entry_point for cls in RIVALS.values()}:
-        return "rival"
-    if spec in COMPENSATED or spec in {cls.entry_point for cls in COMPENSATED.values()}:
-        return "reference"
+    for name, registry in (("rival", RIVALS), ("reference", COMPENSATED)):
+        if spec in registry or spec in {cls.entry_point for cls in registry.values()}:
+            return name
     # a model file (load_policy reads SB3 zips); an entry point has a ':' and no file suffix
     if spec.endswith(".zip"):
         return "learned"
