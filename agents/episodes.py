@@ -7,7 +7,6 @@ log-error score is built on it) and the share of failures."""
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 from typing import Any
 
@@ -38,9 +37,8 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     window), and "iqm", "median" [m], "mean_log10" (mean of log10 of the scored error in m), "failures"
     (share), "limit_cycle_rate" (share), "median_u_hf_rms", "median_u_tv_per_s".
     """
+    from agents.tasks.residual import plant_kwargs
     from ehss_gym import EHSSVectorEnv
-
-    from .residual import plant_kwargs
 
     plant = EHSSVectorEnv(n, **plant_kwargs(env_id, env_kwargs))
     trace = drive(plant, make_policy(plant), np.full(n, plant.config.max_steps * plant.config.dt), env_id,
@@ -63,25 +61,3 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
             "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean()),
             "limit_cycle_rate": float(cycles.mean()), "median_u_hf_rms": float(np.median(hf)),
             "median_u_tv_per_s": float(np.median(tv))}
-
-
-def study_main(parser: argparse.ArgumentParser, argv: list[str] | None,
-               run: Callable[[argparse.Namespace], dict[str, Any]], table: Callable[[dict[str, Any]], str]) -> int:
-    """The command line of a study on training scenarios (`agents.identify`, `agents.dither`): `parser` with
-    --out and --quiet added; the "tools" extra checked; `run(args)` (bad input: exit 2 with its message); the
-    result written to <out>.json and its `table` to <out>.md, and printed."""
-    from ehss_gym.extras import MissingExtraError, require
-    from ehss_gym.io import write_report
-
-    parser.add_argument("--out", required=True, help="output stem: writes <out>.json and <out>.md")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    try:
-        for module in ("tqdm", "scipy"):
-            require(module, "tools", parser.prog)
-        result = run(args)
-    except (ValueError, MissingExtraError) as err:
-        parser.exit(2, f"{parser.prog}: error: {err}\n")
-    write_report(args.out, result, table(result))
-    print(table(result))
-    return 0

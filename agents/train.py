@@ -3,8 +3,8 @@ Stable-Baselines3, read top to bottom:
 
 1. hyperparameters from `agents/hyperparams/<algo>.yml` (the RL Zoo's format, below), or from the run
    folder's `config.json` when resuming;
-2. the task of the file (`agents.residual`, or `agents.gains`) over the plant task `env_id`, batched
-   (`agents.sb3_vecenv`);
+2. the task of the file (`agents.tasks.residual`, or `agents.tasks.gain_schedule`) over the plant task `env_id`, batched
+   (`agents.sb3.vecenv`);
 3. the model, with the action starting at exactly zero (the actor's last layer zeroed: no residual, or the base
    controller's own gains) and small exploration (`initial_log_std`, or TD3's action noise);
 4. off-policy algorithms: the replay buffer warm-started with base-only transitions (a = 0), then an
@@ -29,7 +29,7 @@ is a YAML mapping (never a string to evaluate). The keys of this package are und
 | gains           | `GainScheduleConfig` fields (gain-scheduling task; `--base` sets base)             |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
 | action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
-| caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.caps.CapsSAC`)    |
+| caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.sb3.caps.CapsSAC`)    |
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
 | critic_burn_in  | gradient steps on the critic alone after the warm start                            |
 | eval_envs       | scenarios of each periodic evaluation                                              |
@@ -83,14 +83,14 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from tqdm import tqdm
 
 import ehss_gym
+from agents.episodes import run_scenarios
+from agents.sb3.caps import CapsSAC
+from agents.sb3.vecenv import make_sb3_vec_env
+from agents.tasks import gain_schedule as gains
+from agents.tasks import residual
 from ehss_gym.benchmark.network import Network
 from ehss_gym.benchmark.submissions import SubmittedPolicy, export_sb3_model, model_algorithm, normalization_metadata
 from ehss_gym.io import write_atomic, write_json
-
-from . import gains, residual
-from .caps import CapsSAC
-from .episodes import run_scenarios
-from .sb3_vecenv import make_sb3_vec_env
 
 ALGOS = {"sac": SAC, "td3": TD3, "ppo": PPO}
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
@@ -217,7 +217,7 @@ def _caps(algo: str, caps: dict[str, Any] | None) -> dict[str, float] | None:
     if caps is None:
         return None
     if algo != "sac":
-        raise ValueError(f"the {_OURS} key 'caps' is for SAC (agents.caps.CapsSAC), not {algo!r}")
+        raise ValueError(f"the {_OURS} key 'caps' is for SAC (agents.sb3.caps.CapsSAC), not {algo!r}")
     if not isinstance(caps, dict) or set(caps) != {"lambda_t", "lambda_s", "sigma"}:
         raise ValueError(f"{_OURS}.caps must be a mapping with lambda_t, lambda_s and sigma, got {caps!r}")
     return {k: float(v) for k, v in caps.items()}

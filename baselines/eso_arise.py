@@ -32,7 +32,7 @@ The output is saturated to the valve range: action = clip(u / u_max, -1, 1).
 
 ## Gains scheduled during an episode
 `set_multipliers(multipliers, mask)` scales omega0, k3 and kr of some envs by factors of the constructor's
-gains (a gain scheduler's action, `agents.gains`), bumplessly:
+gains (a gain scheduler's action, `agents.tasks.gain_schedule`), bumplessly:
 - kr: the RISE term is carried as its increments, d u_s2 = -kr dz3 - (kr k3r z3 + beta sign z3) dt, so that a
   new kr acts on the error's changes from now on and never steps the command. It is realised on the closed form
   above by moving the integral by (kr_old - kr_new)(z3 - z3(0)) when kr changes, which keeps

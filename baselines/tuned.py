@@ -2,9 +2,9 @@
 
 Two tunings, both on the training env's scenarios only, never on a benchmark suite:
 
-- the grid (`ehss-gym tune --env ID`, `agents.tune`): observer bandwidth omega0 and a common scale of k3, kr;
+- the grid (`ehss-gym tune --env ID`, `agents.rivals.grid`): observer bandwidth omega0 and a common scale of k3, kr;
   gains in `tuned_gains.json` next to this file; the rivals eso-arise-tuned(-realistic, -wide);
-- optuna's TPE over all the gains (`ehss-gym tune --method tpe --env ID`, `agents.rival`): k1, k2, k3, kr, beta,
+- optuna's TPE over all the gains (`ehss-gym tune --method tpe --env ID`, `agents.rivals.tpe`): k1, k2, k3, kr, beta,
   omega0 and a scale of the adaptation rates, objective penalising limit cycles; gains in `tpe_gains.json`,
   written only for the distributions where the TPE winner beats the grid's on held-back training scenarios;
   the rivals eso-arise-tpe(-realistic, -wide), registered only where `tpe_gains.json` has their gains.
@@ -13,7 +13,7 @@ Two tunings, both on the training env's scenarios only, never on a benchmark sui
 grid's.
 
 Beside the rivals, a classical reference that is not one: eso-arise-compensated-realistic, the realistic grid
-rival with the governed dither, dead-zone feedforward and pressure feedback that `python -m agents.compensation
+rival with the governed dither, dead-zone feedforward and pressure feedback that `ehss-gym study compensation
 --install` chose on training scenarios (settings in `compensated.json`). On held-back training scenarios it has
 one limit cycle more than the rival (9 of 128 against 8), which the rule the TPE rivals are installed by does not
 allow (results/agents/ablations/compensation-realistic-governed.md), so the goals never refer to it.
@@ -41,9 +41,9 @@ from typing import Any
 from .eso_arise import EsoArise
 
 GAINS_FILE = Path(__file__).with_name("tuned_gains.json")
-#: the gains of the TPE rivals (`ehss-gym tune --method tpe`, `agents.rival`)
+#: the gains of the TPE rivals (`ehss-gym tune --method tpe`, `agents.rivals.tpe`)
 TPE_GAINS_FILE = Path(__file__).with_name("tpe_gains.json")
-#: the compensations of the compensated references (`python -m agents.compensation --install`)
+#: the compensations of the compensated references (`ehss-gym study compensation --install`)
 COMPENSATED_FILE = Path(__file__).with_name("compensated.json")
 
 
@@ -68,7 +68,7 @@ def compensation(env_id: str, path: Path = COMPENSATED_FILE) -> dict[str, Any]:
     `env_id`, from `path`."""
     table = _table(Path(path))
     if env_id not in table:
-        raise ValueError(f"no compensations for {env_id!r} in {path}; run `python -m agents.compensation --env "
+        raise ValueError(f"no compensations for {env_id!r} in {path}; run `ehss-gym study compensation --env "
                          f"{env_id} --grid ... --install`")
     return dict(table[env_id]["setting"])
 
@@ -124,7 +124,7 @@ class EsoAriseCompensatedRealistic(EsoAriseTunedRealistic):
 
     name = "eso-arise-compensated-realistic"
     entry_point = "baselines.tuned:eso_arise_compensated_realistic"
-    #: the rival whose gains it keeps, the base `agents.compensation` studies its compensations on
+    #: the rival whose gains it keeps, the base `agents.studies.compensation` studies its compensations on
     rival = EsoAriseTunedRealistic.name
 
     def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1,

@@ -18,12 +18,12 @@ PAPER_TASKS = {"Normal": ("normal", 10.0), "Low": ("low", 30.0), "Fast": ("fast"
 #: The randomised training distributions first (`ehss_gym.distributions`), then the article's cases.
 ENV_IDS = list(TRAINING_ENVS) + [f"ehss_gym/EHSS-Paper-{case}-v0" for case in PAPER_TASKS]
 
-#: The residual task (`agents.residual`): an agent's correction on top of a base controller, on any plant task
+#: The residual task (`agents.tasks.residual`): an agent's correction on top of a base controller, on any plant task
 #: above (kwarg `task`).
 RESIDUAL_ENV_ID = "ehss_gym/EHSS-Residual-v0"
 
-#: The gain-scheduling task (`agents.gains`): an agent's multipliers on ESO-ARISE's gains, on any plant task above
-#: (kwarg `task`).
+#: The gain-scheduling task (`agents.tasks.gain_schedule`): an agent's multipliers on ESO-ARISE's gains, on any plant
+#: task above (kwarg `task`).
 GAIN_SCHEDULE_ENV_ID = "ehss_gym/EHSS-GainSchedule-v0"
 
 
@@ -37,10 +37,10 @@ def _register() -> None:
         register(id=f"ehss_gym/EHSS-Paper-{case}-v0", entry_point="ehss_gym.env:EHSSEnv",
                  vector_entry_point="ehss_gym.vector_env:EHSSVectorEnv",
                  kwargs={"trajectory": trajectory, "force": "paper", "randomize": False, "duration": duration})
-    register(id=RESIDUAL_ENV_ID, entry_point="agents.residual:ResidualEnv",
-             vector_entry_point="agents.residual:ResidualVectorEnv")
-    register(id=GAIN_SCHEDULE_ENV_ID, entry_point="agents.gains:GainScheduleEnv",
-             vector_entry_point="agents.gains:GainScheduleVectorEnv")
+    register(id=RESIDUAL_ENV_ID, entry_point="agents.tasks.residual:ResidualEnv",
+             vector_entry_point="agents.tasks.residual:ResidualVectorEnv")
+    register(id=GAIN_SCHEDULE_ENV_ID, entry_point="agents.tasks.gain_schedule:GainScheduleEnv",
+             vector_entry_point="agents.tasks.gain_schedule:GainScheduleVectorEnv")
 
 
 _register()

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 
-def _bench(args: argparse.Namespace) -> int:
+def _throughput(args: argparse.Namespace) -> int:
     from .io import write_atomic, write_json
     from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda
 
@@ -19,7 +19,7 @@ def _bench(args: argparse.Namespace) -> int:
 
         reason = gpu_available()
         if reason is not None:
-            print(f"ehss-gym bench --device cuda: {reason}", file=sys.stderr)
+            print(f"ehss-gym {args.command} --device cuda: {reason}", file=sys.stderr)
             return 1
         result = run_bench_cuda(seconds=args.seconds, sizes=tuple(args.sizes or CUDA_SIZES),
                                 progress=not args.quiet)
@@ -95,8 +95,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
     for module in ("stable_baselines3", "torch", "yaml", "tqdm", "tensorboard"):
         require(module, "rl", "ehss-gym sweep")
-    from agents.aggregate import report
-    from agents.sweep import evaluate_all, load_sweep, train_all
+    from agents.sweep.aggregate import report
+    from agents.sweep.stages import evaluate_all, load_sweep, train_all
 
     try:
         sweep = load_sweep(args.file)
@@ -119,7 +119,7 @@ def _tune(args: argparse.Namespace) -> int:
     require("tqdm", "tools", "ehss-gym tune")
     if args.method == "tpe":
         return _tune_tpe(args)
-    from agents.tune import tune, write_tuned
+    from agents.rivals.grid import tune, write_tuned
 
     result = tune(args.env, n=args.scenarios or 64, progress=not args.quiet)
     path = write_tuned(args.env, result, args.out) if args.out else write_tuned(args.env, result)
@@ -133,7 +133,7 @@ def _tune_tpe(args: argparse.Namespace) -> int:
 
     require("optuna", "tune", "ehss-gym tune --method tpe")
     require("matplotlib", "plot", "ehss-gym tune --method tpe")
-    from agents.rival import TRIAL_SCENARIOS, default_out, report, run_study
+    from agents.rivals.tpe import TRIAL_SCENARIOS, default_out, report, run_study
     from baselines.tuned import TPE_GAINS_FILE
 
     out = args.out or default_out(args.env)
@@ -150,21 +150,10 @@ def _tune_tpe(args: argparse.Namespace) -> int:
     return 0
 
 
-def _oracle(args: argparse.Namespace) -> int:
-    from .extras import require
+def _study(args: argparse.Namespace) -> int:
+    from agents.studies import run_study
 
-    require("tqdm", "tools", "ehss-gym oracle")
-    require("scipy", "tools", "ehss-gym oracle")
-    from agents.oracle import SUITES, oracle, write
-
-    _kernel_notice(args.quiet)
-    for name in SUITES if args.suite == "all" else [args.suite]:
-        result = oracle(name, progress=not args.quiet)
-        path = write(result, args.out)
-        o = result["oracle"]
-        print(f"{name}: ORACLE IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
-              f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
-    return 0
+    return run_study(args.name, args.args)
 
 
 def _kernel_notice(quiet: bool) -> None:
@@ -294,8 +283,9 @@ def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, o
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ehss-gym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    bench = sub.add_parser("bench", help="steps/s of the single and vector env against CartPole-v1 and where a vector "
-                                         "step's time goes, or on the GPU")
+    bench = sub.add_parser("throughput", aliases=["bench"],
+                           help="the throughput benchmark: steps/s of the single and vector env against CartPole-v1 "
+                                "and where a vector step's time goes, or on the GPU (alias: bench)")
     bench.add_argument("--seconds", type=_positive_float, default=3.0, help="time per measurement [s]")
     bench.add_argument("--sizes", type=_positive_int, nargs="+", default=None,
                        help="vector env sizes to measure (default: 1 64 1024 4096 16384 on the CPU, 1024 and 4096 "
@@ -304,9 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="cpu: the env and vector env on 1 thread and on all, against CartPole-v1; cuda: "
                             "ehss_gym.cuda.CudaVectorEnv on the GPU (says so in one line when there is none)")
     bench.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
-    bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/benchmarks.md)")
+    bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/throughput.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
-    bench.set_defaults(func=_bench)
+    bench.set_defaults(func=_throughput)
     rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
     rep.add_argument("--out", default="results/paper", help="output folder")
     rep.add_argument("--duration-scale", type=_fraction, default=1.0,
@@ -338,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_train)
     sw = sub.add_parser("sweep", help="train seeds x configurations of a sweep file, evaluate them on the suites "
                                       "and aggregate across seeds (resumable)")
-    sw.add_argument("file", help="sweep file (YAML, see agents/sweep.py), e.g. agents/sweeps/main.yml")
+    sw.add_argument("file", help="sweep file (YAML, see agents/sweep/stages.py), e.g. agents/sweeps/main.yml")
     sw.add_argument("--stage", choices=["train", "evaluate", "report", "all"], default="all",
                     help="run one stage, or all three in order (default)")
     sw.add_argument("--workers", type=_positive_int, default=1, help="training runs at once (default 1)")
@@ -366,13 +356,13 @@ def build_parser() -> argparse.ArgumentParser:
                       help="tpe: where a winning TPE rival's gains go (default: baselines/tpe_gains.json)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
     tune.set_defaults(func=_tune)
-    orc = sub.add_parser("oracle", help="ORACLE reference (a bound, not a policy): per scenario of a suite the best "
-                                        "of the tune grid's 60 gain sets (results/agents/oracle)")
-    orc.add_argument("--suite", choices=["robust", "wide", "realistic", "all"], default="all",
-                     help="suite (default all three)")
-    orc.add_argument("--out", default="results/agents/oracle", help="output folder")
-    orc.add_argument("--quiet", action="store_true", help="no progress bar")
-    orc.set_defaults(func=_oracle)
+    from agents.studies import STUDIES
+
+    st = sub.add_parser("study", help="a one-off study on training scenarios (agents.studies): "
+                                      + ", ".join(STUDIES), add_help=False)
+    st.add_argument("name", choices=sorted(STUDIES), help="the study (agents.studies.STUDIES)")
+    st.add_argument("args", nargs=argparse.REMAINDER, help="the study's own arguments (NAME --help lists them)")
+    st.set_defaults(func=_study)
     ev = sub.add_parser("evaluate", help="one policy on one suite: per-episode metrics and aggregates")
     ev.add_argument("--policy", required=True,
                     help="a baseline name (eso-arise, arise, pi, bp-pid), a tuned rival (eso-arise-tuned, "

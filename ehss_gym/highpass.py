@@ -3,8 +3,8 @@
 The evaluator flags a limit cycle from a whole episode's command (`ehss_gym.benchmark.runner`, a zero-phase
 4th-order filter); what runs during an episode needs a causal one. `CommandHighPass` is that, with a running mean
 square, for everything that watches its own command while it runs: the residual task's price and chatter guard
-(`agents.residual`), the gain scheduler's observation (`agents.gains`) and ESO-ARISE's dither governor
-(`baselines.eso_arise`). Each advances its own with the commands it sends, so they compute bit for bit the same
+(`agents.tasks.residual`), the gain scheduler's observation (`agents.tasks.gain_schedule`) and ESO-ARISE's dither
+governor (`baselines.eso_arise`). Each advances its own with the commands it sends, so they compute bit for bit the same
 numbers.
 """
 

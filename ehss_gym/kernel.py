@@ -11,7 +11,7 @@ compiled here with numba.njit and by `ehss_gym.cuda` for GPUs from the same sour
 Why numba: the plant is 4 states with sqrt/sign nonlinearities and a time-varying force evaluated at every
 RK4 stage; in numpy, per-step dispatch of small arrays costs ~20x CartPole's step, while a compiled loop over
 envs (env-outer, substeps inner, each env in registers) costs about a microsecond per env-step on the article's
-task, Python side included (results/benchmarks.md). Each env is integrated independently, with its own number
+task, Python side included (results/throughput.md). Each env is integrated independently, with its own number
 of substeps, so a batch result never depends on the others, nor on how many threads share the batch.
 
 The kernels and the physics they inline are compiled without numba's reference counting (`targets.NRT_OFF`): they

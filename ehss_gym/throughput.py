@@ -230,10 +230,10 @@ def run_bench_cuda(seconds: float = 3.0, sizes: tuple[int, ...] = CUDA_SIZES, pr
 
 
 def format_markdown(result: dict[str, Any]) -> str:
-    """The benchmark as the Markdown of results/benchmarks.md."""
+    """The benchmark as the Markdown of results/throughput.md."""
     r, q, tg = result["steps_per_second"], result["ratios"], result["targets"]
     lines = ["# Benchmarks", "",
-             "Written by `ehss-gym bench --markdown results/benchmarks.md` (numbers from one run on the machine "
+             "Written by `ehss-gym throughput --markdown results/throughput.md` (numbers from one run on the machine "
              "below; CartPole-v1 measured in the same run). Env steps per second; a vector env's figure counts "
              "every sub-env step.", "",
              "| environment | threads | env-steps/s |", "|---|---:|---:|"]

@@ -1,12 +1,12 @@
 """Scoring on training scenarios (agents.episodes) flags a chattering command as the evaluator does, and the
-ablation's plan file is checked and applied (agents.ablation)."""
+ablation's plan file is checked and applied (agents.studies.ablation)."""
 
 import numpy as np
 import pytest
 import yaml
 
 import ehss_gym
-from agents import ablation
+from agents.studies import ablation
 from agents.episodes import run_scenarios
 from baselines import make_policy
 
@@ -43,15 +43,15 @@ def test_plan_overrides_reach_the_hyperparameters(tmp_path):
     assert entry["n_envs"] == 8 and entry["ehss_gym"]["residual"]["tau"] == 0.02
     assert entry["ehss_gym"]["residual"]["scale"] == 0.1  # untouched keys stay
     assert entry["ehss_gym"]["caps"] == {"lambda_t": 1.0}
-    plan = yaml.safe_load(open("agents/ablations/residual.yml"))
+    plan = yaml.safe_load(open("agents/studies/plans/residual.yml"))
     del plan["seeds"]
     bad = tmp_path / "plan.yml"
     bad.write_text(yaml.safe_dump(plan))
     with pytest.raises(ValueError, match="seeds"):
         ablation.load_plan(bad)
-    assert ablation.load_plan("agents/ablations/residual.yml")["variants"]
+    assert ablation.load_plan("agents/studies/plans/residual.yml")["variants"]
     # a variant of trained runs is scored from its folder, never trained
-    plan = ablation.load_plan("agents/ablations/final-realistic.yml")
+    plan = ablation.load_plan("agents/studies/plans/final-realistic.yml")
     plan["variants"]["residual-ppo-realistic"]["runs"] = str(tmp_path / "nothing")
     with pytest.raises(FileNotFoundError, match="no model.zip"):
         ablation.run_variant(plan, "residual-ppo-realistic", 0, tmp_path)
@@ -75,23 +75,23 @@ def test_a_larger_e0_flattens_the_observed_noise():
 
 
 def test_a_plan_without_a_base_to_score_alone_or_an_unknown_variant_is_refused(tmp_path):
-    plan = yaml.safe_load(open("agents/ablations/round3-pure.yml"))
+    plan = yaml.safe_load(open("agents/studies/plans/round3-pure.yml"))
     plan["base"] = "none"
     bad = tmp_path / "plan.yml"
     bad.write_text(yaml.safe_dump(plan))
     with pytest.raises(ValueError, match=r"base must be a base controller .* got 'none'"):
         ablation.load_plan(bad)
     with pytest.raises(ValueError, match=r"--only: no variant \['nope'\] in .*round3-pure.yml"):
-        ablation.ablate("agents/ablations/round3-pure.yml", tmp_path / "out", only=["nope"])
+        ablation.ablate("agents/studies/plans/round3-pure.yml", tmp_path / "out", only=["nope"])
     assert not (tmp_path / "out.json").exists()  # refused before anything ran
 
 
 def test_the_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
-        ablation.main(["agents/ablations/round3-pure.yml", "--out", str(tmp_path / "out"), "--only", "nope"])
+        ablation.main(["agents/studies/plans/round3-pure.yml", "--out", str(tmp_path / "out"), "--only", "nope"])
     assert stop.value.code == 2
     err = capsys.readouterr().err
-    assert err.startswith("python -m agents.ablation: error: --only: no variant ['nope']") and err.count("\n") == 1
+    assert err.startswith("ehss-gym study ablation: error: --only: no variant ['nope']") and err.count("\n") == 1
 
 
 def test_processes_sharing_an_out_keep_each_others_runs(tmp_path):

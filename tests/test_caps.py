@@ -1,4 +1,4 @@
-"""CAPS (agents.caps): with zero weights CapsSAC trains exactly as SB3's SAC; its terms are the distances they
+"""CAPS (agents.sb3.caps): with zero weights CapsSAC trains exactly as SB3's SAC; its terms are the distances they
 claim to be and change the actor's update (only the actor's)."""
 
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 import torch as th
 from stable_baselines3 import SAC
 
-from agents.caps import CapsSAC, caps_terms
-from agents.residual import ResidualEnv
+from agents.sb3.caps import CapsSAC, caps_terms
+from agents.tasks.residual import ResidualEnv
 
 TASK = "ehss_gym/EHSS-Paper-Normal-v0"
 

@@ -1,5 +1,5 @@
 """ESO-ARISE's dead-zone feedforward and dynamic pressure feedback, and the compensation study
-(`agents.compensation`): each is the law's command plus the stated term (the high-pass against scipy's lfilter),
+(`agents.studies.compensation`): each is the law's command plus the stated term (the high-pass against scipy's lfilter),
 restarted per episode; off, the law to the bit; bad settings and a plant without pressure sensors refused."""
 
 import json
@@ -9,8 +9,8 @@ import pytest
 from scipy.signal import lfilter
 from test_dither import _observations as _dither_observations
 
-from agents import compensation
-from agents.residual import plant_kwargs
+from agents.studies import compensation
+from agents.tasks.residual import plant_kwargs
 from baselines import list_controllers, list_references, make_policy, tuned
 from ehss_gym import EHSSVectorEnv
 from ehss_gym.benchmark.submissions import SubmissionError, load_policy
@@ -155,7 +155,7 @@ def test_the_compensated_reference_is_the_rival_with_the_installed_compensations
     assert isinstance(load_policy("eso-arise-compensated-realistic", plant), tuned.EsoAriseCompensatedRealistic)
     with pytest.raises(SubmissionError, match=r"a compensated reference \['eso-arise-compensated-realistic'\]"):
         load_policy("eso-arise-compensated", plant)
-    with pytest.raises(ValueError, match=r"no compensations for 'x' in .*; run `python -m agents.compensation"):
+    with pytest.raises(ValueError, match=r"no compensations for 'x' in .*; run `ehss-gym study compensation"):
         tuned.compensation("x")
 
 

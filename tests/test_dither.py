@@ -1,4 +1,4 @@
-"""ESO-ARISE's dither and the dither study (`agents.dither`): the dithered command is the law's plus the stated
+"""ESO-ARISE's dither and the dither study (`agents.studies.dither`): the dithered command is the law's plus the stated
 sine, restarted per episode; a zero dither is the law to the bit; rank correlations; the command line's errors."""
 
 import json
@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from agents import dither
-from agents.residual import plant_kwargs
+from agents.studies import dither
+from agents.tasks.residual import plant_kwargs
 from baselines import make_policy
 from ehss_gym import EHSSVectorEnv
 

@@ -9,7 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ehss_gym
-from agents.gains import (
+from agents.tasks.gain_schedule import (
     ACTION_SPACE,
     GainScheduleConfig,
     GainScheduleEnv,
@@ -136,7 +136,7 @@ def test_env_checkers_spaces_and_seeds():
 def test_high_pass_is_scipys_butterworth_and_measures_chatter():
     from scipy.signal import butter, sosfilt
 
-    from agents.gains import DecisionWindow
+    from agents.tasks.gain_schedule import DecisionWindow
     from ehss_gym.highpass import high_pass
 
     b, a = high_pass(10.0, 1e-3)
@@ -225,7 +225,7 @@ def test_submission_policy_reproduces_the_env_commands(tmp_path):
 
 
 def test_study_draws_fresh_scenarios_never_a_suite():
-    from agents.gains_study import fresh_scenarios, suite_for
+    from agents.studies.gain_schedule import fresh_scenarios, suite_for
     from ehss_gym.benchmark.suite import load_suite
 
     assert suite_for("ehss_gym/EHSS-v0") == "wide" and suite_for(TASK) == "realistic"
@@ -238,7 +238,7 @@ def test_study_draws_fresh_scenarios_never_a_suite():
 
 
 def test_log_mean_tracking_scores_the_decisions_mean_error():
-    from agents.residual import tracking_reward
+    from agents.tasks.residual import tracking_reward
 
     env = GainScheduleVectorEnv(2, task=TASK, gains={"tracking": "log_mean", "decision_rate": 100}, duration=0.5)
     errors = []

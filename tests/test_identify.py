@@ -1,4 +1,4 @@
-"""The gain-identification study (`agents.identify`): out-of-sample selectors that never see a held-out scenario's
+"""The gain-identification study (`agents.studies.identify`): out-of-sample selectors that never see a held-out scenario's
 outcome, the reachable gain sets, and one small study end to end."""
 
 import json
@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from agents import identify
-from agents.gains import GainScheduleConfig
-from agents.tune import grid
+from agents.studies import identify
+from agents.rivals.grid import grid
+from agents.tasks.gain_schedule import GainScheduleConfig
 
 REALISTIC = "ehss_gym/EHSS-Realistic-v0"
 

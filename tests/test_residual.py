@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ehss_gym
-from agents.residual import (
+from agents.tasks.residual import (
     FEEDBACK_ENTRIES,
     AppliedResidual,
     ResidualConfig,

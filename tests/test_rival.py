@@ -11,9 +11,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents import gainsets as G
-from agents import oracle as O
-from agents import rival as R
+from agents.rivals import gainsets as G
+from agents.studies import gain_bound as O
+from agents.rivals import tpe as R
 from baselines import list_rivals, make_policy
 from baselines import tuned as T
 from ehss_gym import cli

@@ -1,4 +1,4 @@
-"""`agents.sb3_vecenv`: the native vector env under SB3 behaves as `DummyVecEnv` of single envs, and trains."""
+"""`agents.sb3.vecenv`: the native vector env under SB3 behaves as `DummyVecEnv` of single envs, and trains."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
 import ehss_gym  # noqa: F401  (registers the env ids)
-from agents.sb3_vecenv import SB3VecEnv, make_sb3_vec_env
+from agents.sb3.vecenv import SB3VecEnv, make_sb3_vec_env
 
 ENV_ID = "ehss_gym/EHSS-v0"  # randomised plant, references and sensor noise: every seed matters
 DURATION = 0.03  # s: 30 steps at 1 kHz, so that episodes end often

@@ -337,7 +337,7 @@ def test_a_network_the_forward_pass_cannot_compute_is_refused_on_one_line(sac_zi
 
 
 def test_only_sb3_algorithms_are_exported(tmp_path: Path) -> None:
-    from agents.caps import CapsSAC
+    from agents.sb3.caps import CapsSAC
 
     assert submissions.model_algorithm(CapsSAC("MlpPolicy", gym.make(ENV_ID), device="cpu")) == "SAC"
     with pytest.raises(ValueError, match=r"model must be one of \['SAC', 'TD3', 'PPO', 'TQC'\], got object"):

@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 import ehss_gym
-from agents import aggregate as A
-from agents import sweep as S
+from agents.sweep import aggregate as A
+from agents.sweep import stages as S
 from agents import train as T
 from baselines.tuned import strongest
 from ehss_gym.cli import main

@@ -1,4 +1,5 @@
-"""`ehss-gym bench`: runs end to end and writes what it prints (timings themselves are never asserted)."""
+"""`ehss-gym throughput` (alias `bench`): runs end to end and writes what it prints (timings themselves are never
+asserted)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from ehss_gym.vector_env import EHSSVectorEnv
 
 def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     json_path, md_path = tmp_path / "bench.json", tmp_path / "bench.md"
-    assert main(["bench", "--seconds", "0.05", "--sizes", "1", "4", "--quiet", "--json", str(json_path),
+    assert main(["throughput", "--seconds", "0.05", "--sizes", "1", "4", "--quiet", "--json", str(json_path),
                  "--markdown", str(md_path)]) == 0
     result = json.loads(json_path.read_text())
     rates = result["steps_per_second"]
@@ -73,7 +74,7 @@ def test_each_breakdown_variant_takes_away_what_it_names():
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["bench", "--seconds", "0"], "argument --seconds: expected a finite number > 0, got '0'"),
+    (["throughput", "--seconds", "0"], "argument --seconds: expected a finite number > 0, got '0'"),
     (["bench", "--sizes", "0"], "argument --sizes: expected an integer >= 1, got '0'"),
 ])
 def test_bench_rejects_bad_arguments(argv, message, capsys):

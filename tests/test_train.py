@@ -166,7 +166,7 @@ def test_gain_schedule_run_from_its_hyperparams_file(tmp_path, normalize):
 
 
 def test_caps_key_trains_caps_sac_and_exports_as_sac(hyperparams, tmp_path):
-    from agents.caps import CapsSAC
+    from agents.sb3.caps import CapsSAC
 
     path = hyperparams("sac")
     hp = yaml.safe_load(path.read_text())

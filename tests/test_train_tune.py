@@ -6,7 +6,7 @@ import json
 import gymnasium as gym
 import pytest
 
-from agents import tune as U
+from agents.rivals import grid as U
 from baselines import list_rivals, make_policy
 from baselines.tuned import GAINS_FILE, tuned_gains
 from ehss_gym.benchmark.submissions import load_policy

@@ -1,4 +1,4 @@
-# PPO on the gain-scheduling task at 10 decisions/s (the decision-rate study of agents/gains_study.py), in
+# PPO on the gain-scheduling task at 10 decisions/s (the decision-rate study of agents/studies/gain_schedule.py), in
 # rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; the budget is 10M
 # plant steps (`n_timesteps` decisions of 1000/10 plant steps); gamma gives a 1 s horizon.
 ehss_gym/EHSS-GainSchedule-v0:

@@ -1,5 +1,5 @@
 # PPO on the gain-scheduling task at 50 decisions/s rewarded per decade of each decision's mean abs(e)
-# (tracking: log_mean; the reward ablation of agents/gains_study.py), in
+# (tracking: log_mean; the reward ablation of agents/studies/gain_schedule.py), in
 # rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; the budget is 10M
 # plant steps (`n_timesteps` decisions of 1000/50 plant steps); gamma gives a 1 s horizon.
 ehss_gym/EHSS-GainSchedule-v0:

@@ -1,5 +1,5 @@
 # PPO on the gain-scheduling task at 50 decisions/s with a wider initial exploration (log_std_init -1: the
-# exploration ablation of agents/gains_study.py; the rate study uses -2), in
+# exploration ablation of agents/studies/gain_schedule.py; the rate study uses -2), in
 # rl-baselines3-zoo's format (see agents/train.py for the ehss_gym keys). 256 native envs; the budget is 10M
 # plant steps (`n_timesteps` decisions of 1000/50 plant steps); gamma gives a 1 s horizon.
 ehss_gym/EHSS-GainSchedule-v0:

@@ -1,4 +1,4 @@
-# PPO over many native envs (agents.sb3_vecenv): 256 envs share one batched plant step and one batched base
+# PPO over many native envs (agents.sb3.vecenv): 256 envs share one batched plant step and one batched base
 # controller, so a rollout of 256 x 64 decisions costs little more than 64 single steps; 5 epochs of
 # minibatches of 2048 per rollout (40 gradient steps). A residual with a 5 ms low-pass, its state in the observation.
 ehss_gym/EHSS-Residual-v0:

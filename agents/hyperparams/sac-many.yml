@@ -1,4 +1,4 @@
-# Soft Actor-Critic with many native envs per gradient step (agents.sb3_vecenv): 128 envs step together and
+# Soft Actor-Critic with many native envs per gradient step (agents.sb3.vecenv): 128 envs step together and
 # every vector step (128 decisions) is followed by one gradient step on a batch of 256, so the learner no longer
 # sets the pace of the envs (the committed sac.yml: 4 envs, one update per decision).
 ehss_gym/EHSS-Residual-v0:

@@ -84,7 +84,8 @@ ALGORITHMS = {"SAC": ("stable_baselines3.sac.policies", "SACPolicy"),
               "TQC": ("sb3_contrib.tqc.policies", "TQCPolicy")}
 
 #: wrapper name -> "module:factory" of an ehss-gym policy wrapper (see the module docstring)
-WRAPPERS = {"residual": "agents.residual:policy_from_submission", "gains": "agents.gains:policy_from_submission"}
+WRAPPERS = {"residual": "agents.tasks.residual:policy_from_submission",
+            "gains": "agents.tasks.gain_schedule:policy_from_submission"}
 
 #: policy_kwargs accepted from `data`: passed to the policy class (plain JSON scalars only) ...
 _POLICY_KWARGS = {"use_sde", "log_std_init", "use_expln", "clip_mean", "squash_output", "full_std",
@@ -521,7 +522,7 @@ def normalization_metadata(vec_normalize: Any) -> dict[str, Any]:
 
 
 def model_algorithm(model: Any) -> str:
-    """The `ALGORITHMS` name of an SB3 model; a subclass (e.g. agents.caps.CapsSAC, whose policy is SAC's) is the
+    """The `ALGORITHMS` name of an SB3 model; a subclass (e.g. agents.sb3.caps.CapsSAC, whose policy is SAC's) is the
     algorithm it extends. Raises ValueError for any other model."""
     algo = next((c.__name__ for c in type(model).__mro__ if c.__name__ in ALGORITHMS), type(model).__name__)
     if algo not in ALGORITHMS:

@@ -1,0 +1,11 @@
+# The 250 Hz residual group on eso-arise-tuned-realistic trained by agents/sweeps/main.yml, scored on 64
+# training scenarios of EHSS-Realistic-v0 (not a suite), every seed:
+#   ehss-gym study ablation agents/studies/plans/final-realistic-250hz.yml --out results/agents/ablations/final-realistic-250hz
+env_id: ehss_gym/EHSS-Realistic-v0
+base: eso-arise-tuned-realistic
+timesteps: 3000000
+seeds: [0, 1, 2, 3, 4]
+scenarios: 64
+scenario_seed: 3000017
+variants:
+  residual-ppo-250hz-realistic: {algo: ppo, runs: results/agents/runs/residual-ppo-250hz-realistic}

@@ -1,0 +1,12 @@
+# Round 3 (issue 11): the residual of the final groups (agents/hyperparams/residual-ppo.yml, c_du 0.02) on top
+# of the stronger TPE rival, at 3M decisions (the 1M learning curves of the robust residual were still falling),
+# scored on 64 training scenarios of EHSS-Robust-v0 (not a suite):
+#   ehss-gym study ablation agents/studies/plans/round3-robust.yml --out results/agents/ablations/round3-robust
+env_id: ehss_gym/EHSS-Robust-v0
+base: eso-arise-tpe
+timesteps: 3000000
+seeds: [0]
+scenarios: 64
+scenario_seed: 3000017
+variants:
+  ppo-du02-tpe: {algo: ppo, hyperparams: residual-ppo.yml}

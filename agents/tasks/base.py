@@ -1,0 +1,258 @@
+"""What the residual task (`agents.tasks.residual`) and the gain-scheduling task (`agents.tasks.gain_schedule`)
+share: both compose a plant vector env (`ehss_gym.EHSSVectorEnv`) with a baseline controller (`baselines`) that
+runs inside the env at the plant rate while an agent decides every `hold` plant steps.
+
+- the plant: `plant_kwargs` (a registered plant task's kwargs), `open_plant` (the batch a task steps),
+  `decision_hold` (plant steps per decision);
+- the plant observation: `PlantObservation`, the measured signals and the ESO-ARISE base's internal signals,
+  scaled as the residual task's docstring table says;
+- Gymnasium's contract: `SingleEnv` (a task's vector env with one env as a single env), `step_info`,
+  `merge_final_info`, `refuse_partial_reset`;
+- checks: `check_number`, `config_from_dict` (a task config from a dict, with errors naming the bad field),
+  `check_network_spaces` (a submitted network against the task's spaces);
+- `tracking_reward`, the tracking term both rewards are built on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+DEFAULT_TASK = "ehss_gym/EHSS-v0"
+
+
+#: reference amplitude [m] and angular frequency [rad/s] that scale x_d and its derivatives
+_REF_AMPLITUDE, _REF_OMEGA = 0.01, 4.0 * np.pi
+
+
+def check_number(config: Any, name: str, positive: bool) -> None:
+    """Raise `ValueError` naming `config`'s field `name` unless it is a finite real number >= 0 (> 0 if
+    `positive`)."""
+    value = getattr(config, name)
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value)
+            or value < 0 or (positive and value == 0)):
+        raise ValueError(f"{type(config).__name__}.{name} must be a finite number {'> 0' if positive else '>= 0'}, "
+                         f"got {value!r}")
+
+
+def config_from_dict(cls: type, d: Any) -> Any:
+    """The dataclass `cls` from `d` (an instance of it, returned as is, or a dict of its fields); anything else,
+    or unknown fields, raise an error naming them."""
+    if isinstance(d, cls):
+        return d
+    if not isinstance(d, dict):
+        raise TypeError(f"a {cls.__name__} must be given as one or as a dict, got {type(d).__name__}")
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} field(s) {sorted(unknown)}")
+    return cls(**d)
+
+
+def decision_hold(control_rate: float, decision_rate: float) -> int:
+    """Plant steps per decision at the plant's `control_rate` [Hz] for `decision_rate` decisions/s."""
+    ratio = control_rate / decision_rate
+    hold = int(round(ratio))
+    if hold < 1 or abs(ratio - hold) > 1e-9 * ratio:
+        raise ValueError(f"decision_rate {decision_rate!r} Hz must divide the control rate {control_rate!r} Hz")
+    return hold
+
+
+def tracking_reward(error: np.ndarray, config: Any) -> np.ndarray:
+    """max(0, log10(e_max / sqrt(e^2 + eps^2))) for the true tracking error `error` [m]: 1 per decade."""
+    e = np.asarray(error, dtype=np.float64)
+    return np.maximum(0.0, np.log10(config.e_max) - 0.5 * np.log10(e * e + config.eps * config.eps))
+
+
+def _symlog(y: np.ndarray) -> np.ndarray:
+    return np.sign(y) * np.log10(1.0 + np.abs(y))
+
+
+class PlantObservation:
+    """What the residual and gain-scheduling observations share: the plant's measured signals and the ESO-ARISE
+    base's internal signals, scaled as the residual module docstring's table says (error ... ref_3, z3 ...
+    alpha_4). A subclass lists its `names` and `bound` (`_plant_names()`, `_internal_names()` and its own) and
+    calls `_finish()`."""
+
+    def __init__(self, plant: Any, base: Any, e0: float) -> None:
+        unwrapped = plant.unwrapped
+        self.index = unwrapped.obs_index
+        self.sensors = unwrapped.config.sensors
+        p = unwrapped.config.params
+        self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
+        self.e0 = e0
+        self.base = base
+        self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
+        # raw units mm, mm/s, ... -> SI, divided by A w^k
+        self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
+
+    def _plant_names(self) -> tuple[list[str], list[float]]:
+        names, bounds = ["error", "x"], [10.0, 2.0]
+        if self.sensors != "position":
+            names += ["P1", "P2", "P_L"]
+            bounds += [2.0, 2.0, 2.0]
+        return names + ["ref_0", "ref_1", "ref_2", "ref_3"], bounds + [10.0] * 4
+
+    @staticmethod
+    def _internal_names() -> tuple[list[str], list[float]]:
+        return (["z3", "de_hat", "dde_hat", "dist", "alpha_1", "alpha_2", "alpha_3", "alpha_4"],
+                [10.0] * 4 + [1.0] * 4)
+
+    def _finish(self, names: list[str], bounds: list[float]) -> None:
+        self.names = names
+        self.bound = np.array(bounds)
+        self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
+
+    def _plant_columns(self, raw: np.ndarray) -> list[np.ndarray]:
+        """error, x, (P1, P2, P_L), ref_0..3 of raw plant observations (N, n_raw) in float64."""
+        ix = self.index
+        e = raw[:, ix["error"]] * 1e-6
+        cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
+        if self.sensors != "position":
+            p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
+            cols += [p1, p2, p1 - p2]
+        ref = raw[:, self._ref_cols] * self._ref_scale
+        return cols + [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3]]
+
+    def _internal_columns(self, raw: np.ndarray) -> list[np.ndarray]:
+        """z3, de_hat, dde_hat, dist, alpha_1..4 from the ESO-ARISE base's current state."""
+        ix, b = self.index, self.base
+        xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
+        z = b.eso.z
+        v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
+        w0 = b.eso.omega0
+        alpha = b.alpha_hat
+        span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
+        cols = [_symlog(b.z3 / (b.k1 * b.k2 * self.e0)), _symlog((v_hat - xd1) / (self.e0 * w0)),
+                _symlog((a_hat - xd2) / (self.e0 * w0**2)), alpha[:, 0] * z[3] / self.u_max]
+        return cols + list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
+
+    def _clipped(self, cols: list[np.ndarray]) -> np.ndarray:
+        return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
+
+
+def open_plant(env: VectorEnv, num_envs: int, task: str, autoreset_mode: str | AutoresetMode,
+               plant_kw: dict[str, Any], decision_rate: float) -> None:
+    """Give a task's vector env `env` its plant: `plant` (an `ehss_gym.EHSSVectorEnv` of the plant task `task`
+    with SAME_STEP autoreset), `task`, `num_envs`, `config` (the plant's), `hold` (plant steps per decision at
+    `decision_rate` [Hz], which must divide the episode) and `render_mode`."""
+    from ehss_gym import EHSSVectorEnv
+
+    name = type(env).__name__
+    if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
+        raise ValueError(f"{name} autoresets in the same step only, got autoreset_mode={autoreset_mode!r}")
+    env.task = task
+    env.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
+    env.num_envs = env.plant.num_envs
+    env.config = env.plant.config
+    env.hold = decision_hold(env.config.control_rate, decision_rate)
+    if env.config.max_steps % env.hold:
+        raise ValueError(f"the episode ({env.config.max_steps} plant steps) must be a whole number of "
+                         f"decisions of {env.hold} steps")
+    env.render_mode = None
+
+
+def refuse_partial_reset(env: VectorEnv, options: dict[str, Any] | None) -> None:
+    """A partial reset would advance the other envs' base controllers by one extra call: refuse it."""
+    if options is not None and "reset_mask" in options:
+        raise ValueError(f"{type(env).__name__}.reset does not take 'reset_mask'; valid options: ['scenario']")
+
+
+def step_info(info: dict[str, Any], ended: np.ndarray, final_obs: np.ndarray, final_info: dict[str, Any]
+              ) -> dict[str, Any]:
+    """The plant's last step info without its own final entries, with the decision's `final_obs` and
+    `final_info` of the envs that `ended` during it."""
+    info = {key: value for key, value in info.items()
+            if key not in ("final_obs", "_final_obs", "final_info", "_final_info")}
+    if ended.any():
+        info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
+        info["final_info"], info["_final_info"] = final_info, ended.copy()
+    return info
+
+
+def plant_kwargs(task: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The registered kwargs of the plant task `task`, updated with `overrides`."""
+    import ehss_gym  # noqa: F401  (registers the plant tasks)
+
+    try:
+        spec = gym.spec(task)
+    except gym.error.Error as err:
+        raise ValueError(f"task must be a registered ehss_gym plant task id, got {task!r}") from err
+    if spec.vector_entry_point != "ehss_gym.vector_env:EHSSVectorEnv":
+        raise ValueError(f"task {task!r} is not an ehss_gym plant task (its vector entry point is "
+                         f"{spec.vector_entry_point!r})")
+    return {**spec.kwargs, **(overrides or {})}
+
+
+def merge_final_info(acc: dict[str, Any], new: dict[str, Any], ended: np.ndarray, n: int) -> dict[str, Any]:
+    """`acc` with the plant's final info of the envs in `ended` (envs may end at different plant steps)."""
+    for key, value in new.items():
+        if key.startswith("_") or not isinstance(value, np.ndarray) or value.shape[:1] != (n,):
+            continue
+        if key not in acc:
+            acc[key] = value.copy()
+        else:
+            acc[key][ended] = value[ended]
+    return acc
+
+
+class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A task's vector env with one env as a single Gymnasium env (`vector`); info as the vector env's, with
+    scalars instead of arrays of one. A subclass sets `step_info_keys`: the vector env's own info entries, kept
+    beside the plant's final info when an episode ends."""
+
+    metadata = {"render_modes": []}
+    step_info_keys: tuple[str, ...] = ()
+
+    def __init__(self, vector: VectorEnv) -> None:
+        self.vector = vector
+        self.config, self.hold = vector.config, vector.hold
+        self.observation_space = vector.single_observation_space
+        self.action_space = vector.single_action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        obs, info = self.vector.reset(seed=seed, options=options)
+        return obs[0], _first(info)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
+        if terminated[0] or truncated[0]:
+            obs = info["final_obs"]
+            info = {**info["final_info"], **{key: info[key] for key in self.step_info_keys}}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+
+def _first(info: dict[str, Any]) -> dict[str, Any]:
+    """The entries of env 0 of a vector info (scalars), nested dicts included; masks dropped."""
+    out = {}
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        if isinstance(value, dict):
+            out[key] = _first(value)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1:
+            item = value[0]
+            out[key] = item.item() if isinstance(item, np.generic) else item
+        else:
+            out[key] = value
+    return out
+
+
+def check_network_spaces(sb3_policy: Any, task: str, observer: PlantObservation, action_space: spaces.Box,
+                         action_names: list[str]) -> None:
+    """Raise `ValueError` unless the network's declared observation and action spaces (if any) are the task's."""
+    for label, ours, names in (("observation", observer.space, observer.names), ("action", action_space,
+                                                                                 action_names)):
+        theirs = getattr(sb3_policy, f"{label}_space", None)
+        if theirs is not None and (theirs.shape != ours.shape or not np.array_equal(theirs.low, ours.low)
+                                   or not np.array_equal(theirs.high, ours.high)):
+            raise ValueError(f"the network's {label} space {theirs} is not the {task} task's {ours} "
+                             f"(entries: {names})")
+
+
