@@ -37,7 +37,7 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     window), and "iqm", "median" [m], "mean_log10" (mean of log10 of the scored error in m), "failures"
     (share), "limit_cycle_rate" (share), "median_u_hf_rms", "median_u_tv_per_s".
     """
-    from agents.tasks.residual import plant_kwargs
+    from agents.tasks.base import plant_kwargs
     from ehss_gym import EHSSVectorEnv
 
     plant = EHSSVectorEnv(n, **plant_kwargs(env_id, env_kwargs))

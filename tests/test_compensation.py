@@ -10,7 +10,7 @@ from scipy.signal import lfilter
 from test_dither import _observations as _dither_observations
 
 from agents.studies import compensation
-from agents.tasks.residual import plant_kwargs
+from agents.tasks.base import plant_kwargs
 from baselines import list_controllers, list_references, make_policy, tuned
 from ehss_gym import EHSSVectorEnv
 from ehss_gym.benchmark.submissions import SubmissionError, load_policy

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.studies import dither
-from agents.tasks.residual import plant_kwargs
+from agents.tasks.base import plant_kwargs
 from baselines import make_policy
 from ehss_gym import EHSSVectorEnv
 

@@ -238,7 +238,7 @@ def test_study_draws_fresh_scenarios_never_a_suite():
 
 
 def test_log_mean_tracking_scores_the_decisions_mean_error():
-    from agents.tasks.residual import tracking_reward
+    from agents.tasks.base import tracking_reward
 
     env = GainScheduleVectorEnv(2, task=TASK, gains={"tracking": "log_mean", "decision_rate": 100}, duration=0.5)
     errors = []

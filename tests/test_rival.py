@@ -1,5 +1,5 @@
-"""The TPE rival and the oracle reference: batched gain sets score exactly as the evaluator, the TPE study is
-reproducible and resumes to the same trials, limit cycles cost the objective, the oracle keeps each scenario's
+"""The TPE rival and the best-gains bound: batched gain sets score exactly as the evaluator, the TPE study is
+reproducible and resumes to the same trials, limit cycles cost the objective, the bound keeps each scenario's
 minimum."""
 
 import dataclasses
@@ -33,7 +33,7 @@ def _short_suite(name: str, indices: list[int], t1: float):
 
 def test_gain_sets_in_one_batch_score_as_the_evaluator():
     """Each block of the batch is the episode `ehss_gym.benchmark.run_episodes` gives for that gain set alone
-    (the oracle's numbers are the leaderboard's); the second block checks the block placement."""
+    (the bound's numbers are the leaderboard's); the second block checks the block placement."""
     suite = _short_suite("realistic", [0, 5, 9], 1.6)
     alone = run_episodes(suite, "eso-arise", range(3))
     batched = G.run_gain_sets(suite.env_kwargs, suite.entries, [{"omega0": 30.0, "k3": 0.01}, {}])
@@ -95,7 +95,7 @@ def test_tune_tpe_without_optuna_names_the_extra(monkeypatch, tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
-def test_oracle_picks_each_scenarios_minimum():
+def test_gain_bound_picks_each_scenarios_minimum():
     per_set = [[_episode(3.0), _episode(1.0), _episode(2.0)],
                [_episode(1.0), _episode(0.5, failure="stroke_end"), _episode(2.0)],
                [_episode(2.0), _episode(4.0), _episode(1.5)]]
@@ -108,22 +108,22 @@ def test_oracle_picks_each_scenarios_minimum():
     assert O.pick(per_set) == [1, 0, 2]
 
 
-def test_oracle_on_a_suite(monkeypatch):
+def test_gain_bound_on_a_suite(monkeypatch):
     suite = _short_suite("robust", [0, 1, 2, 3], 1.5)
     sets = [{"omega0": 560.0, "k3": 0.08, "kr": 0.012}, {"omega0": 25.0, "k3": 0.01, "kr": 0.0015}]
     monkeypatch.setattr(O, "grid", lambda: sets)
     monkeypatch.setattr("ehss_gym.benchmark.suite.load_suite", lambda name: suite)
     monkeypatch.setattr("baselines.tuned.tuned_gains", lambda env_id: sets[0])
-    result = O.oracle("robust", chunk=1, progress=False)
+    result = O.gain_bound("robust", chunk=1, progress=False)
     each = G.run_gain_sets(suite.env_kwargs, suite.entries, sets)
     for i, row in enumerate(result["scenarios"]):
         assert row["mu_mm"] == min(each[0][i]["mu_mm"], each[1][i]["mu_mm"])
         assert row["smooth"]["mu_mm"] == each[row["smooth"]["grid_index"]][i]["mu_mm"] >= row["mu_mm"]
         assert row["gains"] == sets[row["grid_index"]]
     assert result["rival"]["gains"] == sets[0]
-    assert result["oracle"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
-    assert result["rival"]["oracle_vs_rival"]["ratio"] <= 1.0
-    assert "ORACLE" in result["label"] and "bound" in O.table([result])
+    assert result["bound"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
+    assert result["rival"]["bound_vs_rival"]["ratio"] <= 1.0
+    assert "BEST-GAINS BOUND" in result["label"] and "bound" in O.table([result])
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,7 @@ def training_scenarios(env_id: str, n: int, seed: int, env_kwargs: dict[str, Any
     """The n scenarios that `reset(seed=seed)` draws on n envs of the registered plant task `env_id`, as
     (env kwargs, entries), entries in a suite's form: {"label", "scenario" (`Scenario.to_dict()`),
     "window" [TRANSIENT, duration]} (the suites' transient, `ehss_gym.benchmark.suite.TRANSIENT`)."""
-    from agents.tasks.residual import plant_kwargs
+    from agents.tasks.base import plant_kwargs
     from ehss_gym import EHSSVectorEnv
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:

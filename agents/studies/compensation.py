@@ -56,7 +56,7 @@ def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARI
 
     from agents.episodes import run_scenarios, scored_errors
     from agents.rivals.tpe import HOLDOUT_SCENARIOS, HOLDOUT_SEED
-    from agents.tasks.residual import plant_kwargs
+    from agents.tasks.base import plant_kwargs
     from baselines import make_policy
     from ehss_gym import EHSSVectorEnv
     from ehss_gym.benchmark.scoring import paired_ratio

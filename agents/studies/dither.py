@@ -63,7 +63,7 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
 
     from agents.episodes import run_scenarios, scored_errors
     from agents.rivals.gainsets import training_scenarios
-    from agents.tasks.residual import plant_kwargs
+    from agents.tasks.base import plant_kwargs
     from baselines import make_policy
     from ehss_gym import EHSSVectorEnv
     from ehss_gym.benchmark.scoring import paired_ratio

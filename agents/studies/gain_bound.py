@@ -1,4 +1,4 @@
-"""The oracle-gains reference: for each scenario of a benchmark suite, the best of `agents.rivals.grid.grid()`'s 60
+"""The best-gains bound: for each scenario of a benchmark suite, the best of `agents.rivals.grid.grid()`'s 60
 ESO-ARISE gain sets, chosen by looking at that scenario's outcome.
 
 This is a bound, not a policy: no controller can know the outcome before the episode, so it is never a
@@ -7,14 +7,14 @@ headroom of a gain scheduler that picks ESO-ARISE's gains from what it observes:
 fixed gain set is below the rival's one gain set per distribution.
 
 Every gain set runs on every scenario of the suite (`agents.rivals.gainsets.run_gain_sets`, batched); per scenario the
-oracle keeps the episode with the lowest scored mean |e| (`ehss_gym.benchmark.scoring.scored_error`: failures
-count as the half stroke; ties go to the earlier gain set of the grid), and the oracle without limit cycles the
+bound keeps the episode with the lowest scored mean |e| (`ehss_gym.benchmark.scoring.scored_error`: failures
+count as the half stroke; ties go to the earlier gain set of the grid), and the bound without limit cycles the
 lowest among the episodes the benchmark does not flag as limit cycles (the bound of a scheduler that must not
 chatter; where every gain set chatters, the lowest of all). Their IQM (with the bootstrap interval),
 failure and limit-cycle rates are computed by the functions the leaderboard uses (`ehss_gym.benchmark.scoring`),
 and so are those of the suite's grid rival (the winner of `ehss-gym tune` on the suite's training distribution,
 a point of the grid) and of the best single gain set in hindsight (the grid point with the lowest IQM on the
-suite: also an oracle).
+suite: also chosen in hindsight).
 """
 
 from __future__ import annotations
@@ -60,9 +60,9 @@ def stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "median_u_hf_rms": float(np.median([ep["u_hf_rms"] for ep in episodes]))}
 
 
-def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[str, Any]:
-    """The oracle of suite `suite_name` (module docstring): per scenario the chosen gain set and its episode,
-    and the aggregates of the oracle, the grid rival and the best single gain set in hindsight."""
+def gain_bound(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[str, Any]:
+    """The best-gains bound of suite `suite_name` (module docstring): per scenario the chosen gain set and its episode,
+    and the aggregates of the bound, the grid rival and the best single gain set in hindsight."""
     from tqdm import tqdm
 
     from baselines.tuned import tuned_gains
@@ -71,7 +71,7 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
     suite = load_suite(suite_name)
     sets = grid()
     per_set: list[list[dict[str, Any]]] = []
-    for first in tqdm(range(0, len(sets), chunk), desc=f"oracle {suite_name}", unit="batch",
+    for first in tqdm(range(0, len(sets), chunk), desc=f"gain bound {suite_name}", unit="batch",
                       disable=not progress):
         per_set += run_gain_sets(suite.env_kwargs, suite.entries, sets[first:first + chunk])
     chosen, calm = pick(per_set), pick(per_set, smooth=True)
@@ -84,11 +84,11 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
     e = scored_error(episodes)
     out = {
         "suite": suite_name, "sha256": suite.sha256, "training_env": env_id,
-        "label": "ORACLE: per scenario the best of the 60 grid gain sets, chosen by looking at the outcome "
+        "label": "BEST-GAINS BOUND: per scenario the best of the 60 grid gain sets, chosen by looking at the outcome "
                  "(a bound on what a gain scheduler could reach, not a policy)",
         "grid": sets,
-        "oracle": {**stats(episodes), "distinct_gain_sets": len(set(chosen))},
-        "oracle_smooth": {**stats(calm_episodes), "distinct_gain_sets": len(set(calm))},
+        "bound": {**stats(episodes), "distinct_gain_sets": len(set(chosen))},
+        "bound_without_limit_cycles": {**stats(calm_episodes), "distinct_gain_sets": len(set(calm))},
         "best_single_in_hindsight": {"gains": sets[single], **stats(per_set[single])},
         "rival": None,
         "scenarios": [{"index": ep["index"], "label": ep["label"], "grid_index": k, "gains": sets[k],
@@ -98,8 +98,8 @@ def oracle(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> dict[s
     }
     if rival is not None:
         r = scored_error(per_set[rival])
-        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "oracle_vs_rival": paired_ratio(e, r),
-                        "oracle_smooth_vs_rival": paired_ratio(scored_error(calm_episodes), r)}
+        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "bound_vs_rival": paired_ratio(e, r),
+                        "bound_without_limit_cycles_vs_rival": paired_ratio(scored_error(calm_episodes), r)}
     return out
 
 
@@ -111,23 +111,23 @@ def _line(name: str, s: dict[str, Any]) -> str:
 
 
 def table(results: Sequence[dict[str, Any]]) -> str:
-    """A markdown table of oracle results (one block of rows per suite)."""
-    lines = ["# The oracle-gains reference (a bound, not a policy)", "",
+    """A markdown table of best-gains bounds (one block of rows per suite)."""
+    lines = ["# The best-gains bound (a bound, not a policy)", "",
              "Per scenario of each suite, the best of `agents.rivals.grid.grid()`'s 60 ESO-ARISE gain sets, chosen by "
              "looking at the outcome; no controller can do this, so it is never a leaderboard entry. Errors: "
              "the scored mean |e| after the transient (failures count as 50 mm), IQM with its 95 % bootstrap "
-             "interval, as the leaderboard. `ehss-gym oracle --suite all --out results/agents/oracle` writes it.",
+             "interval, as the leaderboard. `ehss-gym study gain-bound --suite all --out results/agents/gain-bound` writes it.",
              "", "| suite, gains | IQM [um] | median [um] | failures | limit cycles | median u_hf_rms |",
              "|---|---|---|---|---|---|"]
     for res in results:
         name = res["suite"]
-        lines.append(_line(f"**{name}: oracle** ({res['oracle']['distinct_gain_sets']} distinct gain sets)",
-                           res["oracle"]))
-        lines.append(_line(f"**{name}: oracle without limit cycles** "
-                           f"({res['oracle_smooth']['distinct_gain_sets']} distinct gain sets)", res["oracle_smooth"]))
+        lines.append(_line(f"**{name}: best-gains bound** ({res['bound']['distinct_gain_sets']} distinct gain sets)",
+                           res["bound"]))
+        lines.append(_line(f"**{name}: best-gains bound without limit cycles** "
+                           f"({res['bound_without_limit_cycles']['distinct_gain_sets']} distinct gain sets)", res["bound_without_limit_cycles"]))
         if res["rival"] is not None:
-            ratios = [res["rival"][key] for key in ("oracle_vs_rival", "oracle_smooth_vs_rival")]
-            lines.append(_line(f"{name}: grid rival {res['rival']['gains']} (paired ratio oracle / rival "
+            ratios = [res["rival"][key] for key in ("bound_vs_rival", "bound_without_limit_cycles_vs_rival")]
+            lines.append(_line(f"{name}: grid rival {res['rival']['gains']} (paired ratio bound / rival "
                                + ", without limit cycles ".join(f"{r['ratio']:.2f} [{r['ci95'][0]:.2f}, "
                                                                  f"{r['ci95'][1]:.2f}]" for r in ratios) + ")",
                                res["rival"]))
@@ -154,15 +154,15 @@ def main(argv: list[str] | None = None, prog: str = "ehss-gym study gain-bound")
 
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     parser.add_argument("--suite", choices=[*SUITES, "all"], default="all", help="suite (default all three)")
-    parser.add_argument("--out", default="results/agents/oracle", help="output folder")
+    parser.add_argument("--out", default="results/agents/gain-bound", help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     require("tqdm", "tools", prog)
     require("scipy", "tools", prog)
     for name in SUITES if args.suite == "all" else [args.suite]:
-        result = oracle(name, progress=not args.quiet)
+        result = gain_bound(name, progress=not args.quiet)
         path = write(result, args.out)
-        o = result["oracle"]
-        print(f"{name}: ORACLE IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
+        o = result["bound"]
+        print(f"{name}: best-gains bound IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
               f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
     return 0

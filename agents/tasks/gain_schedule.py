@@ -59,7 +59,7 @@ Per decision, over its plant steps k (e the true tracking error, u the command):
     r = mean_k max(0, log10(e_max / sqrt(e_k^2 + eps^2))) - (2 c_hf / p) log10(1 + (RMS_k(u_hf,k) / hf0)^p)
         - c_change |a - a_prev|^2      (p = `hf_power`, 2 by default)
 
-The tracking term is the residual task's (`agents.tasks.residual.tracking_reward`: one point per decade of error,
+The tracking term is the residual task's (`agents.tasks.base.tracking_reward`: one point per decade of error,
 `tracking="mean_log"`), or with `tracking="log_mean"` the same of the decision's mean abs(e),
 max(0, log10(e_max / sqrt(mean_k(abs(e_k))^2 + eps^2))): one point per decade of the error the benchmark scores
 (an episode's mean abs(e)), where the mean of logarithms also pays for time spent near zero error. The
