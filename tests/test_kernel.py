@@ -60,12 +60,12 @@ def _max_error_vs_dop853(params: PlantParams, command, duration: float) -> float
     return worst
 
 
-#: max |x_rk4 - x_dop853| [m] as the README's integrator table reports it: over 10 s with the default substeps,
-#: by (command, beta_e), and over 3 s of the square wave with 1, 2, 4 substeps, by beta_e. The tests hold the
+#: max |x_rk4 - x_dop853| [m] as the integrator table of docs/environment.md reports it: over 10 s with the default
+#: substeps, by (command, beta_e), and over 3 s of the square wave with 1, 2, 4 substeps, by beta_e. The tests hold the
 #: measurements within a factor TABLE_MARGIN of these, both ways, so that the table stays true.
-README_DEFAULT_SUBSTEPS = {("_square_input", 2e8): 3.3e-10, ("_smooth_input", 2e8): 1.4e-11,
+DOCS_DEFAULT_SUBSTEPS = {("_square_input", 2e8): 3.3e-10, ("_smooth_input", 2e8): 1.4e-11,
                            ("_square_input", 1.5e9): 8.2e-10, ("_smooth_input", 1.5e9): 1.0e-11}
-README_CONVERGENCE = {2e8: (5.4e-9, 3.3e-10, 2.0e-11), 1.5e9: (2.1e-7, 1.3e-8, 8.1e-10)}
+DOCS_CONVERGENCE = {2e8: (5.4e-9, 3.3e-10, 2.0e-11), 1.5e9: (2.1e-7, 1.3e-8, 8.1e-10)}
 TABLE_MARGIN = 1.5
 
 
@@ -74,13 +74,13 @@ TABLE_MARGIN = 1.5
 @pytest.mark.parametrize("command", [_square_input, _smooth_input])
 def test_rk4_matches_dop853_as_the_readme_reports_over_10_s(beta_e, command):
     """Open-loop commands that reverse sign (so the valve's sqrt switches branches), default substeps: under a
-    nanometre, and at the README's figure."""
+    nanometre, and at the figure of docs/environment.md."""
     params = PlantParams(beta_e=beta_e)
     worst = _max_error_vs_dop853(params, command, 10.0)
     print(f"{command.__name__} beta_e={beta_e:.1e}: substeps={params.substeps(1e-3)}, "
           f"max |x_rk4 - x_dop853| over 10 s = {worst:.2e} m")
     assert worst < 1e-9
-    reported = README_DEFAULT_SUBSTEPS[(command.__name__, beta_e)]
+    reported = DOCS_DEFAULT_SUBSTEPS[(command.__name__, beta_e)]
     assert reported / TABLE_MARGIN < worst < reported * TABLE_MARGIN
 
 
@@ -92,7 +92,7 @@ def test_rk4_converges_at_fourth_order(beta_e):
           + ", ".join(f"{e:.2e} m" for e in errors))
     # halving h divides a 4th-order global error by 16; allow for the sample-edge restarts and rounding
     assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10
-    for error, reported in zip(errors, README_CONVERGENCE[beta_e], strict=True):
+    for error, reported in zip(errors, DOCS_CONVERGENCE[beta_e], strict=True):
         assert reported / TABLE_MARGIN < error < reported * TABLE_MARGIN
 
 
