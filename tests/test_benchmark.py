@@ -85,6 +85,25 @@ def test_ray_backend_gives_the_local_results():
     assert _deterministic(sorted(ray_eps, key=lambda ep: ep["index"])) == local
 
 
+def test_run_tasks_yields_each_result_with_its_task_s_index_and_raises_a_worker_s_error():
+    """The one way work runs (the evaluator, the sweeps' training runs, reproduce): in this process lazily and in
+    order, in the local pool in the order the tasks finish, each result with the index of its task."""
+    calls = []
+    lazy = backends.run_tasks(lambda k: calls.append(k) or 2 ** k, [(0,), (1,), (2,)])
+    assert next(lazy) == (0, 1) and calls == [0]  # the next task waits for the caller (the evaluator checkpoints)
+    assert list(lazy) == [(1, 2), (2, 4)]
+    pooled = list(backends.run_tasks(pow, [(k,) for k in range(6)], workers=2, shared=(2,)))
+    assert sorted(pooled) == [(k, 2 ** k) for k in range(6)]
+    for workers in (1, 2):
+        with pytest.raises(ZeroDivisionError, match="cannot be raised to a negative power"):
+            list(backends.run_tasks(pow, [(2, 1), (0.0, -1), (2, 2)], workers=workers))
+    assert list(backends.run_tasks(pow, [], workers=2)) == []
+    with pytest.raises(ValueError, match=r"workers must be an integer >= 1, got 0"):
+        list(backends.run_tasks(pow, [(2, 1)], workers=0))
+    with pytest.raises(ValueError, match=r"backend must be one of \('local', 'ray'\), got 'dask'"):
+        list(backends.run_tasks(pow, [(2, 1)], backend="dask"))
+
+
 def test_an_interrupted_run_resumes_from_the_episodes_done(tmp_path, monkeypatch):
     suite = tiny_suite()
     full = evaluate(suite, "pi", out=tmp_path / "a", chunk=2, progress=False)

@@ -6,10 +6,11 @@ import json
 import re
 import sys
 
+import numpy as np
 import pytest
 
 from ehss_gym import cli
-from ehss_gym.benchmark.reproduce import ARTICLE, CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce, run_one
+from ehss_gym.benchmark.reproduce import ARTICLE, CASES, INDICES, POLICIES, SENSOR_SETTINGS, reproduce, run_all, run_one
 
 
 def test_reproduce_writes_valid_files(tmp_path):
@@ -39,6 +40,18 @@ def test_reproduce_writes_valid_files(tmp_path):
     assert len(pngs) == 20
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_reproduce_s_workers_give_the_in_process_runs_in_the_same_order():
+    """The runs finish in any order in the workers (`ehss_gym.benchmark.backends.run_tasks`); they come back in
+    the order they were started, every trace bit for bit as in this process."""
+    here, workers = run_all(0.02, jobs=1, progress=False), run_all(0.02, jobs=2, progress=False)
+    assert list(workers) == list(here) and len(here) == len(SENSOR_SETTINGS) * len(CASES) * len(POLICIES)
+    for key, trace in here.items():
+        assert trace["metrics"] == workers[key]["metrics"] and set(trace) == set(workers[key]), key
+        for name, value in trace.items():
+            if name != "metrics":  # NaN equals NaN here (the action before the first step)
+                np.testing.assert_array_equal(workers[key][name], value, err_msg=f"{key} {name}", strict=True)
 
 
 def test_cli_reproduce(tmp_path, capsys):

@@ -7,6 +7,7 @@ aggregate the groups across seeds (`agents.sweep.aggregate`); resumable at every
     seeds: [0, 1, 2, 3, 4]           # every group's seeds, unless the group names its own
     suites: [nominal, paper, robust, wide, realistic, held-out]
     resample: 777001                 # optional: fresh draws of those suites' distributions instead (below)
+                                     # (`agents.seeds.RESAMPLE_SEED`)
     groups:
       residual-ppo-realistic:        # the run folders are OUT/runs/<group>/s<seed>/
         algo: ppo                    # sac, td3 or ppo (`agents.train.ALGOS`)
@@ -22,7 +23,8 @@ Every option of a run lives in its hyperparameters file (`agents.train`), so a g
 ## Stages
 - **train**: runs without a `model.zip` are trained: a run with a checkpoint resumes from it, a run folder with
   no checkpoint yet (it died before its first one) starts again from scratch. Runs go to `--workers` local
-  processes (one torch thread each) or to Ray tasks (`--backend ray`, one CPU each).
+  processes (one torch thread each) or to Ray tasks (`--backend ray`, one CPU each), started as the evaluator's
+  (`ehss_gym.benchmark.backends.run_tasks`); each run is reported as it finishes.
 - **evaluate**: every finished model on every suite of the file (`ehss-gym evaluate`, resumable per episode
   chunk), and beside them the references each group is compared with: its base controller, the tuned rival of
   its training distribution (`baselines.tuned.strongest`) and the article's ESO-ARISE, into `OUT/eval/`.
@@ -31,7 +33,8 @@ Every option of a run lives in its hyperparameters file (`agents.train`), so a g
 With `resample: SEED` every suite is replaced by a fresh draw of the same size from its distribution
 (`ehss-gym evaluate --resample SEED`; the article's deterministic `paper` suites cannot be redrawn): a sweep
 that selects hyperparameters or compares variants (an ablation) does so on these, never on a benchmark suite's
-scenarios. SEED must differ from every suite's own seed.
+scenarios. SEED must differ from every suite's own seed; `agents.seeds.RESAMPLE_SEED` is the one kept for it
+(tests/test_seeds.py checks that every sweep file's `resample` is a resample seed of `agents.seeds.RANGES`).
 
 `--stage train|evaluate|report|all` (default all) runs one stage or all three in this order.
 """
@@ -42,7 +45,6 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -195,6 +197,8 @@ def train_all(sweep: Sweep, workers: int = 1, backend: str = "local", address: s
         f"{len(todo)} to train on {workers} {backend} worker(s)")
     if not todo:
         return []
+    from ehss_gym.benchmark.backends import run_tasks
+
     bar = None
     if progress:
         from ehss_gym.extras import require
@@ -202,7 +206,8 @@ def train_all(sweep: Sweep, workers: int = 1, backend: str = "local", address: s
         bar = require("tqdm", "tools", "progress bars").tqdm(total=len(todo), unit="run", desc="train")
     records = []
     try:
-        for record in _execute(todo, sweep.out, workers, backend, address):
+        for _, record in run_tasks(train_one, [(g, s, sweep.out) for g, s in todo], workers, backend, address,
+                                   label="ehss-gym sweep --backend ray"):
             records.append(record)
             say(f"  {record['run']}: trained ({record['from']}) in {record['wall_s']:.0f} s")
             if bar is not None:
@@ -211,25 +216,6 @@ def train_all(sweep: Sweep, workers: int = 1, backend: str = "local", address: s
         if bar is not None:
             bar.close()
     return records
-
-
-def _execute(todo: list[tuple[Group, int]], out: Path, workers: int, backend: str, address: str | None):
-    if backend == "ray":
-        from ehss_gym.benchmark.backends import ray_imap
-
-        yield from ray_imap(train_one, (), [(g, s, out) for g, s in todo], workers, address,
-                            "ehss-gym sweep --backend ray")
-    elif workers == 1:
-        for g, s in todo:
-            yield train_one(g, s, out)
-    else:
-        import multiprocessing
-
-        # spawned, not forked: torch and numba's threads do not survive a fork
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(train_one, g, s, out) for g, s in todo]
-            for future in as_completed(futures):
-                yield future.result()
 
 
 def rival_of(env_id: str) -> tuple[str, str] | None:

@@ -1,7 +1,11 @@
-"""Where the episodes run: in this process, in local worker processes, or on Ray.
+"""Where work runs: in this process, in local worker processes, or on Ray.
 
-All three call `ehss_gym.benchmark.runner.run_episodes` on chunks of scenario indices, and since that function is
-per-env exact (see its module), every split gives per-episode results identical to one batch. Chunks are
+`run_tasks` is the one way ehss-gym runs work in parallel: the evaluator's episode chunks (`run_chunks`), the
+sweeps' training runs (`agents.sweep.stages`) and `ehss-gym reproduce`'s runs all go through it, so every local
+pool starts its workers the same way (`worker_context`).
+
+`run_chunks` calls `ehss_gym.benchmark.runner.run_episodes` on chunks of scenario indices, and since that function
+is per-env exact (see its module), every split gives per-episode results identical to one batch. Chunks are
 contiguous slices; with `chunk=None` there is one chunk per worker (one batch when `workers=1`).
 """
 
@@ -13,7 +17,8 @@ import re
 import socket
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any
+from functools import partial
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -24,6 +29,10 @@ from .suite import Suite
 BACKENDS = ("local", "ray")
 #: how long a Ray head named by address may take to accept a connection [s]
 RAY_CONNECT_TIMEOUT_S = 10.0
+#: what the fork server of the local workers imports before it forks them (`worker_context`)
+WORKER_PRELOAD = ("ehss_gym.benchmark.runner",)
+
+T = TypeVar("T")
 
 
 def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[int]]:
@@ -34,10 +43,68 @@ def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[
     return [part.tolist() for part in np.array_split(np.asarray(indices, dtype=int), min(n_chunks, len(indices)))]
 
 
+def run_tasks(fn: Callable[..., T], tasks: Sequence[tuple[Any, ...]], workers: int = 1, backend: str = "local",
+              address: str | None = None, shared: tuple[Any, ...] = (), label: str = "--backend ray"
+              ) -> Iterator[tuple[int, T]]:
+    """Yield `(i, fn(*shared, *tasks[i]))` for every task, each as soon as it finishes.
+
+    Args:
+        fn: the work; a module-level (picklable) function unless it runs in this process.
+        tasks: the per-task arguments, one tuple per task.
+        workers: tasks run at once. 1 with the local backend runs them here, one after the other in their order
+            (lazily: task i+1 starts when the caller asks for the next result). More start a local process pool
+            (`worker_context`) of at most one process per task, or Ray tasks of one CPU each; their results come
+            in the order they finish, so callers that need the tasks' order put them back by `i`.
+        backend: "local" or "ray" (`ray.init(address=address)`; `address` None: the RAY_ADDRESS environment
+            variable if set, else a local instance with `workers` CPUs, shut down afterwards; an address that
+            accepts no connection is refused first, `check_reachable`).
+        shared: arguments common to every task, put before each task's own; Ray puts them in its object store
+            once.
+        label: names the option in the message that the `ray` extra is missing.
+
+    An exception of `fn` is raised here as it was raised in the worker. Tasks not yet started are then
+    cancelled (as when the caller stops iterating early); those running are waited for.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if not tasks:
+        return
+    if backend == "ray":
+        yield from _run_ray(fn, shared, tasks, workers, address, label)
+    elif workers == 1:
+        for i, args in enumerate(tasks):
+            yield i, fn(*shared, *args)
+    else:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=worker_context())
+        try:
+            futures = {pool.submit(fn, *shared, *args): i for i, args in enumerate(tasks)}
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def worker_context() -> multiprocessing.context.BaseContext:
+    """How every local worker starts (`run_tasks`): forked from a fork server that has imported the episode runner
+    and nothing else (`WORKER_PRELOAD`; spawned where there is no fork server). Forked from the calling process
+    itself, they hung forever once it had loaded an SB3 policy: torch's thread pool does not survive a fork. The
+    preload leaves torch out on purpose: classical policies never need it, and a worker that does (an SB3 zip, a
+    training run) imports it after its fork, in a process of its own. The server is started once per process and
+    keeps the preload it started with, so there is one preload for every caller; a pool costs a fork per worker,
+    not an interpreter's start-up and imports."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(WORKER_PRELOAD))
+    return context
+
+
 def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int = 1, backend: str = "local",
                address: str | None = None, on_steps: Callable[[int], None] | None = None
                ) -> Iterator[list[dict[str, Any]]]:
-    """Yield the episodes of each chunk as it finishes (in any order when run in parallel).
+    """Yield the episodes of each chunk as it finishes (in any order when run in parallel), by `run_tasks`.
 
     Args:
         workers: processes (local) or Ray tasks run at once; 1 runs in this process.
@@ -45,47 +112,15 @@ def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int 
             variable if set, else a local instance with `workers` CPUs).
         on_steps: called with a step count as the in-process run advances (progress bars).
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if backend == "ray":
-        yield from _run_ray(suite, policy, chunks, workers, address)
-    elif workers == 1:
-        for part in chunks:
-            yield run_episodes(suite, policy, part, progress=on_steps)
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=worker_context()) as pool:
-            futures = [pool.submit(run_episodes, suite, policy, part) for part in chunks]
-            for future in as_completed(futures):
-                yield future.result()
+    fn = run_episodes
+    if on_steps is not None and workers == 1 and backend == "local":
+        fn = partial(run_episodes, progress=on_steps)
+    for _, episodes in run_tasks(fn, [(policy, part) for part in chunks], workers, backend, address, (suite,)):
+        yield episodes
 
 
-def worker_context() -> multiprocessing.context.BaseContext:
-    """How local workers start: forked from a fork server that has imported the episode runner and nothing else
-    (spawned where there is no fork server). Forked from the evaluating process itself, they hung forever once it
-    had loaded an SB3 policy: torch's thread pool does not survive a fork. The server is started once per
-    process, so a pool costs a fork per worker, not an interpreter's start-up and imports."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["ehss_gym.benchmark.runner"])
-    return context
-
-
-def _run_ray(suite: Suite, policy: str, chunks: list[list[int]], workers: int, address: str | None
-             ) -> Iterator[list[dict[str, Any]]]:
-    yield from ray_imap(run_episodes, (suite,), [(policy, part) for part in chunks], workers, address, "--backend ray")
-
-
-def ray_imap(fn: Callable[..., Any], shared: tuple[Any, ...], per_task: Sequence[tuple[Any, ...]], workers: int,
-             address: str | None, label: str) -> Iterator[Any]:
-    """Yield `fn(*shared, *args)` for every `args` of `per_task` as its Ray task (one CPU each) finishes.
-
-    `shared` is put in Ray's object store once; `ray.init(address=address)` (None: the RAY_ADDRESS environment
-    variable if set, else a local instance with `workers` CPUs, shut down afterwards); an address that accepts
-    no connection is refused first (`check_reachable`). `label` names the option in the missing-extra message.
-    """
+def _run_ray(fn: Callable[..., T], shared: tuple[Any, ...], tasks: Sequence[tuple[Any, ...]], workers: int,
+             address: str | None, label: str) -> Iterator[tuple[int, T]]:
     ray = require("ray", "ray", label)
     started = not ray.is_initialized()
     if started:
@@ -98,10 +133,11 @@ def ray_imap(fn: Callable[..., Any], shared: tuple[Any, ...], per_task: Sequence
     try:
         task = ray.remote(num_cpus=1)(fn)
         refs = [ray.put(obj) for obj in shared]
-        pending = [task.remote(*refs, *args) for args in per_task]
+        index = {task.remote(*refs, *args): i for i, args in enumerate(tasks)}
+        pending = list(index)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            yield index[done[0]], ray.get(done[0])
     finally:
         if started:
             ray.shutdown()

@@ -13,7 +13,6 @@ import io
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -69,33 +68,25 @@ def run_one(sensors: str, case: str, policy: str, duration_scale: float = 1.0) -
     return trace
 
 
-def _run_job(job: tuple[str, str, str, float]) -> tuple[tuple[str, str, str], dict[str, Any]]:
-    return job[:3], run_one(*job)
-
-
 def run_all(duration_scale: float = 1.0, jobs: int | None = None, progress: bool = True
             ) -> dict[tuple[str, str, str], dict[str, Any]]:
     """Every (sensor setting, case, policy) run, in `jobs` worker processes (default: the CPU count, at most
-    4); a tqdm bar counts finished runs unless `progress` is False."""
+    4; 1 runs here; `ehss_gym.benchmark.backends.run_tasks`); a tqdm bar counts finished runs unless `progress`
+    is False. Returned in the order the runs were started, whatever the order they finished in."""
+    from .backends import run_tasks
+
     tqdm = require("tqdm", "tools", "ehss-gym reproduce").tqdm
 
     work = [(s, c, p, duration_scale) for s in SENSOR_SETTINGS for c in CASES for p in POLICIES]
     # the long runs first, so that the workers finish together
     work.sort(key=lambda j: -{"low": 3, "normal": 1, "fast": 0.5}[j[1]] * (2 if "arise" in j[2] else 1))
     jobs = min(4, os.cpu_count() or 1) if jobs is None else jobs
-    results: dict[tuple[str, str, str], dict[str, Any]] = {}
+    traces: dict[int, dict[str, Any]] = {}
     with tqdm(total=len(work), desc="reproduce", unit="run", disable=not progress) as bar:
-        if jobs <= 1:
-            for job in work:
-                key, trace = _run_job(job)
-                results[key] = trace
-                bar.update()
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                for key, trace in pool.map(_run_job, work):
-                    results[key] = trace
-                    bar.update()
-    return results
+        for i, trace in run_tasks(run_one, work, jobs):
+            traces[i] = trace
+            bar.update()
+    return {job[:3]: traces[i] for i, job in enumerate(work)}
 
 
 def metrics_json(results: dict[tuple[str, str, str], dict[str, Any]]) -> dict[str, Any]:
