@@ -2,8 +2,9 @@
 evaluator's own loop (`ehss_gym.benchmark.runner.drive`) and scored with the benchmark's constants: per scenario
 the mean abs(e) after the suites' transient (`ehss_gym.benchmark.suite.TRANSIENT`: the references ramp in), a
 failed episode counted as the half stroke (`ehss_gym.benchmark.scoring.FAIL_MM`), and over scenarios the
-interquartile mean (`ehss_gym.benchmark.scoring.iqm`), the median, the mean log10 error (the benchmark's
-log-error score is built on it) and the share of failures."""
+interquartile mean, the median and the mean log10 error (the benchmark's log-error score is built on it), by
+`ehss_gym.benchmark.scoring.error_summary`, and the share of failures. Errors are in metres (`M_PER_MM` per mm of
+the scoring module), the unit of the learning curves, ablations and tuned gains committed from them."""
 
 from __future__ import annotations
 
@@ -13,18 +14,18 @@ from typing import Any
 import numpy as np
 
 from ehss_gym.benchmark.runner import drive, episode_metrics
-from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, iqm
+from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, M_PER_MM, clip_scored, error_summary
 from ehss_gym.benchmark.suite import TRANSIENT
 
 #: a failed episode's error [m] (the half stroke) and the floor that keeps logarithms finite [m]: the
-#: benchmark's scoring constants in metres
-FAIL_ERROR = FAIL_MM * 1e-3
-FLOOR_ERROR = FLOOR_MM * 1e-3
+#: benchmark's scoring constants in metres, the unit of this module's (committed) outputs
+FAIL_ERROR = FAIL_MM * M_PER_MM
+FLOOR_ERROR = FLOOR_MM * M_PER_MM
 
 
 def scored_errors(mean_abs_error: Any) -> np.ndarray:
     """Per-scenario mean |e| [m] as the benchmark scores it: clipped to [FLOOR_ERROR, FAIL_ERROR]."""
-    return np.clip(mean_abs_error, FLOOR_ERROR, FAIL_ERROR)
+    return clip_scored(mean_abs_error, M_PER_MM)
 
 
 def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: int,
@@ -46,8 +47,9 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     failed = trace.failure != ""
     t = np.arange(trace.error.shape[0]) * trace.dt
     window = np.abs(trace.error[t >= TRANSIENT - 1e-9])
-    # summed in step order (a cumulative sum, never pairwise): the learning curves and tuned gains committed
-    # so far were computed so, and stay reproducible to the bit
+    # summed in step order (a cumulative sum, never pairwise), in metres: the learning curves, ablations and
+    # tuned gains committed so far were computed so. The evaluator's mu_mm of the same window (`episode_metrics`,
+    # below: a pairwise mean of |e| in mm) differs from it in the last bits, so this stays its own sum
     abs_sum = np.cumsum(window, axis=0)[-1] if len(window) else np.zeros(n)
     mean_abs = np.where(failed, FAIL_ERROR, abs_sum / max(len(window), 1))
     peak = np.where(failed, FAIL_ERROR, window.max(axis=0, initial=0.0))
@@ -57,7 +59,6 @@ def run_scenarios(make_policy: Callable[[Any], Any], env_id: str, n: int, seed: 
     hf, tv, cycles = (np.array([ep[key] for ep in command]) for key in ("u_hf_rms", "u_tv_per_s", "limit_cycle"))
     return {"mean_abs_error": mean_abs.tolist(), "max_abs_error": peak.tolist(),
             "failed": failed.tolist(), "u_hf_rms": hf.tolist(), "u_tv_per_s": tv.tolist(),
-            "limit_cycle": cycles.tolist(), "iqm": float(iqm(scored)), "median": float(np.median(scored)),
-            "mean_log10": float(np.mean(np.log10(scored))), "failures": float(failed.mean()),
+            "limit_cycle": cycles.tolist(), **error_summary(scored), "failures": float(failed.mean()),
             "limit_cycle_rate": float(cycles.mean()), "median_u_hf_rms": float(np.median(hf)),
             "median_u_tv_per_s": float(np.median(tv))}

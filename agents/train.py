@@ -57,9 +57,10 @@ buffer, counters, learning curve and TensorBoard run continue; the envs start ne
 seed and the step count), so the steps since the last checkpoint are redone.
 
 ## Evaluation scenarios
-`EVAL_SEED` seeds the evaluation envs (env i gets `EVAL_SEED + i`); training envs get `seed + i`. The
-benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))` (`ehss_gym.benchmark.suite`), which no `reset(seed=n)`
-reproduces, so evaluation scenarios are disjoint from every suite.
+`EVAL_SEED` (`agents.seeds`) seeds the evaluation envs (env i gets `EVAL_SEED + i`); training envs get `seed + i`
+(`agents.seeds.TRAIN`). The benchmark suites are drawn from `SeedSequence(s, spawn_key=(i,))`
+(`ehss_gym.benchmark.suite`), which no `reset(seed=n)` reproduces, so evaluation scenarios are disjoint from every
+suite (tests/test_seeds.py).
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ import ehss_gym
 from agents.episodes import run_scenarios
 from agents.sb3.caps import CapsSAC
 from agents.sb3.vecenv import make_sb3_vec_env
+from agents.seeds import EVAL_SEED
 from agents.tasks import gain_schedule as gains
 from agents.tasks import residual
 from ehss_gym.benchmark.network import Network
@@ -94,7 +96,6 @@ from ehss_gym.io import write_atomic, write_json
 
 ALGOS = {"sac": SAC, "td3": TD3, "ppo": PPO}
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
-EVAL_SEED = 1_000_003
 _OURS = "ehss_gym"
 #: task env id -> its key in the config (the task's settings) and its wrapper name in the exported zip
 TASKS = {ehss_gym.RESIDUAL_ENV_ID: "residual", ehss_gym.GAIN_SCHEDULE_ENV_ID: "gains"}

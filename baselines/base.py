@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-#: observation entry -> factor from its observation unit to SI (error um -> m, x mm -> m, P MPa -> Pa, ...)
+from ehss_gym.layout import OBS_TO_SI
+
+#: the observation entries every controller reads (`OBS_TO_SI` of the core converts each to SI, u_prev times u_max)
 _COLUMNS = ("error", "x", "x_ref", "dx_ref", "d2x_ref", "d3x_ref", "d4x_ref", "u_prev")
-_TO_SI = {"error": 1e-6, "x": 1e-3, "v": 1e-3, "a": 1e-3, "P1": 1e6, "P2": 1e6, "x_ref": 1e-3, "dx_ref": 1e-3,
-          "d2x_ref": 1e-3, "d3x_ref": 1e-3, "d4x_ref": 1e-3}
 
 
 @dataclass
@@ -74,7 +74,7 @@ class BatchPolicy:
         names = (list(_COLUMNS) + (["v", "a"] if self.measured_rates else [])
                  + (["P1", "P2"] if self.measured_pressures else []))
         self._columns = [obs_index[k] for k in names]
-        self._scales = np.array([_TO_SI.get(k, self.u_max) for k in names])[:, None]
+        self._scales = np.array([OBS_TO_SI.get(k, self.u_max) for k in names])[:, None]
         self._started = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, mask: np.ndarray | None = None) -> None:

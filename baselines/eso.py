@@ -41,6 +41,9 @@ import numpy as np
 
 from .base import check_gain
 
+#: the article's observer bandwidth [rad/s] (section 6; `baselines.eso_arise.ARTICLE_GAINS`'s omega0)
+ARTICLE_OMEGA0 = 100.0
+
 
 class ExtendedStateObserver:
     """Batched ESO of eq 18 (see the module docstring).
@@ -59,8 +62,8 @@ class ExtendedStateObserver:
             each (`xhat` is its (N, 4) transpose).
     """
 
-    def __init__(self, omega0: float = 100.0, dt: float = 1e-3, measured_rates: bool = False, num_envs: int = 1,
-                 refresh_rtol: float = 1e-6) -> None:
+    def __init__(self, omega0: float = ARTICLE_OMEGA0, dt: float = 1e-3, measured_rates: bool = False,
+                 num_envs: int = 1, refresh_rtol: float = 1e-6) -> None:
         self.omega0 = check_gain(omega0, "omega0", positive=True)
         self.dt = check_gain(dt, "dt", positive=True)
         self.refresh_rtol = check_gain(refresh_rtol, "refresh_rtol")

@@ -87,7 +87,7 @@ import numpy as np
 from ehss_gym.highpass import CommandHighPass
 
 from .base import BatchPolicy, Signals, as_vector, check_gain
-from .eso import ExtendedStateObserver, theta_from_alpha
+from .eso import ARTICLE_OMEGA0, ExtendedStateObserver, theta_from_alpha
 
 #: The article's bounds, initial estimate and adaptation rates (section 6). alpha1 [V s^3/m], alpha2 [V/m],
 #: alpha3 [V s/m], alpha4 [V s^2/m]; Gamma in [alpha unit / (regressor unit * m/s)].
@@ -95,6 +95,11 @@ ALPHA_MIN = (5e-5, 0.03, 2.5, 8e-3)
 ALPHA_MAX = (7e-5, 0.07, 3.5, 20.2e-3)
 ALPHA_0 = (6.5e-5, 0.04, 3.0, 8.2e-3)
 GAMMA = (1e-15, 2e-2, 1e-3, 5e-10)
+#: The article's gains of controller I (section 6): `EsoArise`'s defaults, the centre of the rivals' searches
+#: (`agents.rivals.grid`, `agents.rivals.tpe`). k1, k2 [1/s], k3 [V/(m/s^2)], k3r [1/s], kr [V/(m/s^2)], beta [V/s],
+#: omega0 [rad/s] (the observer's, `baselines.eso.ARTICLE_OMEGA0`).
+ARTICLE_GAINS = {"k1": 200.0, "k2": 180.0, "k3": 0.08, "k3r": 0.08, "kr": 0.012, "beta": 0.05,
+                 "omega0": ARTICLE_OMEGA0}
 
 REGRESSORS = ("phi2", "phi2_dot")
 #: rows of `Signals.xd` (x_d and its derivatives 0..4) forming Phi2 = [x_d''', x_d, x_d', x_d''] and
@@ -147,9 +152,11 @@ class EsoArise(BatchPolicy):
     compensate = True
 
     def __init__(self, obs_index: dict[str, int], sensors: str, dt: float, u_max: float, num_envs: int = 1, *,
-                 k1: float = 200.0, k2: float = 180.0, k3: float = 0.08, k3r: float = 0.08, kr: float = 0.012,
-                 beta: float = 0.05, omega0: float = 100.0, alpha_min: Sequence[float] = ALPHA_MIN,
-                 alpha_max: Sequence[float] = ALPHA_MAX, alpha0: Sequence[float] = ALPHA_0,
+                 k1: float = ARTICLE_GAINS["k1"], k2: float = ARTICLE_GAINS["k2"],
+                 k3: float = ARTICLE_GAINS["k3"], k3r: float = ARTICLE_GAINS["k3r"], kr: float = ARTICLE_GAINS["kr"],
+                 beta: float = ARTICLE_GAINS["beta"], omega0: float = ARTICLE_GAINS["omega0"],
+                 alpha_min: Sequence[float] = ALPHA_MIN, alpha_max: Sequence[float] = ALPHA_MAX,
+                 alpha0: Sequence[float] = ALPHA_0,
                  gamma: Sequence[float] = GAMMA, regressor: str = "phi2", ramp_steps: int = 10,
                  dither: float = 0.0, dither_frequency: float = 250.0, dither_limit: float = 0.0,
                  dither_backoff: float = 0.05, dither_recovery: float = 1.0, deadzone_ff: float = 0.0,

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-#: cut-off of the high-pass whose output is the command's high-frequency part u_hf [Hz]: the evaluator's
-#: limit-cycle band (`ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`)
-HF_CUTOFF = 10.0
+#: the benchmark's limit-cycle band [Hz]: the command's content above it is its high-frequency part u_hf, which
+#: the evaluator's limit-cycle flag measures over a whole episode (`ehss_gym.benchmark.runner`, zero phase) and
+#: `CommandHighPass` follows while an episode runs; the one definition of the band, for both
+LIMIT_CYCLE_HZ = 10.0
 
 
 def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -28,7 +29,7 @@ def high_pass(cutoff: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 class CommandHighPass:
     """The command's high-frequency part u_hf over N envs at the plant rate: a causal 2nd-order Butterworth
-    high-pass at `HF_CUTOFF`, at rest at each episode's first command (its output 0 there), and the running
+    high-pass at `LIMIT_CYCLE_HZ`, at rest at each episode's first command (its output 0 there), and the running
     mean square m_k = lam m_(k-1) + (1 - lam) u_hf,k^2, lam = exp(-dt / tau) (m = 0 at an episode's start).
 
     Args:
@@ -38,7 +39,7 @@ class CommandHighPass:
     """
 
     def __init__(self, dt: float, num_envs: int, tau: float = 0.0) -> None:
-        self._b, self._a = high_pass(HF_CUTOFF, dt)
+        self._b, self._a = high_pass(LIMIT_CYCLE_HZ, dt)
         self.lam = float(np.exp(-dt / tau)) if tau > 0 else 0.0
         # the filter's state (transposed direct form II)
         self._s1, self._s2 = np.zeros(num_envs), np.zeros(num_envs)

@@ -147,3 +147,13 @@ OBS_LAYOUT = {
     "pressure": _HEAD + _PRESSURES + _REF + _U,
     "full": _HEAD + [("v", "mm/s", B_V), ("a", "mm/s^2", B_A)] + _PRESSURES + _REF + _U,
 }
+#: the SI value of one observation unit of each entry (its unit in `OBS_LAYOUT`): error 1e-6 m per um, x 1e-3 m
+#: per mm, v 1e-3 m/s per mm/s, ..., P1 1e6 Pa per MPa. An entry times its factor is the signal in SI: how every
+#: reader of the observation converts it (`baselines.base`, `agents.tasks`), each factor this one literal,
+#: multiplied (never a division by its reciprocal, which differs in the last bit). u_prev is in u / u_max.
+OBS_TO_SI = {"error": 1e-6, "x": 1e-3, "v": 1e-3, "a": 1e-3, "P1": 1e6, "P2": 1e6, "x_ref": 1e-3, "dx_ref": 1e-3,
+             "d2x_ref": 1e-3, "d3x_ref": 1e-3, "d4x_ref": 1e-3}
+#: the kernel's scaling SI -> observation units (`ehss_gym.physics`, multiplied): the reciprocals of `OBS_TO_SI`,
+#: which are exactly the literals 1e6, 1e3 and 1e-6 the kernel always multiplied by (the reciprocal of each of these
+#: powers of ten rounds to the other; tests/test_baselines.py checks it)
+SI_TO_OBS = {name: 1.0 / unit for name, unit in OBS_TO_SI.items()}

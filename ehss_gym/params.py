@@ -32,8 +32,8 @@ _NON_NEGATIVE = frozenset(("k", "f_v", "C_t", "u_dead", "F_c", "F_s", "noise_x",
 _REAL_SET = _POSITIVE | _NON_NEGATIVE | {"P_s", "P_r", "q_1", "q_2", "P_min"}
 
 #: Largest RK4 step, as h * omega_max [rad], that `PlantParams.substeps` allows. Measured against DOP853
-#: over 3 s (tests/test_kernel.py, docs/environment.md): a 0.08 V square-wave command (valve reversals as steps, the worst
-#: case for the hydraulic mode) gives 5.4e-9 m at h*omega = 0.22 and 3.3e-10 m at 0.11 (beta_e = 2e8), 1.3e-8 m
+#: over 3 s (tests/test_kernel.py, docs/environment.md): a 0.08 V square-wave command (valve reversals as steps, the
+#: worst case for the hydraulic mode) gives 5.4e-9 m at h*omega = 0.22 and 3.3e-10 m at 0.11 (beta_e = 2e8), 1.3e-8 m
 #: at 0.26 and 8.1e-10 m at 0.13 (beta_e = 1.5e9); a smooth command gives 20-80x less. 0.15 keeps the worst
 #: case under 1 nm, a thousandth of the best controllers' error.
 RK4_H_OMEGA = 0.15

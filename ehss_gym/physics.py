@@ -23,10 +23,14 @@ import math
 
 import numpy as np
 
-from .layout import B_A, B_ERROR, B_P, B_REF, B_V, B_X, N_STATE, In, Out, Plant, State, Task
+from .layout import B_A, B_ERROR, B_P, B_REF, B_V, B_X, N_STATE, SI_TO_OBS, In, Out, Plant, State, Task
 from .signals import signal_jet, signal_value
 
 _TWO_OVER_PI = 2.0 / math.pi
+#: SI -> observation units of the entries `_observe` writes (`layout.SI_TO_OBS`), as module-level floats: the
+#: compiled kernel freezes them as constants
+_OBS_ERROR, _OBS_X, _OBS_V, _OBS_A, _OBS_P1, _OBS_P2 = (SI_TO_OBS[k] for k in ("error", "x", "v", "a", "P1", "P2"))
+_OBS_REF = tuple(SI_TO_OBS[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref", "d4x_ref"))
 
 
 def _rhs(x, v, P1, P2, sp, spv, u, f, buf, i):
@@ -124,21 +128,21 @@ def _observe(buf, sig, obs, i, ref, w):
         xm = _measure(x, buf[Plant.noise_x, i], buf[Plant.quant_x, i], buf, i)
         P1m = _measure(P1, buf[Plant.noise_P, i], buf[Plant.quant_P, i], buf, i)
         P2m = _measure(P2, buf[Plant.noise_P, i], buf[Plant.quant_P, i], buf, i)
-    _put(obs, i, 0, (xm - ref[0]) * 1e6, B_ERROR)
-    _put(obs, i, 1, xm * 1e3, B_X)
+    _put(obs, i, 0, (xm - ref[0]) * _OBS_ERROR, B_ERROR)
+    _put(obs, i, 1, xm * _OBS_X, B_X)
     j = 2
     if mode == 2:
         _, a, _, _, _, _ = _rhs(x, v, P1, P2, buf[State.spool, i], buf[State.spool_v, i], buf[State.u, i],
                                 signal_value(sig[1, i], t), buf, i)
-        _put(obs, i, 2, v * 1e3, B_V)
-        _put(obs, i, 3, a * 1e3, B_A)
+        _put(obs, i, 2, v * _OBS_V, B_V)
+        _put(obs, i, 3, a * _OBS_A, B_A)
         j = 4
     if mode >= 1:
-        _put(obs, i, j, P1m * 1e-6, B_P)
-        _put(obs, i, j + 1, P2m * 1e-6, B_P)
+        _put(obs, i, j, P1m * _OBS_P1, B_P)
+        _put(obs, i, j + 1, P2m * _OBS_P2, B_P)
         j += 2
     for r in range(5):
-        _put(obs, i, j + r, ref[r] * 1e3, B_REF[r])
+        _put(obs, i, j + r, ref[r] * _OBS_REF[r], B_REF[r])
     _put(obs, i, j + 5, buf[State.u, i] / buf[Task.u_max, i], 1.0)
     buf[Out.t, i] = t
     buf[Out.x, i] = x

@@ -6,8 +6,8 @@ import pytest
 import yaml
 
 import ehss_gym
-from agents.studies import ablation
 from agents.episodes import run_scenarios
+from agents.studies import ablation
 from baselines import make_policy
 
 TASK = "ehss_gym/EHSS-Paper-Normal-v0"

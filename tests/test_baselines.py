@@ -14,6 +14,7 @@ import ehss_gym
 from baselines.eso import ExtendedStateObserver
 from baselines.eso_arise import ALPHA_MAX, ALPHA_MIN
 from ehss_gym.benchmark.reproduce import INDICES, run_one
+from ehss_gym.layout import OBS_LAYOUT, OBS_TO_SI, SI_TO_OBS
 from ehss_gym.metrics import last_periods_indices, tracking_indices
 from ehss_gym.rollout import rollout
 from ehss_gym.signals import MultiSine
@@ -415,6 +416,7 @@ def test_observation_columns_reach_the_controllers_in_si_units(sensors):
         obs[index[name]] = j + 1.0
     s = policy._signals(obs[None, :])
     value = {name: index[name] + 1.0 for name in index}
+    assert s.e[0] == value["error"] * OBS_TO_SI["error"] and s.x[0] == value["x"] * OBS_TO_SI["x"]
     assert s.e[0] == pytest.approx(value["error"] * 1e-6) and s.x[0] == pytest.approx(value["x"] * 1e-3)
     refs = ("x_ref", "dx_ref", "d2x_ref", "d3x_ref", "d4x_ref")
     assert s.xd[:, 0] == pytest.approx([value[k] * 1e-3 for k in refs])
@@ -423,6 +425,16 @@ def test_observation_columns_reach_the_controllers_in_si_units(sensors):
         assert (s.v[0], s.a[0]) == pytest.approx((value["v"] * 1e-3, value["a"] * 1e-3))
     else:
         assert s.v is None and s.a is None
+
+
+def test_observation_units_are_defined_once_with_exact_reciprocals():
+    """The readers multiply by `OBS_TO_SI`, the kernel by `SI_TO_OBS`: the very literals each side always used
+    (1e-6, 1e-3, 1e6 and 1e6, 1e3, 1e-6), the reciprocals rounding exactly onto each other."""
+    assert OBS_TO_SI == {"error": 1e-6, "x": 1e-3, "v": 1e-3, "a": 1e-3, "P1": 1e6, "P2": 1e6, "x_ref": 1e-3,
+                         "dx_ref": 1e-3, "d2x_ref": 1e-3, "d3x_ref": 1e-3, "d4x_ref": 1e-3}
+    literal = {1e-6: 1e6, 1e-3: 1e3, 1e6: 1e-6}
+    assert all(SI_TO_OBS[name] == literal[unit] for name, unit in OBS_TO_SI.items())
+    assert {name for layout in OBS_LAYOUT.values() for name, _, _ in layout} == {*OBS_TO_SI, "u_prev"}
 
 
 @pytest.mark.parametrize(("build", "message"), [

@@ -1,13 +1,13 @@
-"""The gain-identification study (`agents.studies.identify`): out-of-sample selectors that never see a held-out scenario's
-outcome, the reachable gain sets, and one small study end to end."""
+"""The gain-identification study (`agents.studies.identify`): out-of-sample selectors that never see a held-out
+scenario's outcome, the reachable gain sets, and one small study end to end."""
 
 import json
 
 import numpy as np
 import pytest
 
-from agents.studies import identify
 from agents.rivals.grid import grid
+from agents.studies import identify
 from agents.tasks.gain_schedule import GainScheduleConfig
 
 REALISTIC = "ehss_gym/EHSS-Realistic-v0"

@@ -210,6 +210,14 @@ def _scipy_high_frequency(u: np.ndarray, dt: float, tau: float) -> tuple[np.ndar
     return hf, m
 
 
+def test_the_limit_cycle_band_is_defined_once():
+    """The causal filter's cut-off and the evaluator's zero-phase one are one constant, the core's."""
+    from ehss_gym import highpass
+    from ehss_gym.benchmark import runner
+
+    assert runner.LIMIT_CYCLE_HZ is highpass.LIMIT_CYCLE_HZ == 10.0
+
+
 def test_command_high_pass_is_butterworth_with_a_running_mean_square():
     dt, tau, steps = 1e-3, 0.05, 400
     t = dt * np.arange(steps)

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from agents.rivals import gainsets as G
-from agents.studies import gain_bound as O
 from agents.rivals import tpe as R
+from agents.studies import gain_bound as O
 from baselines import list_rivals, make_policy
 from baselines import tuned as T
 from ehss_gym import cli
+from ehss_gym.benchmark import scoring as S
 from ehss_gym.benchmark.runner import METRIC_KEYS, run_episodes
 from ehss_gym.benchmark.submissions import load_policy
 from ehss_gym.benchmark.suite import load_suite
@@ -124,6 +125,25 @@ def test_gain_bound_on_a_suite(monkeypatch):
     assert result["bound"]["iqm_mm"]["value"] <= result["rival"]["iqm_mm"]["value"]
     assert result["rival"]["bound_vs_rival"]["ratio"] <= 1.0
     assert "BEST-GAINS BOUND" in result["label"] and "bound" in O.table([result])
+    # the bound's statistics are the leaderboard's (`scoring.summarize`'s pieces), under the study's keys
+    s = O.stats(each[1])
+    assert list(s) == ["n", "iqm_mm", "median_mm", "failure_rate", "limit_cycle_rate", "median_u_hf_rms"]
+    e = S.scored_error(each[1])
+    assert s["iqm_mm"] == S.with_ci(e, "iqm") and s["median_mm"] == S.with_ci(e, "median")
+
+
+def test_the_searches_centre_on_the_articles_gains():
+    """One definition of the article's gains (`baselines.eso_arise.ARTICLE_GAINS`): EsoArise's defaults, the grid's
+    and TPE's centre."""
+    from agents.rivals import grid as GR
+    from baselines.eso_arise import ARTICLE_GAINS, EsoArise
+
+    assert ARTICLE_GAINS == {"k1": 200.0, "k2": 180.0, "k3": 0.08, "k3r": 0.08, "kr": 0.012, "beta": 0.05,
+                             "omega0": 100.0}
+    assert {key: EsoArise.__init__.__kwdefaults__[key] for key in ARTICLE_GAINS} == ARTICLE_GAINS
+    assert {key: ARTICLE_GAINS[key] for key in ("omega0", "k3", "kr")} in GR.grid()
+    assert R.params_of({}) == {**{key: ARTICLE_GAINS[key] for key in R.SPACE if key != "gamma_scale"},
+                               "gamma_scale": 1.0}
 
 
 @pytest.fixture(scope="module")

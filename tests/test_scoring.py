@@ -4,7 +4,22 @@ import numpy as np
 import pytest
 from scipy.stats import trim_mean
 
-from ehss_gym.benchmark.scoring import FAIL_MM, FLOOR_MM, bootstrap_ci, iqm, paired_ratio, score, scored_error, wilson
+from ehss_gym.benchmark.scoring import (
+    FAIL_MM,
+    FLOOR_MM,
+    M_PER_MM,
+    bootstrap_ci,
+    clip_scored,
+    episode_rates,
+    error_summary,
+    iqm,
+    paired_ratio_by_scenario,
+    score,
+    scored_error,
+    summarize,
+    wilson,
+    with_ci,
+)
 
 
 def _episodes(mu, failure=None):
@@ -65,10 +80,29 @@ def test_score_stays_finite_and_ordered_when_references_fail_or_tie_or_swap():
 
 def test_paired_ratio_of_a_uniformly_twice_worse_policy():
     ref = 10 ** np.random.default_rng(2).uniform(-3, 0, 30)
-    r = paired_ratio(2 * ref, ref)
+    r = paired_ratio_by_scenario(2 * ref, ref)
     assert r["ratio"] == pytest.approx(2.0)
     assert r["ci95"] == pytest.approx([2.0, 2.0])
     assert r["wins"] == 0.0
+
+
+def test_the_pieces_of_summarize_give_its_bits():
+    """`with_ci`, `episode_rates` (what the best-gains bound reports) and `error_summary` (what the agents' tuners
+    report) are the leaderboard's own numbers; the metre clip is the millimetre one times M_PER_MM."""
+    rng = np.random.default_rng(4)
+    eps = _episodes(list(10 ** rng.uniform(-4, 0, 24)), ["stroke_end"] + [""] * 23)
+    for i, ep in enumerate(eps):
+        ep.update({"limit_cycle": i % 5 == 0, "Me_mm": 1.0, "sigma_mm": 1.0, "rmse_mm": 1.0, "itae_mm_s2": 1.0,
+                   "u_rms": 0.1, "u_tv_per_s": 1.0, "u_hf_rms": 0.01, "saturation": 0.0})
+    s = summarize(eps, {"pi": eps, "eso-arise": eps})
+    e = scored_error(eps)
+    assert {key: with_ci(e, key) for key in s["mu_mm"]} == s["mu_mm"]
+    assert episode_rates(eps) == {key: s[key] for key in ("failure_rate", "limit_cycle_rate")}
+    summary = error_summary(e)
+    assert summary == {"iqm": s["mu_mm"]["iqm"]["value"], "median": s["mu_mm"]["median"]["value"],
+                       "mean_log10": float(np.mean(np.log10(e)))}
+    metres = np.array([FAIL_MM * 2, 0.5, FLOOR_MM / 2]) * M_PER_MM
+    assert clip_scored(metres, M_PER_MM).tolist() == [FAIL_MM * M_PER_MM, 0.5 * M_PER_MM, FLOOR_MM * M_PER_MM]
 
 
 def test_bootstrap_ci_is_deterministic_and_covers_the_statistic():

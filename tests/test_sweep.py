@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 import ehss_gym
+from agents import train as T
 from agents.sweep import aggregate as A
 from agents.sweep import stages as S
-from agents import train as T
 from baselines.tuned import strongest
 from ehss_gym.cli import main
 
@@ -68,6 +68,21 @@ def test_sweep_trains_each_run_once_and_restarts_a_run_that_died_before_its_chec
     assert said[0].endswith("0 of 2 runs done, 2 to train on 1 local worker(s)")
 
 
+def test_runs_trained_in_workers_hold_the_weights_of_runs_trained_here(tmp_path, tiny_hp):
+    """The local workers are the evaluator's (`ehss_gym.benchmark.backends.run_tasks`): each run is reported as it
+    finishes, and a run's network is bit for bit the one trained in this process."""
+    import zipfile
+
+    said = []
+    records = S.train_all(S.load_sweep(_sweep_file(tmp_path, tiny_hp)), workers=2, progress=False, say=said.append)
+    assert sorted(r["run"] for r in records) == [str(tmp_path / "out/runs/tiny/s0"), str(tmp_path / "out/runs/tiny/s1")]
+    assert said[0].endswith("2 to train on 2 local worker(s)") and len(said) == 3
+    here = S.load_sweep(_sweep_file(tmp_path, tiny_hp, out=str(tmp_path / "here"), seeds=[1]))
+    S.train_all(here, progress=False, say=said.append)
+    weights = [zipfile.ZipFile(tmp_path / out / "runs/tiny/s1/model.zip").read("policy.pth") for out in ("out", "here")]
+    assert weights[0] == weights[1]
+
+
 def test_references_are_the_bases_and_the_rivals_of_groups_and_suites(tmp_path, tiny_hp):
     sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp, suites=["realistic"]))
     # the rivals are the distributions' strongest (TPE's where it beat the grid; tests/test_rival.py)
@@ -101,10 +116,10 @@ def test_probability_of_improvement_counts_wins_and_half_ties():
 def test_paired_ratio_is_the_geometric_mean_over_seeds_and_scenarios():
     y = np.array([1.0, 2.0, 4.0])
     x = np.array([[0.5, 1.0, 2.0], [2.0, 4.0, 8.0]])
-    res = A.paired_ratio(x, y)
+    res = A.paired_ratio_by_seed_and_scenario(x, y)
     assert res["ratio"] == pytest.approx(1.0)
     assert res["ci95"][0] < 1.0 < res["ci95"][1]
-    half = A.paired_ratio(x[:1], y)
+    half = A.paired_ratio_by_seed_and_scenario(x[:1], y)
     assert half["ratio"] == pytest.approx(0.5) and half["ci95"] == pytest.approx([0.5, 0.5])
 
 

@@ -20,12 +20,18 @@ import numpy as np
 
 from baselines.eso_arise import EsoArise
 from ehss_gym.benchmark.runner import drive, episode_metrics
-from ehss_gym.benchmark.scoring import scored_error
+from ehss_gym.benchmark.scoring import M_PER_MM, error_summary, scored_error
 from ehss_gym.benchmark.suite import TRANSIENT
 
 #: the objective's price of one limit-cycle episode, in decades of its scored error (so a chattering episode
 #: counts as if its error were 100x larger): a rival an engineer would install must not chatter
 LIMIT_CYCLE_DECADES = 2.0
+
+
+def objective(mean_log10: Any, limit_cycles: Any) -> Any:
+    """The tuners' objective (lower is better): log10 of the scored error in metres (a mean over scenarios, or
+    per episode) plus `LIMIT_CYCLE_DECADES` times the limit-cycle share (or flag)."""
+    return mean_log10 + LIMIT_CYCLE_DECADES * limit_cycles
 
 
 def training_scenarios(env_id: str, n: int, seed: int, env_kwargs: dict[str, Any] | None = None
@@ -103,13 +109,11 @@ def run_gain_sets(env_kwargs: dict[str, Any], entries: Sequence[dict[str, Any]],
 def aggregate(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """One gain set's scores over its episodes: "mean_log10" (mean log10 of the benchmark's scored error, in
     metres, the grid's objective), "iqm" and "median" [m], the "failures" and "limit_cycles" shares, and
-    "objective" = mean_log10 + LIMIT_CYCLE_DECADES x limit_cycles (lower is better)."""
-    from ehss_gym.benchmark.scoring import iqm
-
-    e = scored_error(episodes) * 1e-3
+    "objective" = mean_log10 + LIMIT_CYCLE_DECADES x limit_cycles (`objective`; lower is better). The errors are
+    the benchmark's (`scored_error` [mm]) in metres, the unit of the committed studies and gains."""
+    s = error_summary(scored_error(episodes) * M_PER_MM)
     cycles = float(np.mean([ep["limit_cycle"] for ep in episodes]))
-    mean_log10 = float(np.mean(np.log10(e)))
-    return {"objective": mean_log10 + LIMIT_CYCLE_DECADES * cycles, "mean_log10": mean_log10,
-            "iqm": float(iqm(e)), "median": float(np.median(e)),
+    return {"objective": objective(s["mean_log10"], cycles), "mean_log10": s["mean_log10"],
+            "iqm": s["iqm"], "median": s["median"],
             "failures": float(np.mean([bool(ep["failure"]) for ep in episodes])), "limit_cycles": cycles,
             "median_u_hf_rms": float(np.median([ep["u_hf_rms"] for ep in episodes]))}

@@ -2,10 +2,11 @@
 
 A grid over the observer bandwidth omega0 and a common scale of the feedback gains k3 and kr (the gains the
 plant's stiff oil and delays make or break; k1, k2, k3r, beta and the adaptation keep the article's values),
-each gain set run on the same `TUNE_SCENARIOS` scenarios of the training env (seed `TUNE_SEED`, so disjoint
-from the benchmark suites, which no `reset(seed=n)` reproduces: see `ehss_gym.benchmark.suite`). The objective is the
-mean over scenarios of log10 of the scored mean abs(e) (`agents.episodes`), the quantity the benchmark's
-normalised score is built on: every decade counts the same, and a failure or a limit cycle costs its decades.
+each gain set run on the same `TUNE_SCENARIOS` scenarios of the training env (seed `TUNE_SEED` of `agents.seeds`,
+so disjoint from the benchmark suites, which no `reset(seed=n)` reproduces: see `ehss_gym.benchmark.suite`). The
+objective is the mean over scenarios of log10 of the scored mean abs(e) (`agents.episodes`), the quantity the
+benchmark's normalised score is built on: every decade counts the same, and a failure or a limit cycle costs its
+decades.
 """
 
 from __future__ import annotations
@@ -15,23 +16,20 @@ from pathlib import Path
 from typing import Any
 
 from agents.episodes import run_scenarios
+from agents.seeds import TUNE_SCENARIOS, TUNE_SEED
 from baselines import make_policy
-from baselines.eso_arise import EsoArise
+from baselines.eso_arise import ARTICLE_GAINS, EsoArise
 from baselines.tuned import GAINS_FILE
 
 #: observer bandwidths [rad/s], a factor sqrt(2) apart around the article's 100
 OMEGA0 = (25.0, 35.0, 50.0, 70.0, 100.0, 140.0, 200.0, 280.0, 400.0, 560.0, 800.0, 1130.0)
 #: factors on the article's k3 = 0.08 and kr = 0.012 (applied to both)
 FEEDBACK_SCALE = (0.125, 0.25, 0.5, 1.0, 2.0)
-TUNE_SEED = 2_000_003
-TUNE_SCENARIOS = 64
-
-_ARTICLE = {"k3": 0.08, "kr": 0.012}
 
 
 def grid() -> list[dict[str, float]]:
     """The candidate gain sets, as `EsoArise` keyword arguments."""
-    return [{"omega0": w, "k3": _ARTICLE["k3"] * s, "kr": _ARTICLE["kr"] * s} for w in OMEGA0
+    return [{"omega0": w, "k3": ARTICLE_GAINS["k3"] * s, "kr": ARTICLE_GAINS["kr"] * s} for w in OMEGA0
             for s in FEEDBACK_SCALE]
 
 
@@ -46,7 +44,7 @@ def tune(env_id: str, n: int = TUNE_SCENARIOS, seed: int = TUNE_SEED, progress: 
         rows.append({"gains": gains, "mean_log10": r["mean_log10"], "iqm": r["iqm"], "median": r["median"],
                      "failures": r["failures"]})
     best = min(rows, key=lambda row: row["mean_log10"])
-    article = next(row for row in rows if row["gains"] == {"omega0": 100.0, **_ARTICLE})
+    article = next(row for row in rows if row["gains"] == {key: ARTICLE_GAINS[key] for key in ("omega0", "k3", "kr")})
     return {"gains": best["gains"], "mean_log10": best["mean_log10"], "iqm": best["iqm"],
             "article_mean_log10": article["mean_log10"], "article_iqm": article["iqm"], "scenarios": n,
             "seed": seed, "grid": rows}

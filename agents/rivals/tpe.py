@@ -30,8 +30,8 @@ atomically after every trial) is the same as one run without a break. The winner
 the grid's winner re-scored on all `TUNE_SCENARIOS` tuning scenarios with full 5 s episodes, the lowest
 objective there (the grid's winner itself if none beats it: then there is no TPE rival). Then the
 winner and the grid's winner are compared on `HOLDOUT_SCENARIOS` held-back training scenarios (seed
-`HOLDOUT_SEED`: neither the tuning seeds, nor agents.train's EVAL_SEED, nor any suite). The TPE winner is
-installed as a rival (`baselines/tpe_gains.json`) only where it is better there: a lower objective and no more
+`HOLDOUT_SEED`: neither the tuning seeds, nor agents.train's EVAL_SEED, nor any suite; `agents.seeds`). The TPE
+winner is installed as a rival (`baselines/tpe_gains.json`) only where it is better there: a lower objective and no more
 limit cycles.
 """
 
@@ -44,18 +44,19 @@ from pathlib import Path
 from typing import Any
 
 from agents.rivals.gainsets import LIMIT_CYCLE_DECADES, aggregate, run_gain_sets, training_scenarios
-from agents.rivals.grid import TUNE_SCENARIOS, TUNE_SEED
-from baselines.eso_arise import GAMMA
+from agents.seeds import HOLDOUT_SCENARIOS, HOLDOUT_SEED, SAMPLER_SEED, TUNE_SCENARIOS, TUNE_SEED
+from baselines.eso_arise import ARTICLE_GAINS, GAMMA
 from baselines.tuned import GAINS_FILE, TPE_GAINS_FILE
 
-#: name -> (article value, low, high) of the log-uniform search space
+#: name -> (article value, low, high) of the log-uniform search space (the article's: `ARTICLE_GAINS`; its Gamma
+#: is gamma_scale 1)
 SPACE: dict[str, tuple[float, float, float]] = {
-    "k1": (200.0, 50.0, 800.0),
-    "k2": (180.0, 45.0, 720.0),
-    "k3": (0.08, 0.005, 0.32),
-    "kr": (0.012, 0.00075, 0.048),
-    "beta": (0.05, 0.005, 0.5),
-    "omega0": (100.0, 20.0, 1600.0),
+    "k1": (ARTICLE_GAINS["k1"], 50.0, 800.0),
+    "k2": (ARTICLE_GAINS["k2"], 45.0, 720.0),
+    "k3": (ARTICLE_GAINS["k3"], 0.005, 0.32),
+    "kr": (ARTICLE_GAINS["kr"], 0.00075, 0.048),
+    "beta": (ARTICLE_GAINS["beta"], 0.005, 0.5),
+    "omega0": (ARTICLE_GAINS["omega0"], 20.0, 1600.0),
     "gamma_scale": (1.0, 0.01, 100.0),
 }
 TRIALS = 300
@@ -64,9 +65,6 @@ TRIAL_SCENARIOS = 32
 #: shared core; the re-ranking and the held-back comparison run the full 5 s episodes
 TRIAL_DURATION = 3.0
 RERANK = 10
-SAMPLER_SEED = 0
-HOLDOUT_SEED = 4_000_037
-HOLDOUT_SCENARIOS = 128
 
 
 def gains_of(params: dict[str, float]) -> dict[str, Any]:

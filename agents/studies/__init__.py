@@ -1,14 +1,14 @@
 """One-off studies of the learning half, each run on fresh training scenarios (never on a benchmark suite) and
 started one way: `ehss-gym study NAME [ARGS...]` (`ehss-gym study NAME --help` lists a study's arguments).
 
-| name          | module                          | what it asks                                                      |
-|---------------|---------------------------------|-------------------------------------------------------------------|
-| ablation      | `agents.studies.ablation`       | variants x seeds of a plan (`agents/studies/plans/*.yml`), trained and scored |
-| dither        | `agents.studies.dither`         | what a fixed dither on a rival's command buys                      |
-| compensation  | `agents.studies.compensation`   | dither, dead-zone feedforward, pressure feedback on a rival        |
-| identify      | `agents.studies.identify`       | can the best gain set per scenario be predicted from observations  |
-| gain-bound    | `agents.studies.gain_bound`     | the best-gains bound: per suite scenario the best of the grid's gains, in hindsight |
-| gain-schedule | `agents.studies.gain_schedule`  | trained gain schedulers against their rival on training scenarios  |
+| name          | module                          | what it asks                                                  |
+|---------------|---------------------------------|---------------------------------------------------------------|
+| ablation      | `agents.studies.ablation`       | variants x seeds of a plan (`agents/studies/plans/*.yml`)     |
+| dither        | `agents.studies.dither`         | what a fixed dither on a rival's command buys                 |
+| compensation  | `agents.studies.compensation`   | dither, dead-zone feedforward, pressure feedback on a rival   |
+| identify      | `agents.studies.identify`       | can the best gain set per scenario be read from observations  |
+| gain-bound    | `agents.studies.gain_bound`     | per suite scenario the best of the grid's gains, in hindsight |
+| gain-schedule | `agents.studies.gain_schedule`  | trained gain schedulers against their rival                   |
 
 Each module has `main(argv, prog)`; results go to `results/agents/ablations/` (the gain bound:
 `results/agents/gain-bound/`).
@@ -23,7 +23,7 @@ from typing import Any
 
 #: study name -> (module, one line on what it asks)
 STUDIES = {
-    "ablation": ("agents.studies.ablation", "variants x seeds of a plan file, trained and scored on training scenarios"),
+    "ablation": ("agents.studies.ablation", "variants x seeds of a plan file, trained and scored"),
     "dither": ("agents.studies.dither", "a fixed dither on a rival's command, over amplitudes x frequencies"),
     "compensation": ("agents.studies.compensation", "dither, dead-zone feedforward and pressure feedback on a rival"),
     "identify": ("agents.studies.identify", "can a policy tell from its observations which gain set suits a plant"),

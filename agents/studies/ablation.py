@@ -45,6 +45,7 @@ import ehss_gym
 from agents.episodes import run_scenarios, scored_errors
 from agents.train import HYPERPARAMS_DIR, train
 from ehss_gym.benchmark.scoring import iqm
+from ehss_gym.benchmark.suite import TRANSIENT
 from ehss_gym.io import write_atomic, write_report
 
 _PLAN_KEYS = {"env_id", "base", "timesteps", "seeds", "scenarios", "scenario_seed", "variants"}
@@ -124,7 +125,7 @@ E0_ENTRIES = ("error", "z3", "de_hat", "dde_hat")
 def observation_jitter(env_id: str, base: str, e0_values: list[float], n: int, seed: int,
                        duration: float = 2.0) -> dict[str, dict[str, float]]:
     """What the observation does to sensor noise: per e0 [m], the RMS change between consecutive decisions
-    (1 kHz) of each entry of `E0_ENTRIES` under the base alone after the 1 s transient (median over `n`
+    (1 kHz) of each entry of `E0_ENTRIES` under the base alone after the suites' 1 s `TRANSIENT` (median over `n`
     scenarios of `env_id`, env i seeded seed + i): sensor noise, and the error's own zero crossings where the
     log scale is steepest, which an actor's weights turn into command changes."""
     from agents.tasks.residual import ResidualVectorEnv
@@ -136,7 +137,7 @@ def observation_jitter(env_id: str, base: str, e0_values: list[float], n: int, s
         rows = [obs]
         for _ in range(env.config.max_steps - 1):
             rows.append(env.step(np.zeros((n, 1)))[0])
-        x = np.array(rows)[int(round(1.0 / env.config.dt)):]
+        x = np.array(rows)[int(round(TRANSIENT / env.config.dt)):]
         jitter = np.sqrt(np.mean(np.diff(x, axis=0) ** 2, axis=0))  # (n, entries)
         out[f"{e0:g}"] = {name: float(np.median(jitter[:, env.observer.names.index(name)])) for name in E0_ENTRIES}
     return out

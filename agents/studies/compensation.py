@@ -12,7 +12,7 @@ This study runs the full factorial of the values given per option on fresh train
 scores each setting with the ablations' scorer (`agents.episodes.run_scenarios`), ranks the settings by the
 tuners' objective (mean log10 of the scored error plus `agents.rivals.gainsets.LIMIT_CYCLE_DECADES` per limit-cycle
 share), and re-scores the winner and the base alone on held-back training scenarios (the TPE rivals' held-back
-set, `agents.rivals.tpe.HOLDOUT_SEED`), so that the winner's figures are not those it was picked on. With `--install`
+set, `agents.seeds.HOLDOUT_SEED`), so that the winner's figures are not those it was picked on. With `--install`
 the winner's setting goes to `baselines/compensated.json`, the settings of the compensated reference of that
 distribution (`baselines.tuned`: eso-arise-compensated-realistic, on the realistic rival), whatever the held-back
 check says: the reference is a classical controller to compare with, not a rival.
@@ -32,8 +32,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-# the settings are ranked on the ablations' training scenarios, the dither study's
-from agents.studies.dither import SCENARIOS, SEED
+# the settings are ranked on the ablations' training scenarios (the dither study's), the winner re-scored on the
+# TPE rivals' held-back ones
+from agents.seeds import ABLATION_SCENARIOS as SCENARIOS
+from agents.seeds import ABLATION_SEED as SEED
+from agents.seeds import HOLDOUT_SCENARIOS, HOLDOUT_SEED
 
 #: the options this study varies (`baselines.EsoArise` keywords) and their units
 UNITS = {"dither": "V, at 250 Hz", "dither_limit": "u / u_max", "deadzone_ff": "V", "pressure_feedback": "V/Pa"}
@@ -41,10 +44,10 @@ OPTIONS = tuple(UNITS)
 
 
 def objective(result: dict[str, Any]) -> float:
-    """The tuners' objective of a `run_scenarios` result (lower is better)."""
-    from agents.rivals.gainsets import LIMIT_CYCLE_DECADES
+    """The tuners' objective (`agents.rivals.gainsets.objective`) of a `run_scenarios` result (lower is better)."""
+    from agents.rivals.gainsets import objective as tuners_objective
 
-    return result["mean_log10"] + LIMIT_CYCLE_DECADES * result["limit_cycle_rate"]
+    return tuners_objective(result["mean_log10"], result["limit_cycle_rate"])
 
 
 def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARIOS, seed: int = SEED,
@@ -55,11 +58,10 @@ def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARI
     from tqdm import tqdm
 
     from agents.episodes import run_scenarios, scored_errors
-    from agents.rivals.tpe import HOLDOUT_SCENARIOS, HOLDOUT_SEED
     from agents.tasks.base import plant_kwargs
     from baselines import make_policy
     from ehss_gym import EHSSVectorEnv
-    from ehss_gym.benchmark.scoring import paired_ratio
+    from ehss_gym.benchmark.scoring import paired_ratio_by_scenario
 
     holdout = HOLDOUT_SCENARIOS if holdout is None else holdout
     if n < 1 or holdout < 1:
@@ -90,11 +92,12 @@ def study(env_id: str, base: str, grid: dict[str, list[float]], n: int = SCENARI
     for setting in tqdm(settings, desc=f"compensations on {n} scenarios", unit="setting", disable=not progress):
         result = run(setting, n, seed)
         rows.append({"setting": setting, **result, "objective": objective(result),
-                     "vs_base": paired_ratio(scored_errors(result["mean_abs_error"]), base_error)})
+                     "vs_base": paired_ratio_by_scenario(scored_errors(result["mean_abs_error"]), base_error)})
     winner = min(range(len(rows)), key=lambda i: rows[i]["objective"])
     held_base = run({}, holdout, holdout_seed)
     held = run(rows[winner]["setting"], holdout, holdout_seed)
-    held_ratio = paired_ratio(scored_errors(held["mean_abs_error"]), scored_errors(held_base["mean_abs_error"]))
+    held_ratio = paired_ratio_by_scenario(scored_errors(held["mean_abs_error"]),
+                                          scored_errors(held_base["mean_abs_error"]))
     return {"env_id": env_id, "base": base, "scenarios": n, "scenario_seed": seed,
             "base_alone": {**alone, "objective": objective(alone)}, "rows": rows, "winner": winner,
             "holdout": {"scenarios": holdout, "seed": holdout_seed,
@@ -144,6 +147,10 @@ def _ratio(r: dict[str, Any]) -> str:
 
 def table(result: dict[str, Any]) -> str:
     """The study as Markdown: the held-back check of the winner, then every setting, best objective first."""
+    from agents.rivals.gainsets import LIMIT_CYCLE_DECADES
+    from ehss_gym.benchmark.runner import LIMIT_CYCLE_HZ, LIMIT_CYCLE_RMS
+    from ehss_gym.benchmark.suite import TRANSIENT
+
     names = list(result["rows"][0]["setting"])
     units = ", ".join(f"{name} [{UNITS[name]}]" for name in names)
     held = result["holdout"]
@@ -152,9 +159,10 @@ def table(result: dict[str, Any]) -> str:
     lines = [f"# Compensations on {result['base']} ({result['env_id']})", "",
              f"Full factorial of the `baselines.EsoArise` options {units} on {result['scenarios']} training "
              "scenarios "
-             f"(seeds {result['scenario_seed']} + i, not a suite). IQM of the per-scenario mean |e| after 1 s; limit "
-             "cycle = the evaluator's flag (RMS of the command above 10 Hz over 0.02); objective = mean log10 of "
-             "the scored error [m] + 2 per limit-cycle share (lower is better), on which the winner is picked; "
+             f"(seeds {result['scenario_seed']} + i, not a suite). IQM of the per-scenario mean |e| after "
+             f"{TRANSIENT:g} s; limit cycle = the evaluator's flag (RMS of the command above {LIMIT_CYCLE_HZ:g} Hz "
+             f"over {LIMIT_CYCLE_RMS:g}); objective = mean log10 of the scored error [m] + {LIMIT_CYCLE_DECADES:g} "
+             "per limit-cycle share (lower is better), on which the winner is picked; "
              "ratio = paired geometric mean of the per-scenario error over the base's, with its 95 % bootstrap "
              "interval.", "",
              f"## The winner on {held['scenarios']} held-back training scenarios (seeds {held['seed']} + i)", "",

@@ -29,9 +29,11 @@ from typing import Any
 
 import numpy as np
 
-#: the ablations' training scenarios (`agents.studies.ablation` plans: 64 from seed 3_000_017), so that the rows compare
+#: the ablations' training scenarios (`agents.seeds.ABLATION`, the plans' `scenario_seed`), so that the rows compare
 #: with the ablation tables' "base alone" and learned residuals
-SCENARIOS, SEED = 64, 3_000_017
+from agents.seeds import ABLATION_SCENARIOS as SCENARIOS
+from agents.seeds import ABLATION_SEED as SEED
+
 #: dither amplitudes [action units] and frequencies [Hz] of the grid
 AMPLITUDES = (0.01, 0.015, 0.02, 0.03, 0.05)
 FREQUENCIES = (50.0, 100.0, 150.0, 250.0)
@@ -66,7 +68,7 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
     from agents.tasks.base import plant_kwargs
     from baselines import make_policy
     from ehss_gym import EHSSVectorEnv
-    from ehss_gym.benchmark.scoring import paired_ratio
+    from ehss_gym.benchmark.scoring import paired_ratio_by_scenario
 
     if not amplitudes or not frequencies:
         raise ValueError(f"need at least one amplitude and one frequency, got {list(amplitudes)}, {list(frequencies)}")
@@ -90,7 +92,7 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
         result = run({"dither": amplitude, "dither_frequency": frequency})
         error = scored_errors(result["mean_abs_error"])
         rows.append({"amplitude": amplitude, "frequency_hz": frequency, **result,
-                     "vs_base": paired_ratio(error, base_error),
+                     "vs_base": paired_ratio_by_scenario(error, base_error),
                      "rank_correlations": rank_correlations(np.log10(error / base_error), params)})
     return {"env_id": env_id, "base": base, "scenarios": n, "scenario_seed": seed, "base_alone": alone,
             "rows": rows}
@@ -98,12 +100,16 @@ def study(env_id: str, base: str, amplitudes: Sequence[float] = AMPLITUDES,
 
 def table(result: dict[str, Any]) -> str:
     """The study as Markdown: one row per setting, the base alone first."""
+    from ehss_gym.benchmark.runner import LIMIT_CYCLE_HZ, LIMIT_CYCLE_RMS
+    from ehss_gym.benchmark.suite import TRANSIENT
+
     alone = result["base_alone"]
     names = sorted({name for row in result["rows"] for name in row["rank_correlations"]})
     lines = [f"# A fixed dither on {result['base']} ({result['env_id']})", "",
              f"{result['scenarios']} training scenarios (seeds {result['scenario_seed']} + i, not a suite). u = "
-             "u_base + A sin(2 pi f t) (action units); IQM of the per-scenario mean |e| after 1 s; limit cycle = the "
-             "evaluator's flag (RMS above 10 Hz over 0.02); ratio = paired geometric mean of the per-scenario error "
+             f"u_base + A sin(2 pi f t) (action units); IQM of the per-scenario mean |e| after {TRANSIENT:g} s; limit "
+             f"cycle = the evaluator's flag (RMS above {LIMIT_CYCLE_HZ:g} Hz over {LIMIT_CYCLE_RMS:g}); ratio = paired "
+             "geometric mean of the per-scenario error "
              "over the base's, with its 95 % bootstrap interval; rho = Spearman's rank correlation of the "
              "per-scenario log ratio with a plant parameter (negative: the dither helps more where it is larger).",
              "", "| A | f [Hz] | IQM mean abs(e) [um] | median [um] | median u_hf_rms | limit cycles | failures | "

@@ -28,7 +28,7 @@ import numpy as np
 
 from agents.rivals.gainsets import run_gain_sets
 from agents.rivals.grid import grid
-from ehss_gym.benchmark.scoring import bootstrap_ci, iqm, paired_ratio, scored_error, wilson
+from ehss_gym.benchmark.scoring import episode_rates, iqm, paired_ratio_by_scenario, scored_error, with_ci
 
 #: the suites whose training distributions have a tuned rival
 SUITES = ("robust", "wide", "realistic")
@@ -49,14 +49,10 @@ def pick(per_set: Sequence[Sequence[dict[str, Any]]], smooth: bool = False) -> l
 
 def stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """IQM and median of the scored mean |e| [mm] with their bootstrap intervals, failure and limit-cycle rates
-    (Wilson intervals), as `ehss_gym.benchmark.scoring.summarize` computes them for the leaderboard."""
+    (Wilson intervals): the pieces of the leaderboard's `ehss_gym.benchmark.scoring.summarize` (`with_ci`,
+    `episode_rates`), under this study's keys."""
     e = scored_error(episodes)
-    n = len(e)
-    return {"n": n,
-            "iqm_mm": {"value": float(iqm(e)), "ci95": bootstrap_ci([e], iqm)},
-            "median_mm": {"value": float(np.median(e)), "ci95": bootstrap_ci([e], np.median)},
-            "failure_rate": wilson(sum(1 for ep in episodes if ep["failure"]), n),
-            "limit_cycle_rate": wilson(sum(1 for ep in episodes if ep["limit_cycle"]), n),
+    return {"n": len(e), "iqm_mm": with_ci(e, "iqm"), "median_mm": with_ci(e, "median"), **episode_rates(episodes),
             "median_u_hf_rms": float(np.median([ep["u_hf_rms"] for ep in episodes]))}
 
 
@@ -98,8 +94,8 @@ def gain_bound(suite_name: str, chunk: int = CHUNK, progress: bool = True) -> di
     }
     if rival is not None:
         r = scored_error(per_set[rival])
-        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "bound_vs_rival": paired_ratio(e, r),
-                        "bound_without_limit_cycles_vs_rival": paired_ratio(scored_error(calm_episodes), r)}
+        out["rival"] = {"gains": rival_gains, **stats(per_set[rival]), "bound_vs_rival": paired_ratio_by_scenario(e, r),
+                        "bound_without_limit_cycles_vs_rival": paired_ratio_by_scenario(scored_error(calm_episodes), r)}
     return out
 
 
@@ -116,7 +112,8 @@ def table(results: Sequence[dict[str, Any]]) -> str:
              "Per scenario of each suite, the best of `agents.rivals.grid.grid()`'s 60 ESO-ARISE gain sets, chosen by "
              "looking at the outcome; no controller can do this, so it is never a leaderboard entry. Errors: "
              "the scored mean |e| after the transient (failures count as 50 mm), IQM with its 95 % bootstrap "
-             "interval, as the leaderboard. `ehss-gym study gain-bound --suite all --out results/agents/gain-bound` writes it.",
+             "interval, as the leaderboard. `ehss-gym study gain-bound --suite all --out results/agents/gain-bound` "
+             "writes it.",
              "", "| suite, gains | IQM [um] | median [um] | failures | limit cycles | median u_hf_rms |",
              "|---|---|---|---|---|---|"]
     for res in results:
@@ -124,7 +121,8 @@ def table(results: Sequence[dict[str, Any]]) -> str:
         lines.append(_line(f"**{name}: best-gains bound** ({res['bound']['distinct_gain_sets']} distinct gain sets)",
                            res["bound"]))
         lines.append(_line(f"**{name}: best-gains bound without limit cycles** "
-                           f"({res['bound_without_limit_cycles']['distinct_gain_sets']} distinct gain sets)", res["bound_without_limit_cycles"]))
+                           f"({res['bound_without_limit_cycles']['distinct_gain_sets']} distinct gain sets)",
+                           res["bound_without_limit_cycles"]))
         if res["rival"] is not None:
             ratios = [res["rival"][key] for key in ("bound_vs_rival", "bound_without_limit_cycles_vs_rival")]
             lines.append(_line(f"{name}: grid rival {res['rival']['gains']} (paired ratio bound / rival "
@@ -163,6 +161,7 @@ def main(argv: list[str] | None = None, prog: str = "ehss-gym study gain-bound")
         result = gain_bound(name, progress=not args.quiet)
         path = write(result, args.out)
         o = result["bound"]
-        print(f"{name}: best-gains bound IQM {o['iqm_mm']['value'] * 1e3:.3g} um, {100 * o['limit_cycle_rate']['value']:.1f} "
-              f"% limit cycles, {o['distinct_gain_sets']} distinct gain sets; wrote {path}")
+        print(f"{name}: best-gains bound IQM {o['iqm_mm']['value'] * 1e3:.3g} um, "
+              f"{100 * o['limit_cycle_rate']['value']:.1f} % limit cycles, {o['distinct_gain_sets']} distinct gain "
+              f"sets; wrote {path}")
     return 0

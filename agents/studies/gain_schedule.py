@@ -3,12 +3,12 @@ decision-rate study, or the seeds of a final group) and the rival they schedule 
 
 The scenarios are a fresh draw of the benchmark suite's distribution for the runs' training env
 (`ehss_gym.benchmark.suite.build_suite(name, resample=SEED)`: the suite's size, sensors and scoring window,
-scenario i from `SeedSequence(SEED, spawn_key=(i,))`), of which the first `--scenarios` are run; `SEED` must
-differ from every suite's documented seed, so that no benchmark scenario is among them. Every episode is scored
-by the evaluator's own code (`ehss_gym.benchmark.runner.run_episodes`: mean |e| over the window, the
-limit-cycle flag, u_hf_rms, u_tv_per_s) and the runs are grouped by their parent folder and aggregated across
-seeds as the sweep report does (`agents.sweep.aggregate.group_stats`: IQM over seeds x scenarios with a stratified
-bootstrap, the paired ratio to the rival and the probability of improvement over it).
+scenario i from `SeedSequence(SEED, spawn_key=(i,))`), of which the first `--scenarios` are run; `SEED` (default
+`agents.seeds.RESAMPLE_SEED`) must differ from every suite's documented seed, so that no benchmark scenario is
+among them. Every episode is scored by the evaluator's own code (`ehss_gym.benchmark.runner.run_episodes`: mean
+|e| over the window, the limit-cycle flag, u_hf_rms, u_tv_per_s) and the runs are grouped by their parent folder
+and aggregated across seeds as the sweep report does (`agents.sweep.aggregate.group_stats`: IQM over seeds x
+scenarios with a stratified bootstrap, the paired ratio to the rival and the probability of improvement over it).
 
     ehss-gym study gain-schedule --name gains --seed 777001 --scenarios 64 RUN_DIR [RUN_DIR ...]
 
@@ -36,11 +36,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from agents.seeds import RESAMPLE_SEED as SEED
 from agents.sweep.aggregate import group_stats
 from agents.tasks.gain_schedule import default_base
 from ehss_gym.io import write_atomic, write_json
 
 OUT_DIR = Path("results/agents/ablations")
+#: scenarios per distribution run by default: the first of the fresh draw (`agents.seeds.RESAMPLE`)
+SCENARIOS = 64
 #: the per-episode entries kept in the JSON (the aggregates are computed from the full episodes)
 EPISODE_KEYS = ("index", "label", "mu_mm", "Me_mm", "failure", "limit_cycle", "u_hf_rms", "u_tv_per_s")
 
@@ -160,8 +163,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "ehss-gym study gain-sch
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="run folders (config.json, evaluations.json, model.zip)")
     parser.add_argument("--name", default="gains", help="output name: results/agents/ablations/<name>.{md,json}")
-    parser.add_argument("--seed", type=int, default=777001, help="seed of the fresh scenario draw")
-    parser.add_argument("--scenarios", type=int, default=64, help="scenarios per distribution")
+    parser.add_argument("--seed", type=int, default=SEED, help="seed of the fresh scenario draw")
+    parser.add_argument("--scenarios", type=int, default=SCENARIOS, help="scenarios per distribution")
     parser.add_argument("--out", default=str(OUT_DIR), help="output folder")
     args = parser.parse_args(argv)
     tic = time.perf_counter()

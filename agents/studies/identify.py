@@ -2,11 +2,12 @@
 tested out of sample on training scenarios.
 
 The oracle (`agents.studies.gain_bound`) picks per scenario the best of the grid's gain sets by looking at the
-outcome, and its error is a fraction of the rival's. A gain scheduler can only win that back if the choice is predictable from
-something it could know. This study draws n training scenarios of a plant task (never a suite), runs every grid
-gain set the gain-scheduling task can reach from its base
-(`agents.tasks.gain_schedule.GainScheduleConfig`'s default multiplier ranges around the rival's gains) on each (`agents.rivals.gainsets.run_gain_sets`), and scores, with k-fold
-cross-validation over scenarios, selectors that choose one gain set per scenario from
+outcome, and its error is a fraction of the rival's. A gain scheduler can only win that back if the choice is
+predictable from something it could know. This study draws n training scenarios of a plant task (never a suite),
+runs every grid gain set the gain-scheduling task can reach from its base
+(`agents.tasks.gain_schedule.GainScheduleConfig`'s default multiplier ranges around the rival's gains) on each
+(`agents.rivals.gainsets.run_gain_sets`), and scores, with k-fold cross-validation over scenarios, selectors that
+choose one gain set per scenario from
 
 - "observation at t s": the gain scheduler's observation (`agents.tasks.gain_schedule.GainObservation`, decisions at
   50 Hz) after t seconds under the base's gains, what a scheduler sees before it has changed anything;
@@ -35,10 +36,12 @@ from typing import Any
 import numpy as np
 
 from agents.rivals.gainsets import LIMIT_CYCLE_DECADES, run_gain_sets, training_scenarios
+from agents.rivals.gainsets import objective as tuners_objective
 
-#: scenarios of the study and their seed: disjoint from the suites (no reset(seed=n) draws a suite's scenario) and
-#: from agents.rivals.grid's (2_000_003 + i) and the ablations' (3_000_017 + i) for n up to 1000
-SCENARIOS, SEED = 512, 5_000_011
+#: scenarios of the study and their seed (`agents.seeds.IDENTIFY`: disjoint from the suites and every other range)
+from agents.seeds import IDENTIFY_SCENARIOS as SCENARIOS
+from agents.seeds import IDENTIFY_SEED as SEED
+
 #: times [s] at which the gain scheduler's observation is taken
 TIMES = (0.2, 0.5, 1.0)
 FOLDS = 4
@@ -164,13 +167,13 @@ def score(choice: np.ndarray, errors: np.ndarray, cycles: np.ndarray, objective:
           ) -> dict[str, Any]:
     """The chosen episodes' IQM of the scored mean |e| [mm], limit-cycle rate, mean objective, paired ratio to the
     rival's and the number of distinct gain sets chosen (errors, cycles, objectives: (N, K))."""
-    from ehss_gym.benchmark.scoring import iqm, paired_ratio
+    from ehss_gym.benchmark.scoring import iqm, paired_ratio_by_scenario
 
     rows = np.arange(len(choice))
     e = errors[rows, choice]
     return {"iqm_mm": float(iqm(e)), "limit_cycles": float(np.mean(cycles[rows, choice])),
             "mean_objective": float(np.mean(objective[rows, choice])),
-            "vs_rival": paired_ratio(e, errors[:, rival]), "distinct": len(set(choice.tolist()))}
+            "vs_rival": paired_ratio_by_scenario(e, errors[:, rival]), "distinct": len(set(choice.tolist()))}
 
 
 def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[float] = TIMES, folds: int = FOLDS,
@@ -180,7 +183,7 @@ def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[flo
     index `rival` of the base's gains among them) default to `reachable_sets(env_id)`."""
     from tqdm import tqdm
 
-    from ehss_gym.benchmark.scoring import scored_error
+    from ehss_gym.benchmark.scoring import M_PER_MM, scored_error
 
     if sets is None:
         sets, rival = reachable_sets(env_id)
@@ -193,7 +196,8 @@ def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[flo
         per_set += run_gain_sets(env_kwargs, entries, sets[first:first + CHUNK])
     errors = np.stack([scored_error(episodes) for episodes in per_set], axis=1)
     cycles = np.array([[ep["limit_cycle"] for ep in episodes] for episodes in per_set]).T
-    objective = np.log10(errors * 1e-3) + LIMIT_CYCLE_DECADES * cycles
+    # per episode, on the error in metres as `agents.rivals.gainsets.aggregate` (whose objective it is)
+    objective = tuners_objective(np.log10(errors * M_PER_MM), cycles)
     split = folds_of(n, folds)
     observed, obs_names = observation_features(env_kwargs, entries, env_id, times)
     true_x, true_names = parameter_features(entries)

@@ -71,8 +71,10 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     return _stratified(wins, lambda w: w.mean(axis=(-2, -1)))
 
 
-def paired_ratio(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
-    """Geometric mean over seeds and scenarios of X / Y, with a two-level bootstrap (scenarios, then seeds)."""
+def paired_ratio_by_seed_and_scenario(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
+    """Geometric mean over seeds and scenarios of X / Y, the group's (R, T) errors over a reference's (T,), with a
+    two-level bootstrap (scenarios, then seeds). (One error per scenario against a reference:
+    `ehss_gym.benchmark.scoring.paired_ratio_by_scenario`.)"""
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
     y = np.asarray(y, dtype=np.float64).reshape(1, -1)
     if x.shape[1] != y.shape[1]:
@@ -112,7 +114,8 @@ def group_stats(per_seed: list[list[dict[str, Any]]], refs: dict[str, list[dict[
     }
     for name, eps in refs.items():
         y = scored_error(eps)
-        stats["vs"][name] = {"ratio": paired_ratio(x, y), "p_improvement": probability_of_improvement(x, y)}
+        stats["vs"][name] = {"ratio": paired_ratio_by_seed_and_scenario(x, y),
+                             "p_improvement": probability_of_improvement(x, y)}
     return stats
 
 

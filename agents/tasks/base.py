@@ -23,6 +23,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from ehss_gym.layout import OBS_TO_SI
+
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
 
 
@@ -86,9 +88,10 @@ class PlantObservation:
         self.P_s, self.x_stroke, self.u_max = p.P_s, p.x_stroke, unwrapped.config.u_max
         self.e0 = e0
         self.base = base
-        self._ref_cols = [self.index[k] for k in ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")]
-        # raw units mm, mm/s, ... -> SI, divided by A w^k
-        self._ref_scale = np.array([1e-3 / (_REF_AMPLITUDE * _REF_OMEGA**k) for k in range(4)])
+        refs = ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")
+        self._ref_cols = [self.index[k] for k in refs]
+        # raw units mm, mm/s, ... -> SI (`OBS_TO_SI`), divided by A w^k
+        self._ref_scale = np.array([OBS_TO_SI[name] / (_REF_AMPLITUDE * _REF_OMEGA**k) for k, name in enumerate(refs)])
 
     def _plant_names(self) -> tuple[list[str], list[float]]:
         names, bounds = ["error", "x"], [10.0, 2.0]
@@ -110,10 +113,10 @@ class PlantObservation:
     def _plant_columns(self, raw: np.ndarray) -> list[np.ndarray]:
         """error, x, (P1, P2, P_L), ref_0..3 of raw plant observations (N, n_raw) in float64."""
         ix = self.index
-        e = raw[:, ix["error"]] * 1e-6
-        cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * 1e-3 / self.x_stroke]
+        e = raw[:, ix["error"]] * OBS_TO_SI["error"]
+        cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * OBS_TO_SI["x"] / self.x_stroke]
         if self.sensors != "position":
-            p1, p2 = raw[:, ix["P1"]] * 1e6 / self.P_s, raw[:, ix["P2"]] * 1e6 / self.P_s
+            p1, p2 = raw[:, ix["P1"]] * OBS_TO_SI["P1"] / self.P_s, raw[:, ix["P2"]] * OBS_TO_SI["P2"] / self.P_s
             cols += [p1, p2, p1 - p2]
         ref = raw[:, self._ref_cols] * self._ref_scale
         return cols + [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3]]
@@ -121,9 +124,10 @@ class PlantObservation:
     def _internal_columns(self, raw: np.ndarray) -> list[np.ndarray]:
         """z3, de_hat, dde_hat, dist, alpha_1..4 from the ESO-ARISE base's current state."""
         ix, b = self.index, self.base
-        xd1, xd2 = raw[:, ix["dx_ref"]] * 1e-3, raw[:, ix["d2x_ref"]] * 1e-3
+        xd1, xd2 = raw[:, ix["dx_ref"]] * OBS_TO_SI["dx_ref"], raw[:, ix["d2x_ref"]] * OBS_TO_SI["d2x_ref"]
         z = b.eso.z
-        v_hat, a_hat = (raw[:, ix["v"]] * 1e-3, raw[:, ix["a"]] * 1e-3) if b.measured_rates else (z[1], z[2])
+        v_hat, a_hat = ((raw[:, ix["v"]] * OBS_TO_SI["v"], raw[:, ix["a"]] * OBS_TO_SI["a"]) if b.measured_rates
+                        else (z[1], z[2]))
         w0 = b.eso.omega0
         alpha = b.alpha_hat
         span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)

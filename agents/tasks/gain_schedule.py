@@ -48,8 +48,8 @@ symlog(y) = sign(y) log10(1 + abs(y)); e0 = `GainScheduleConfig.e0`, du0 = `du0`
 the ESO's estimates (the measured rates with sensors "full"), w0 the base's bandwidth (not the scheduled one, so
 that the scale does not move with the action). u_hf is the command through a causal 2nd-order Butterworth
 high-pass at 10 Hz (`ehss_gym.highpass.CommandHighPass`; the evaluator's limit-cycle band,
-`ehss_gym.benchmark.runner.LIMIT_CYCLE_HZ`, which filters the whole episode forwards and backwards), run over the
-episode from rest at its first command. The
+`ehss_gym.highpass.LIMIT_CYCLE_HZ`, which the evaluator filters forwards and backwards over the whole episode), run
+over the episode from rest at its first command. The
 statistics of an episode's first observation are 0 (no steps yet); the first difference of an episode's first
 command is 0.
 
@@ -100,6 +100,7 @@ from gymnasium.vector.utils import batch_space
 from baselines import EsoArise, make_policy
 from baselines.tuned import RIVALS, tuned_gains
 from ehss_gym.highpass import CommandHighPass
+from ehss_gym.layout import OBS_TO_SI
 
 from .base import (
     DEFAULT_TASK,
@@ -230,8 +231,8 @@ def make_base(config: GainScheduleConfig, env: Any) -> EsoArise:
 
 
 def measured_error(raw: np.ndarray, column: int) -> np.ndarray:
-    """(N,) measured error [m] from raw plant observations (column `column`, in um), in float64."""
-    return raw[:, column].astype(np.float64) * 1e-6
+    """(N,) measured error [m] from raw plant observations (column `column`, in um: `OBS_TO_SI`), in float64."""
+    return raw[:, column].astype(np.float64) * OBS_TO_SI["error"]
 
 
 def check_action(action: np.ndarray, n: int) -> np.ndarray:

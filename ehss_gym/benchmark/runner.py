@@ -30,9 +30,10 @@ predict_us          wall time of `predict` per env and step [us] (the batch's ti
 
 Limit cycle: every reference and force of the suites has its content below 5 Hz, and a tracking command
 follows them; a loop that oscillates by itself does so near the hydraulic mode (35-80 Hz) or, as chattering,
-up to the sampling limit. So the flag is a sustained command oscillation above LIMIT_CYCLE_HZ = 10 Hz with an
-RMS over LIMIT_CYCLE_RMS = 0.02 (0.2 V of the 10 V valve input) over the window. Sensor noise fed through a
-well-behaved controller stays far below that (measured values in docs/benchmark.md).
+up to the sampling limit. So the flag is a sustained command oscillation above LIMIT_CYCLE_HZ = 10 Hz (the band,
+defined with its causal filter in `ehss_gym.highpass`) with an RMS over LIMIT_CYCLE_RMS = 0.02 (0.2 V of the 10 V
+valve input) over the window. Sensor noise fed through a well-behaved controller stays far below that (measured
+values in docs/benchmark.md).
 """
 
 from __future__ import annotations
@@ -46,12 +47,13 @@ from typing import Any
 
 import numpy as np
 
+from ..highpass import LIMIT_CYCLE_HZ
 from ..metrics import tracking_indices
 from ..vector_env import EHSSVectorEnv
 from .submissions import SubmissionError, load_policy
 from .suite import Suite
 
-LIMIT_CYCLE_HZ = 10.0
+#: the flag's threshold on the RMS of the command above `LIMIT_CYCLE_HZ` (the band, `ehss_gym.highpass`) [u / u_max]
 LIMIT_CYCLE_RMS = 0.02
 
 #: the deterministic per-episode metrics (everything but the timing), in the order of the tables

@@ -27,6 +27,9 @@ import numpy as np
 
 FAIL_MM = 50.0
 FLOOR_MM = 1e-6
+#: metres per millimetre: the one factor by which a study whose committed outputs carry scored errors in metres
+#: (the agents' tuners, rivals and ablations) converts this module's millimetres, at its edge
+M_PER_MM = 1e-3
 MIN_SPAN = 0.1
 N_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
@@ -34,10 +37,16 @@ BOOTSTRAP_SEED = 0
 PROFILE_TAU_MM = np.logspace(-4, 2, 61)
 
 
+def clip_scored(mu: Any, per_mm: float = 1.0) -> np.ndarray:
+    """Per-episode mean errors clipped to [FLOOR_MM, FAIL_MM]: in mm, or in the unit of which one mm is `per_mm`
+    (`M_PER_MM`: metres, the bounds FLOOR_MM * M_PER_MM and FAIL_MM * M_PER_MM)."""
+    return np.clip(mu, FLOOR_MM * per_mm, FAIL_MM * per_mm)
+
+
 def scored_error(episodes: Sequence[dict[str, Any]]) -> np.ndarray:
     """Mean |e| [mm] per episode, failures counted as FAIL_MM, clipped to [FLOOR_MM, FAIL_MM]."""
     mu = np.array([FAIL_MM if ep["failure"] else ep["mu_mm"] for ep in episodes], dtype=np.float64)
-    return np.clip(mu, FLOOR_MM, FAIL_MM)
+    return clip_scored(mu)
 
 
 def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -48,6 +57,12 @@ def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
     k = x.shape[-1] // 4
     # each mean over contiguous memory: numpy's pairwise sum then adds in the same order whatever the shape
     return np.ascontiguousarray(x[..., k:x.shape[-1] - k]).mean(axis=-1)
+
+
+def error_summary(e: np.ndarray) -> dict[str, float]:
+    """"iqm", "median" and "mean_log10" (the mean of log10, on which the normalised score is built) of scored
+    errors `e`, in their unit (the mean log10 depends on it)."""
+    return {"iqm": float(iqm(e)), "median": float(np.median(e)), "mean_log10": float(np.mean(np.log10(e)))}
 
 
 def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable[..., np.ndarray]) -> list[float]:
@@ -70,6 +85,24 @@ def wilson(k: int, n: int) -> dict[str, Any]:
     return {"value": k / n, "ci95": [float(ci.low), float(ci.high)], "k": int(k), "n": int(n)}
 
 
+#: the statistics of the scored error `summarize` reports, each with its bootstrap interval (`with_ci`)
+STATISTICS: dict[str, Callable[..., np.ndarray]] = {"mean": np.mean, "median": np.median, "iqm": iqm}
+
+
+def with_ci(e: np.ndarray, statistic: str) -> dict[str, Any]:
+    """{"value", "ci95"}: the statistic `statistic` (a key of `STATISTICS`) of the scored errors `e` and its
+    95 % percentile-bootstrap interval."""
+    fn = STATISTICS[statistic]
+    return {"value": float(fn(e)), "ci95": bootstrap_ci([e], fn)}
+
+
+def episode_rates(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """"failure_rate" and "limit_cycle_rate" of the episodes, each with its Wilson interval (`wilson`)."""
+    n = len(episodes)
+    return {"failure_rate": wilson(sum(1 for ep in episodes if ep["failure"]), n),
+            "limit_cycle_rate": wilson(sum(1 for ep in episodes if ep["limit_cycle"]), n)}
+
+
 def _log_mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.mean(np.log10(x), axis=axis)
 
@@ -86,9 +119,11 @@ def score(errors: np.ndarray, pi: np.ndarray, eso: np.ndarray) -> dict[str, Any]
     return {"value": float(stat(errors, pi, eso)), "ci95": bootstrap_ci([errors, pi, eso], stat)}
 
 
-def paired_ratio(errors: np.ndarray, reference: np.ndarray) -> dict[str, Any]:
-    """Geometric mean over scenarios of errors / reference (< 1: better than the reference), its paired
-    bootstrap 95 % interval, and the share of scenarios where the policy's error is the smaller."""
+def paired_ratio_by_scenario(errors: np.ndarray, reference: np.ndarray) -> dict[str, Any]:
+    """Geometric mean over scenarios of errors / reference, one error each per scenario (< 1: better than the
+    reference), its paired bootstrap 95 % interval over scenarios, and the share of scenarios where the policy's
+    error is the smaller. (A group of training seeds against a reference: `agents.sweep.aggregate`'s
+    `paired_ratio_by_seed_and_scenario`.)"""
 
     def stat(p: np.ndarray, r: np.ndarray, axis: int = -1) -> np.ndarray:
         return 10.0 ** np.mean(np.log10(p) - np.log10(r), axis=axis)
@@ -105,20 +140,14 @@ def summarize(episodes: Sequence[dict[str, Any]], references: dict[str, Sequence
         if [ep["index"] for ep in eps] != [ep["index"] for ep in episodes]:
             raise ValueError(f"reference {name!r} was not run on the same scenarios")
     e = scored_error(episodes)
-    n = len(e)
-    stats = {"mean": np.mean, "median": np.median, "iqm": iqm}
-    mu = {key: {"value": float(fn(e)), "ci95": bootstrap_ci([e], fn)} for key, fn in stats.items()}
-    failures = sum(1 for ep in episodes if ep["failure"])
-    cycles = sum(1 for ep in episodes if ep["limit_cycle"])
     means = {key: float(np.mean([ep[key] for ep in episodes]))
              for key in ("Me_mm", "sigma_mm", "rmse_mm", "itae_mm_s2", "u_rms", "u_tv_per_s", "u_hf_rms", "saturation")}
     return {
-        "n": n,
-        "mu_mm": mu,
-        "failure_rate": wilson(failures, n),
-        "limit_cycle_rate": wilson(cycles, n),
+        "n": len(e),
+        "mu_mm": {key: with_ci(e, key) for key in STATISTICS},
+        **episode_rates(episodes),
         "score": score(e, scored_error(references["pi"]), scored_error(references["eso-arise"])),
-        "vs_reference": {"reference": reference, **paired_ratio(e, scored_error(references[reference]))},
+        "vs_reference": {"reference": reference, **paired_ratio_by_scenario(e, scored_error(references[reference]))},
         "profile": {"tau_mm": PROFILE_TAU_MM.tolist(), "share": [float(np.mean(e < tau)) for tau in PROFILE_TAU_MM]},
         "metric_means": means,
         "predict_us": float(np.median([ep["predict_us"] for ep in episodes])),
