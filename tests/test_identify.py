@@ -66,13 +66,13 @@ def test_study_end_to_end_on_a_few_scenarios():
     json.dumps(result)
     rows = result["rows"]
     assert rows["rival (the base's gains)"]["vs_rival"]["ratio"] == 1.0
-    assert set(rows) >= {"observation at 0.2 s, ridge", "true parameters, 20-nearest", "ORACLE (in hindsight)"}
+    assert set(rows) >= {"observation at 0.2 s, ridge", "true parameters, 20-nearest", "BEST GAINS (in hindsight)"}
     assert all(len(row["choice"]) == 6 for row in rows.values())
-    # the oracle's choice is per scenario the lowest objective, so no selector's mean objective beats it
-    assert rows["ORACLE (in hindsight)"]["mean_objective"] == min(row["mean_objective"] for row in rows.values())
-    oracle = rows["ORACLE (in hindsight)"]
-    line = next(x for x in identify.table(result).splitlines() if x.startswith("| ORACLE (in hindsight) |"))
-    assert line.count("|") == 7 and f"| {oracle['mean_objective']:.3f} |" in line
+    # the best gains' choice is per scenario the lowest objective, so no selector's mean objective beats it
+    assert rows["BEST GAINS (in hindsight)"]["mean_objective"] == min(row["mean_objective"] for row in rows.values())
+    best = rows["BEST GAINS (in hindsight)"]
+    line = next(x for x in identify.table(result).splitlines() if x.startswith("| BEST GAINS (in hindsight) |"))
+    assert line.count("|") == 7 and f"| {best['mean_objective']:.3f} |" in line
     with pytest.raises(ValueError, match="rival"):
         identify.study(REALISTIC, n=6, sets=sets, rival=None, progress=False)
 

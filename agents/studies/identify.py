@@ -1,7 +1,7 @@
-"""Can a policy tell, from what it observes, which ESO-ARISE gain set suits a scenario? The oracle's headroom,
+"""Can a policy tell, from what it observes, which ESO-ARISE gain set suits a scenario? The best-gains bound's headroom,
 tested out of sample on training scenarios.
 
-The oracle (`agents.studies.gain_bound`) picks per scenario the best of the grid's gain sets by looking at the
+The best-gains bound (`agents.studies.gain_bound`) picks per scenario the best of the grid's gain sets by looking at the
 outcome, and its error is a fraction of the rival's. A gain scheduler can only win that back if the choice is
 predictable from something it could know. This study draws n training scenarios of a plant task (never a suite),
 runs every grid gain set the gain-scheduling task can reach from its base
@@ -20,7 +20,7 @@ objective of every gain set for the held-out ones, choosing the lowest: ridge re
 features (`RIDGE`), or the mean over the `KNN` nearest training scenarios. The objective of an episode is
 `agents.rivals.gainsets`': log10 of the scored mean |e| plus `LIMIT_CYCLE_DECADES` for a limit cycle. Beside them: the
 rival (the base's gains), the best single gain set of the training folds, the best single gain set per reference
-class, and the oracle (in hindsight; a bound). Every row is scored on the same scenarios: IQM of the scored mean
+class, and the best gains in hindsight (a bound). Every row is scored on the same scenarios: IQM of the scored mean
 |e| (`ehss_gym.benchmark.scoring`), limit-cycle rate and the paired geometric-mean ratio to the rival with its
 bootstrap interval.
 
@@ -211,7 +211,7 @@ def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[flo
     for label, x in [*((f"observation at {t:g} s", observed[t]) for t in times), ("true parameters", true_x)]:
         rows[f"{label}, ridge"] = cross_validated(ridge, x, objective, split)
         rows[f"{label}, {KNN}-nearest"] = cross_validated(nearest, x, objective, split)
-    rows["ORACLE (in hindsight)"] = np.argmin(objective, axis=1)
+    rows["BEST GAINS (in hindsight)"] = np.argmin(objective, axis=1)
     ordered = np.sort(objective, axis=1)
     return {"env_id": env_id, "scenarios": n, "seed": seed, "folds": folds, "times": list(times), "sets": list(sets),
             "rival": rival, "features": {"observation": obs_names, "true parameters": true_names},
@@ -224,7 +224,7 @@ def study(env_id: str, n: int = SCENARIOS, seed: int = SEED, times: Sequence[flo
 def table(result: dict[str, Any]) -> str:
     """The study as markdown."""
     gap = result["median_gap_decades"]
-    lines = [f"# Can the oracle's gains be predicted? ({result['env_id']})", "",
+    lines = [f"# Can the best gains be predicted? ({result['env_id']})", "",
              f"{len(result['sets'])} grid gain sets within the gain scheduler's reach, each run on the same "
              f"{result['scenarios']} training scenarios (seeds {result['seed']} + i, not a suite); each selector "
              f"picks one gain set per scenario, fitted on the other scenarios of a {result['folds']}-fold split "
