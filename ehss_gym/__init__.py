@@ -4,6 +4,7 @@ from gymnasium.envs.registration import register, registry
 
 from .distributions import DEFAULT_SENSOR_NOISE, TRAINING_ENVS
 from .env import EHSSEnv
+from .layout import FAILURES
 from .params import PlantParams, alpha, theta
 from .scenario import DEFAULT_RANGES, Scenario
 from .task import set_num_threads
@@ -45,6 +46,6 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "GAIN_SCHEDULE_ENV_ID",
-           "PAPER_TASKS", "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS", "__version__", "alpha",
-           "set_num_threads", "theta"]
+__all__ = ["DEFAULT_RANGES", "DEFAULT_SENSOR_NOISE", "ENV_IDS", "EHSSEnv", "EHSSVectorEnv", "FAILURES",
+           "GAIN_SCHEDULE_ENV_ID", "PAPER_TASKS", "PlantParams", "RESIDUAL_ENV_ID", "Scenario", "TRAINING_ENVS",
+           "__version__", "alpha", "set_num_threads", "theta"]

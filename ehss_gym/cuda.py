@@ -115,6 +115,9 @@ class CudaVectorEnv:
     after an env's episode ended resets it (a new scenario drawn on the host), returns its first observation
     with reward 0 and ignores its action. `info()` gives the info entries of `layout.INFO_KEYS` as device rows.
 
+    Copies (`copy.deepcopy`, pickle) continue exactly as the original would, on the device of the process that
+    makes or loads them.
+
     Actions are not checked on the device (that would cost a copy to the host every step): a non-finite one
     ends that env's episode as "non_finite" one step later, as the kernel defines. The arrays returned are
     views of the env's own buffers, overwritten by the next step: copy what must be kept.
@@ -133,6 +136,23 @@ class CudaVectorEnv:
         self.sig = self.cuda.to_device(self._host.sig)
         self.obs = self.cuda.device_array((self.num_envs, self._host.n_obs), dtype=np.float32)
         self._ended = np.zeros(self.num_envs, dtype=bool)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The env's state for `copy.deepcopy` and pickle: the device arrays as host arrays, without the kernels and
+        the CUDA module, which `__setstate__` takes again (and sends the arrays back to the device); a copy continues
+        exactly as the original would."""
+        state = self.__dict__.copy()
+        del state["_k"], state["cuda"]
+        for name in ("buf", "sig", "obs"):
+            state[name] = state[name].copy_to_host()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._k = _compiled()
+        self.cuda = _cuda()
+        for name in ("buf", "sig", "obs"):
+            setattr(self, name, self.cuda.to_device(state[name]))
 
     def reset(self, *, seed: int | None = None) -> Any:
         """Reset every env (env i with seed `seed + i`); returns the first observations (device, (N, n_obs))."""

@@ -24,12 +24,13 @@ def _info_builder() -> Callable[[tuple], dict[str, Any]]:
     """The function making a step's info from the kernel's flat output tuple (`kernel.step_one`: reward,
     terminated, truncated, failure code, clipped, then the info rows in INFO_KEYS' order), generated from layout's
     names: it sets the attributes of a fresh `_StepInfo` in one order and hands out its __dict__. Instance dicts of
-    a class share one key table (CPython's key-sharing dicts), so building one stores 11 values where a dict
-    display inserts 11 keys into a table of its own: ~0.3 us against ~0.4 us, a tenth of the step's Python work
+    a class share one key table (CPython's key-sharing dicts), so building one stores 12 values where a dict
+    display inserts 12 keys into a table of its own: ~0.3 us against ~0.4 us, a tenth of the step's Python work
     (a dict built in a loop costs twice as long)."""
     lines = [f"    info.{key} = out[{K.STEP_INFO + j}]\n" for j, key in enumerate(L.INFO_KEYS)]
     source = ("def step_info(out):\n    info = _StepInfo()\n" + "".join(lines)
-              + "    info.failure = _FAILURES[out[3]]\n    info.clipped = out[4]\n    return info.__dict__\n")
+              + "    info.failure = _FAILURES[out[3]]\n    info.failure_code = out[3]\n    info.clipped = out[4]\n"
+              + "    return info.__dict__\n")
     namespace = {"_StepInfo": _StepInfo, "_FAILURES": L.FAILURES}
     exec(source, namespace)  # noqa: S102
     return namespace["step_info"]
@@ -135,12 +136,19 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Info
     `reset` and `step`: "t" [s], "x" [m], "v" [m/s], "P1", "P2" [Pa], "x_ref" [m], "error" = x - x_ref [m]
     (true, not measured), "u" (valve voltage applied [V]), "n_clipped" (clipped actions so far); `step` also
-    "failure" ("" when none) and "clipped" (this action was clipped); `reset` also "params" (the true
+    "failure" ("" when none), "failure_code" (its index in `ehss_gym.FAILURES`: 0 none, 1 "stroke_end", 2
+    "non_finite") and "clipped" (this action was clipped); `reset` also "params" (the true
     m_p, A_p, k, f_v, V_01, V_02, beta_e, C_t, k_t, P_s, P_r, q_1, q_2) and "scenario" (a dict that
     `reset(options={"scenario": ...})` accepts back to replay the episode's plant, reference and force).
+    `ehss_gym.EHSSVectorEnv` gives the numeric entries as arrays with Gymnasium's masks, and the others through
+    its `scenarios`, `reset_info(i)` and `true_params()`.
+
+    ## Copies
+    `copy.deepcopy` and pickle (of the env or of `gym.make`'s wrapped env) give an env that continues exactly as
+    this one would: its arrays, scenario and generator copied, the compiled kernel bound again to the copy's own.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}  # an instance's: its control rate
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -151,7 +159,17 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self.config.observation_space()
         self.action_space = self.config.action_space()
         self.obs_index = {name: j for j, (name, _, _) in enumerate(self.config.obs_layout())}
-        self._batch = b = Batch(self.config, 1)
+        self._batch = Batch(self.config, 1)
+        self._bind()
+        from .render import render_fps, trace_for
+
+        # one frame per step plays in real time at the control rate (`ehss_gym.render`)
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_rate)}
+        self._trace = trace_for(self.config, 1, render_mode)
+
+    def _bind(self) -> None:
+        """The views of the batch and the kernel bound to its arrays (at construction, and again in a copy)."""
+        b = self._batch
         # the kernel's machine code for the batch's arrays, an observation row and a float action, so that a step
         # skips numba's type dispatch, bound to the arrays that stay (a partial: one C call, where a Python call
         # with *args builds its argument tuple in bytecode)
@@ -159,7 +177,19 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs_rows = iter(())
         kernel = K.compiled_for(K.step_one, b.buf, b.sig, b.scratch, b.obs[0], 0.0)
         self._step_kernel = functools.partial(kernel, b.buf, b.sig, b.scratch)
-        self._history: list[tuple[float, ...]] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The env's state for `copy.deepcopy` and pickle (`gym.make`'s wrappers included): everything but the
+        views of the batch's buffer and the compiled kernel bound to it, which `__setstate__` makes again for the
+        copy's own arrays, so that the copy runs on exactly as the original would."""
+        state = self.__dict__.copy()
+        for name in ("_out", "_obs_rows", "_step_kernel"):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @property
     def scenario(self):
@@ -181,8 +211,8 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         out = self._out.tolist()
         info = {key: out[row] for key, row in L.INFO_ROWS}
         info.update(b.reset_info(0))
-        self._history = []
-        if self.render_mode is not None:
+        if self._trace is not None:
+            self._trace.restart()
             self._record(info)
         return b.obs[0].copy(), info
 
@@ -202,17 +232,18 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
             obs = next(self._obs_rows)
         out = self._step_kernel(obs, a)
         info = _step_info(out)
-        if self.render_mode is not None:
+        if self._trace is not None:
             self._record(info)
         return obs, out[0], out[1], out[2], info
 
     def _record(self, info: dict[str, Any]) -> None:
-        self._history.append((info["t"], info["x"], info["x_ref"], info["error"], info["u"]))
+        self._trace.add_one(info["t"], info["x"], info["x_ref"], info["error"], info["u"])
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
+        """The episode so far as an (H, W, 3) uint8 picture (`ehss_gym.render`, numpy only; redrawn after every
+        1 / `ehss_gym.render.REFRESH_HZ` s of the episode, the same array in between); None (with a warning)
+        without a render_mode."""
+        if self._trace is None:
             gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array'")
             return None
-        from .render import render_history
-
-        return render_history(np.array(self._history).reshape(-1, 5), self.config.u_max)
+        return self._trace.frame(0)

@@ -129,6 +129,8 @@ INFO_KEYS = tuple(row.name for row in Out if row >= Out.t)
 INFO_ROWS = tuple((row.name, int(row)) for row in Out if row >= Out.t)
 
 SENSORS = ("position", "pressure", "full")
+#: the failures that end an episode, by code (`info["failure_code"]`, the kernel's Out.failure row): "" none, then
+#: the names the single env reports in `info["failure"]`
 FAILURES = ("", "stroke_end", "non_finite")
 
 # observation layout per sensor set: (name, unit, bound); kinematic entries in mm-based units so that float32

@@ -148,6 +148,24 @@ class Batch:
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The batch's state for `copy.deepcopy` and pickle: its arrays, scenarios and generators, without the
+        views into `buf` (a copy would make them arrays of their own, which the kernel never writes) and without
+        the compiled kernel (named instead, and looked up again by `__setstate__`)."""
+        state = self.__dict__.copy()
+        del state["act"], state["reset_flags"]
+        state["_kernel"] = "run_threads" if self._kernel is K.run_threads else "run"
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        state["_kernel"] = getattr(K, state["_kernel"])
+        # the kernels' arrays as they were made (a column per env, contiguous): what their machine code is typed for
+        state["buf"] = np.asfortranarray(state["buf"])
+        self.__dict__.update(state)
+        self.act = self.buf[L.In.action]
+        self.reset_flags = self.buf[L.In.reset]
+
     def seed(self, i: int, seed: int | None) -> None:
         """Give env i a fresh generator, as `gymnasium.Env.reset(seed=...)` does."""
         self.rngs[i], _ = seeding.np_random(seed)

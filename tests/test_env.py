@@ -38,7 +38,7 @@ def test_both_checkers_pass_without_warnings(env_id, kwargs):
         obs, reward, terminated, truncated, info = vec.step(vec.action_space.sample())
     assert env.observation_space.shape == (len(env.unwrapped.obs_index),)
     assert vec.observation_space.contains(obs)
-    assert reward.shape == terminated.shape == truncated.shape == (3,) and list(info["failure"]) == [""] * 3
+    assert reward.shape == terminated.shape == truncated.shape == (3,) and info["failure_code"].tolist() == [0] * 3
     assert isinstance(vec.unwrapped, EHSSVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
 
@@ -103,7 +103,7 @@ def test_reset_info_carries_true_parameters_and_scenario():
     for key in INFO_KEYS:
         assert isinstance(info[key], float)
     _, _, _, _, step_info = env.step(np.zeros(1, dtype=np.float32))
-    assert step_info["failure"] == "" and step_info["clipped"] is False
+    assert step_info["failure"] == "" and step_info["failure_code"] == 0 and step_info["clipped"] is False
 
 
 def test_episodes_start_at_rest_at_mid_pressure():
@@ -143,19 +143,29 @@ def test_vector_env_matches_single_envs_bit_for_bit(mode):
         for i, env in enumerate(singles):
             if needs_reset[i]:  # next-step autoreset: this step is the reset
                 (o, inf), r, te, tr = env.reset(), 0.0, False, False
-                assert info["_scenario"][i] and info["scenario"][i] == inf["scenario"]
+                assert vec.reset_info(i)["scenario"] == inf["scenario"] and not _has(info, "failure_code", i)
             else:
                 o, r, te, tr, inf = env.step(actions[k, i])
+                if mode == "next_step" or not (te or tr):  # else this step also began a new episode
+                    assert info["_failure_code"][i] and info["failure_code"][i] == inf["failure_code"]
             if mode == "same_step" and (te or tr):
                 assert info["final_obs"][i].tobytes() == o.tobytes()
                 final = info["final_info"]
                 assert info["_final_obs"][i] and info["_final_info"][i]
-                assert all(final[key][i] == inf[key] for key in INFO_KEYS + ("failure", "clipped", "n_clipped"))
+                assert all(final[key][i] == inf[key] and final[f"_{key}"][i]
+                           for key in INFO_KEYS + ("failure_code", "clipped", "n_clipped"))
+                assert ehss_gym.FAILURES[final["failure_code"][i]] == inf["failure"]
                 o, inf = env.reset()
+                assert vec.reset_info(i)["scenario"] == inf["scenario"] and not _has(info, "failure_code", i)
             assert o.tobytes() == obs[i].tobytes(), (k, i)
             assert r == reward[i] and te == term[i] and tr == trunc[i]
             assert inf["x"] == info["x"][i] and inf["error"] == info["error"][i]
             needs_reset[i] = mode == "next_step" and (te or tr)
+
+
+def _has(info, key, i):
+    """Whether env i has the entry `key` in a vector info (by its mask; left out if no env has it)."""
+    return key in info and info[f"_{key}"][i]
 
 
 def test_threads_give_each_env_the_bits_of_one_thread():
@@ -186,7 +196,8 @@ def test_vector_seed_list_and_reset_mask():
     single = EHSSEnv(duration=0.1)
     assert obs[0].tobytes() == single.reset(seed=5)[0].tobytes()
     assert obs[2].tobytes() == single.reset(seed=7)[0].tobytes()
-    assert set(info["params"]) == set(TABLE_1) and info["params"]["m_p"].shape == (3,)
+    assert set(vec.true_params()) == set(TABLE_1) and vec.true_params()["m_p"].shape == (3,)
+    assert vec.true_params()["m_p"][2] == single.unwrapped.scenario.params.m_p == vec.reset_info(2)["params"]["m_p"]
     vec.step(np.full((3, 1), 0.2))
     x_before = vec._batch.buf[ehss_gym.layout.State.x].copy()
     vec.reset(options={"reset_mask": np.array([False, True, False])})
@@ -243,7 +254,7 @@ def test_every_step_returns_fresh_observation_and_info():
     kept, infos = [obs], [info]
     for _ in range(env_module.OBS_BLOCK + 2):
         obs, _, _, _, info = env.step(np.full(1, 0.1, dtype=np.float32))
-        assert list(info) == [*layout.INFO_KEYS, "failure", "clipped"]
+        assert list(info) == [*layout.INFO_KEYS, "failure", "failure_code", "clipped"]
         info["added"] = len(infos)  # on a dict whose keys came from the shared table
         kept.append(obs)
         infos.append(info)
@@ -263,7 +274,7 @@ def test_stroke_end_terminates_with_failure():
         obs, reward, term, trunc, info = env.step(np.ones(1, dtype=np.float32))
         if term:
             break
-    assert term and not trunc and info["failure"] == "stroke_end"
+    assert term and not trunc and info["failure"] == "stroke_end" == ehss_gym.FAILURES[info["failure_code"]]
     assert abs(info["x"]) >= PlantParams().x_stroke
     assert env.observation_space.contains(obs) and 0.0 - 0.01 <= reward <= 1.0
 
@@ -334,8 +345,8 @@ def test_bad_arguments_name_the_bad_value(kwargs, error, message):
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"num_envs": 0}, "num_envs must be an integer >= 1, got 0"),
     ({"num_envs": 2.5}, "num_envs must be an integer >= 1, got 2.5"),
-    ({"autoreset_mode": "later"}, "autoreset_mode must be one of ['next_step', 'same_step'], got 'later'"),
-    ({"autoreset_mode": 3}, "autoreset_mode must be one of ['next_step', 'same_step'], got 3"),
+    ({"autoreset_mode": "later"}, "autoreset_mode must be one of ['next_step', 'same_step', 'disabled'], got 'later'"),
+    ({"autoreset_mode": 3}, "autoreset_mode must be one of ['next_step', 'same_step', 'disabled'], got 3"),
 ])
 def test_bad_vector_arguments_name_the_bad_value(kwargs, message):
     with pytest.raises(ValueError, match=re.escape(message)):
@@ -414,6 +425,8 @@ def test_vector_reset_seeds_and_scenarios():
     assert a.reset(seed=5)[0].tobytes() == first.tobytes()
     b.reset(seed=5)
     assert a.reset()[0].tobytes() == b.reset()[0].tobytes()
-    scenarios = list(info["scenario"])
-    replay, replay_info = EHSSVectorEnv(num_envs=2, duration=0.1).reset(seed=99, options={"scenario": scenarios})
-    assert replay.tobytes() == first.tobytes() and list(replay_info["scenario"]) == scenarios
+    a.reset(seed=5)
+    scenarios = [sc.to_dict() for sc in a.scenarios]
+    again = EHSSVectorEnv(num_envs=2, duration=0.1)
+    replay, _ = again.reset(seed=99, options={"scenario": scenarios})
+    assert replay.tobytes() == first.tobytes() and [sc.to_dict() for sc in again.scenarios] == scenarios

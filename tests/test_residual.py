@@ -79,7 +79,7 @@ def test_residual_is_scaled_and_penalised():
 
 
 def test_episode_end_autoresets_with_final_obs():
-    env = ResidualVectorEnv(2, task=TASK, residual={"decision_rate": 250}, duration=0.02)
+    env = ResidualVectorEnv(2, task=TASK, residual={"decision_rate": 250}, duration=0.02, autoreset_mode="same_step")
     env.reset(seed=3)
     for k in range(5):
         obs, _, terminated, truncated, info = env.step(np.zeros((2, 1)))

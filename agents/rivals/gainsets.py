@@ -46,11 +46,11 @@ def training_scenarios(env_id: str, n: int, seed: int, env_kwargs: dict[str, Any
         raise ValueError(f"n must be a positive number of scenarios, got {n!r}")
     kwargs = plant_kwargs(env_id, env_kwargs)
     env = EHSSVectorEnv(n, **kwargs)
-    _, info = env.reset(seed=seed)
+    env.reset(seed=seed)
     duration = env.config.duration
     env.close()
-    entries = [{"label": f"{env_id.split('/')[-1]}-s{seed + i}", "scenario": sc, "window": [TRANSIENT, duration]}
-               for i, sc in enumerate(info["scenario"])]
+    entries = [{"label": f"{env_id.split('/')[-1]}-s{seed + i}", "scenario": sc.to_dict(),
+                "window": [TRANSIENT, duration]} for i, sc in enumerate(env.scenarios)]
     return kwargs, entries
 
 

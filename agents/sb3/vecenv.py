@@ -19,6 +19,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from ehss_gym import FAILURES, EHSSVectorEnv
+
 _FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
 
 
@@ -66,6 +68,9 @@ class SB3VecEnv(VecEnv):
             raise ValueError(f"vector_env must use autoreset_mode='same_step', got {mode!r}")
         self.venv = vector_env
         self._actions: np.ndarray | None = None
+        # ehss-gym's native vector env keeps its info numeric (for array and tensor libraries), where its single env
+        # also names the failure and, at reset, describes the episode: both added back, as DummyVecEnv has them
+        self._ehss = vector_env.unwrapped if isinstance(vector_env.unwrapped, EHSSVectorEnv) else None
         super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
 
     def reset(self) -> VecEnvObs:
@@ -75,6 +80,9 @@ class SB3VecEnv(VecEnv):
             raise ValueError(f"options must be the same for all envs of a vector env, got {self._options!r}")
         obs, info = self.venv.reset(seed=seeds, options=options or None)
         self.reset_infos = split_info(info, self.num_envs)
+        if self._ehss is not None:
+            for i, reset_info in enumerate(self.reset_infos):
+                reset_info.update(self._ehss.reset_info(i))
         self._reset_seeds()
         self._reset_options()
         return self._obs(obs)
@@ -94,10 +102,14 @@ class SB3VecEnv(VecEnv):
             final_info = split_info(info["final_info"], self.num_envs)
             for i in np.flatnonzero(dones):
                 self.reset_infos[i] = current[i]
+                if self._ehss is not None:
+                    current[i].update(self._ehss.reset_info(i))
                 infos[i] = final_info[i]
                 infos[i]["terminal_observation"] = self._obs(info["final_obs"][i])
         for i, info_i in enumerate(infos):
             info_i["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            if self._ehss is not None:
+                info_i["failure"] = FAILURES[info_i["failure_code"]]
         return self._obs(obs), np.asarray(reward, dtype=np.float32), dones, infos
 
     def close(self) -> None:

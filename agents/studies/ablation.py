@@ -41,9 +41,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-import ehss_gym
 from agents.episodes import run_scenarios, scored_errors
-from agents.train import HYPERPARAMS_DIR, train
+from agents.train import HYPERPARAMS_DIR, load_hyperparams, train
 from ehss_gym.benchmark.scoring import iqm
 from ehss_gym.benchmark.suite import TRANSIENT
 from ehss_gym.io import write_atomic, write_report
@@ -73,15 +72,15 @@ def load_plan(path: str | Path) -> dict[str, Any]:
 
 def variant_hyperparams(variant: dict[str, Any]) -> dict[str, Any]:
     """The hyperparameter file of `variant` with its `set` overrides applied (a YAML-able mapping)."""
-    table = yaml.safe_load((HYPERPARAMS_DIR / variant["hyperparams"]).read_text())
-    entry = table[ehss_gym.RESIDUAL_ENV_ID]
+    entry = load_hyperparams(variant["algo"], HYPERPARAMS_DIR / variant["hyperparams"])
+    task_id = entry.pop("task_id")
     for dotted, value in (variant.get("set") or {}).items():
         *parents, leaf = dotted.split(".")
         node = entry
         for key in parents:
             node = node.setdefault(key, {})
         node[leaf] = value
-    return table
+    return {task_id: entry}
 
 
 def run_variant(plan: dict[str, Any], name: str, seed: int, runs: Path) -> dict[str, Any]:
@@ -132,7 +131,8 @@ def observation_jitter(env_id: str, base: str, e0_values: list[float], n: int, s
 
     out = {}
     for e0 in e0_values:
-        env = ResidualVectorEnv(n, task=env_id, residual={"base": base, "e0": e0}, duration=duration)
+        env = ResidualVectorEnv(n, task=env_id, residual={"base": base, "e0": e0}, duration=duration,
+                                autoreset_mode="same_step")
         obs, _ = env.reset(seed=seed)
         rows = [obs]
         for _ in range(env.config.max_steps - 1):

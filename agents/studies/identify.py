@@ -79,7 +79,8 @@ def observation_features(env_kwargs: dict[str, Any], entries: Sequence[dict[str,
     from agents.tasks.gain_schedule import GainScheduleVectorEnv
 
     n = len(entries)
-    env = GainScheduleVectorEnv(n, task=env_id, gains={"decision_rate": 50.0}, **env_kwargs)
+    env = GainScheduleVectorEnv(n, task=env_id, gains={"decision_rate": 50.0}, autoreset_mode="same_step",
+                                **env_kwargs)
     period = env.hold * env.config.dt
     steps = {t: int(round(t / period)) for t in times}
     bad = [t for t, k in steps.items() if k < 1 or not np.isclose(k * period, t)]

@@ -3,8 +3,8 @@ Gymnasium entry-point strings (so that `import ehss_gym` stays free of this pack
 
 - `residual`: `ehss_gym/EHSS-Residual-v0`, an agent's bounded correction on a base controller's command;
 - `gain_schedule`: `ehss_gym/EHSS-GainSchedule-v0`, an agent's multipliers on ESO-ARISE's gains;
-- `base`: what both share (the plant batch, the hold loop, the plant observation, the single-env adapter,
-  config checks).
+- `base`: what both share (`TaskVectorEnv`: the plant batch, the spaces, both autoreset modes, rendering; the
+  plant observation, the single-env adapter, config checks).
 
 Each task module also has the policy that scores a trained network on the raw plant task
 (`policy_from_submission`, the submission wrappers "residual" and "gains").

@@ -2,12 +2,14 @@
 share: both compose a plant vector env (`ehss_gym.EHSSVectorEnv`) with a baseline controller (`baselines`) that
 runs inside the env at the plant rate while an agent decides every `hold` plant steps.
 
-- the plant: `plant_kwargs` (a registered plant task's kwargs), `open_plant` (the batch a task steps),
-  `decision_hold` (plant steps per decision);
+- the plant: `plant_kwargs` (a registered plant task's kwargs), `decision_hold` (plant steps per decision);
+- `TaskVectorEnv`, the base class of both tasks' vector envs: the plant batch a task steps, its spaces, Gymnasium's
+  two autoreset modes (next-step, Gymnasium's default, and same-step, which training uses) and rendering (the
+  plant's pictures);
 - the plant observation: `PlantObservation`, the measured signals and the ESO-ARISE base's internal signals,
   scaled as the residual task's docstring table says;
 - Gymnasium's contract: `SingleEnv` (a task's vector env with one env as a single env), `step_info`,
-  `merge_final_info`, `refuse_partial_reset`;
+  `next_step_info`, `merge_final_info`, `refuse_partial_reset`;
 - checks: `check_number`, `config_from_dict` (a task config from a dict, with errors naming the bad field),
   `check_network_spaces` (a submitted network against the task's spaces);
 - `tracking_reward`, the tracking term both rewards are built on.
@@ -22,8 +24,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from ehss_gym.layout import OBS_TO_SI
+from ehss_gym.render import RENDER_MODES, render_fps
 
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
 
@@ -139,25 +143,131 @@ class PlantObservation:
         return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
 
 
-def open_plant(env: VectorEnv, num_envs: int, task: str, autoreset_mode: str | AutoresetMode,
-               plant_kw: dict[str, Any], decision_rate: float) -> None:
-    """Give a task's vector env `env` its plant: `plant` (an `ehss_gym.EHSSVectorEnv` of the plant task `task`
-    with SAME_STEP autoreset), `task`, `num_envs`, `config` (the plant's), `hold` (plant steps per decision at
-    `decision_rate` [Hz], which must divide the episode) and `render_mode`."""
-    from ehss_gym import EHSSVectorEnv
+#: the autoreset modes of the task vector envs, by their names
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+_FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
 
-    name = type(env).__name__
-    if autoreset_mode not in (AutoresetMode.SAME_STEP, "same_step"):
-        raise ValueError(f"{name} autoresets in the same step only, got autoreset_mode={autoreset_mode!r}")
-    env.task = task
-    env.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", **plant_kwargs(task, plant_kw))
-    env.num_envs = env.plant.num_envs
-    env.config = env.plant.config
-    env.hold = decision_hold(env.config.control_rate, decision_rate)
-    if env.config.max_steps % env.hold:
-        raise ValueError(f"the episode ({env.config.max_steps} plant steps) must be a whole number of "
-                         f"decisions of {env.hold} steps")
-    env.render_mode = None
+
+def autoreset_mode_of(value: str | AutoresetMode, owner: str) -> AutoresetMode:
+    """`value` ("next_step", "same_step" or the `AutoresetMode`) as an `AutoresetMode`; anything else raises
+    `ValueError` naming `owner`."""
+    if isinstance(value, str) and value.lower() in AUTORESET_MODES:
+        return AUTORESET_MODES[value.lower()]
+    if isinstance(value, AutoresetMode) and value in AUTORESET_MODES.values():
+        return value
+    raise ValueError(f"{owner} autoresets in the next step or in the same step: autoreset_mode must be one of "
+                     f"{list(AUTORESET_MODES)}, got {value!r}")
+
+
+class TaskVectorEnv(VectorEnv):
+    """What the residual and gain-scheduling vector envs share: the plant, `plant` (an `ehss_gym.EHSSVectorEnv` of
+    the plant task `task`, with SAME_STEP autoreset: an env that ends is restarted at once and the base controller
+    drives it), `num_envs`, `config` (the plant's), `hold` (plant steps per decision), the spaces, the autoreset
+    bookkeeping and rendering.
+
+    Autoreset (`autoreset_mode`, `metadata["autoreset_mode"]`):
+
+    - "next_step" (Gymnasium's default): the step that ends an episode returns its last observation and info
+      (no "final_obs" / "final_info"); the next step restarts that env, ignores its action and returns the new
+      episode's first observation, reward 0, terminated and truncated False and the plant's reset info (its step
+      entries masked out, as the plant's own next-step autoreset reports them). The new episode is the scenario
+      the plant drew when the last one ended, started from the plant's reset state as after `reset()` (the plant
+      steps the waiting env along with the others, then puts it back to that start), so with episodes that end
+      at a decision's end (truncation) it is the episode same-step mode runs, one call later (for episodes of two
+      decisions or more: the waiting env's plant must not end before it is put back, or it would draw one more
+      scenario).
+    - "same_step" (what `agents.train` asks for, through `agents.sb3.vecenv`): the ending step already returns
+      the next episode's first observation; the last one is in `info["final_obs"]`, its info in
+      `info["final_info"]` (masks "_final_obs", "_final_info"). An episode that ends inside a decision has the
+      base controller alone drive the new episode's first steps until the next decision.
+
+    Rendering: `render_mode="rgb_array"` renders the plant (`ehss_gym.render`): `render()` returns a tuple of N
+    frames; `metadata["render_fps"]` is the decision rate, so that one frame per step plays in real time.
+
+    A subclass calls `_open` and `_spaces` in its constructor; its `step` ignores the actions of the envs in
+    `_waiting` (next-step: ended in the last call) and leaves them out of its reward (which is 0 for them), calls
+    `_note_next_scenarios` with the envs that end, `_restart_waiting` after its last plant step (before its base
+    controller's last call) and returns through `_finish`; its `reset` calls `_restart_all`.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": list(RENDER_MODES)}
+
+    def _open(self, num_envs: int, task: str, autoreset_mode: str | AutoresetMode, plant_kw: dict[str, Any],
+              decision_rate: float, render_mode: str | None) -> None:
+        """Open the plant batch (class docstring) for `decision_rate` decisions/s (which must divide the
+        episode)."""
+        from ehss_gym import EHSSVectorEnv
+
+        mode = autoreset_mode_of(autoreset_mode, type(self).__name__)
+        self.task = task
+        self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", render_mode=render_mode,
+                                   **plant_kwargs(task, plant_kw))
+        self.num_envs = self.plant.num_envs
+        self.config = self.plant.config
+        self.hold = decision_hold(self.config.control_rate, decision_rate)
+        if self.config.max_steps % self.hold:
+            raise ValueError(f"the episode ({self.config.max_steps} plant steps) must be a whole number of "
+                             f"decisions of {self.hold} steps")
+        self.render_mode = render_mode
+        self.metadata = {"autoreset_mode": mode, "render_modes": list(RENDER_MODES),
+                         "render_fps": render_fps(self.config.control_rate / self.hold)}
+        self.autoreset_mode = mode  # as the plant's: Gymnasium's wrappers read the metadata, TorchRL the attribute
+        self._same_step = mode == AutoresetMode.SAME_STEP
+        self._waiting = np.zeros(self.num_envs, dtype=bool)
+        self._next_scenario = np.full(self.num_envs, None, dtype=object)
+
+    def _spaces(self, observation_space: spaces.Box, action_space: spaces.Box) -> None:
+        self.single_observation_space = observation_space
+        self.single_action_space = action_space
+        self.observation_space = batch_space(observation_space, self.num_envs)
+        self.action_space = batch_space(action_space, self.num_envs)
+
+    def _restart_all(self) -> None:
+        """`reset`: no env waits for a restart."""
+        self._waiting[:] = False
+
+    def _note_next_scenarios(self, ended: np.ndarray) -> None:
+        """Next-step: keep the scenario the plant drew for the envs in `ended`, which it has just restarted."""
+        if not self._same_step:
+            scenarios = self.plant.scenarios
+            for i in np.flatnonzero(ended):
+                self._next_scenario[i] = scenarios[i]
+
+    def _restart_waiting(self, raw: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """Next-step: put the waiting envs' plants back at the start of their new episodes (the scenarios
+        `_note_next_scenarios` kept); `raw` with their first observations, and the plant's reset info."""
+        w = self._waiting
+        first, info = self.plant.reset(options={"reset_mask": w.copy(), "scenario": list(self._next_scenario)})
+        raw = raw.copy()
+        raw[w] = first[w]
+        self._next_scenario[w] = None
+        return raw, info
+
+    def _finish(self, obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+                info: dict[str, Any], final_obs: np.ndarray, final_info: dict[str, Any],
+                reset_info: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                            dict[str, Any]]:
+        """A step's return in the env's autoreset mode, from the observation after it (`obs`), the plant's info of
+        its last plant step, the ended envs' last observations and infos and (next-step, if any env waited) the
+        plant's reset info."""
+        ended = terminated | truncated
+        if self._same_step:
+            return obs, reward, terminated, truncated, step_info(info, ended, final_obs, final_info)
+        info = next_step_info(info, ended, final_info, self._waiting, reset_info)
+        if ended.any():
+            obs = obs.copy()
+            obs[ended] = np.stack(list(final_obs[ended]))
+        self._waiting = ended
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Each env's plant episode so far as a picture (`ehss_gym.EHSSVectorEnv.render`): a tuple of N frames
+        (next-step: of an env whose episode ended in the last step, that episode as it ended); None (with a
+        warning) without a render_mode."""
+        trace = self.plant.render_trace
+        if trace is None:
+            return self.plant.render()
+        return tuple(trace.frame(i, previous=bool(self._waiting[i])) for i in range(self.num_envs))
 
 
 def refuse_partial_reset(env: VectorEnv, options: dict[str, Any] | None) -> None:
@@ -175,6 +285,39 @@ def step_info(info: dict[str, Any], ended: np.ndarray, final_obs: np.ndarray, fi
     if ended.any():
         info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
         info["final_info"], info["_final_info"] = final_info, ended.copy()
+    return info
+
+
+def next_step_info(info: dict[str, Any], ended: np.ndarray, final_info: dict[str, Any], restarted: np.ndarray,
+                   reset_info: dict[str, Any] | None) -> dict[str, Any]:
+    """Next-step: the plant's last step info without its final entries, with the entries (and masks) of the envs
+    that `ended` from their episode's last step (`final_info`), and for the envs `restarted` the plant's
+    `reset_info` (their new episode's first), the entries it lacks masked out."""
+    n = len(ended)
+    info = {key: value for key, value in info.items() if key not in _FINAL_KEYS}
+    if ended.any():
+        for key, value in final_info.items():
+            if not isinstance(value, np.ndarray) or value.shape[:1] != (n,):
+                continue
+            if key not in info:  # an entry the plant masked out for every env (all restarted)
+                info[key], info[f"_{key}"] = value.copy(), ended.copy()
+                continue
+            info[key] = np.where(ended.reshape((n,) + (1,) * (value.ndim - 1)), value, info[key])
+            if isinstance(info.get(f"_{key}"), np.ndarray):
+                info[f"_{key}"] = info[f"_{key}"] | ended
+    if restarted.any():
+        for key in [key for key in info if not key.startswith("_")]:
+            value, mask = info[key], info.get(f"_{key}")
+            if not isinstance(value, np.ndarray) or value.shape[:1] != (n,):
+                continue
+            if key in reset_info:
+                value = value.copy()
+                value[restarted] = reset_info[key][restarted]
+                info[key] = value
+            if isinstance(mask, np.ndarray):
+                mask = mask.copy()
+                mask[restarted] = reset_info.get(f"_{key}", np.full(n, key in reset_info))[restarted]
+                info[f"_{key}"] = mask
     return info
 
 
@@ -205,31 +348,45 @@ def merge_final_info(acc: dict[str, Any], new: dict[str, Any], ended: np.ndarray
 
 
 class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
-    """A task's vector env with one env as a single Gymnasium env (`vector`); info as the vector env's, with
-    scalars instead of arrays of one. A subclass sets `step_info_keys`: the vector env's own info entries, kept
-    beside the plant's final info when an episode ends."""
+    """A task's vector env with one env and same-step autoreset as a single Gymnasium env (`vector`); info as the
+    vector env's, with scalars instead of arrays of one. A subclass sets `step_info_keys`: the vector env's own
+    info entries, kept beside the plant's final info when an episode ends. Rendering: the plant's picture of the
+    episode (of the one that ended, after its last step)."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1000}  # an instance's: its decision rate
     step_info_keys: tuple[str, ...] = ()
 
-    def __init__(self, vector: VectorEnv) -> None:
+    def __init__(self, vector: TaskVectorEnv) -> None:
         self.vector = vector
         self.config, self.hold = vector.config, vector.hold
         self.observation_space = vector.single_observation_space
         self.action_space = vector.single_action_space
+        self.render_mode = vector.render_mode
+        self.metadata = {"render_modes": list(RENDER_MODES), "render_fps": vector.metadata["render_fps"]}
+        self._ended = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         obs, info = self.vector.reset(seed=seed, options=options)
+        self._ended = False
         return obs[0], _first(info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.vector.step(np.asarray(action).reshape(1, -1))
-        if terminated[0] or truncated[0]:
+        self._ended = bool(terminated[0] or truncated[0])
+        if self._ended:
             obs = info["final_obs"]
             info = {**info["final_info"], **{key: info[key] for key in self.step_info_keys}}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _first(info)
+
+    def render(self) -> np.ndarray | None:
+        """The plant's picture of the episode (`ehss_gym.render`); after its last step, of the episode as it ended
+        (the vector env has already restarted it)."""
+        trace = self.vector.plant.render_trace
+        if trace is None:
+            return self.vector.render()  # warns, None
+        return trace.frame(0, previous=self._ended)
 
 
 def _first(info: dict[str, Any]) -> dict[str, Any]:

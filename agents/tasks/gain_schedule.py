@@ -76,14 +76,18 @@ That of the plant task (`reset(seed=...)` draws the scenario); the base's gains 
 
 ## Episode end
 That of the plant task; an episode's length must be a whole number of decisions. An episode that ends (by
-failure) inside a decision is reported by that decision, rewarded over its steps up to the end; the plant
-restarts that env at once and the base controller at its base gains drives the new episode's first steps until
-the next decision. `final_obs` carries the last plant observation with the base controller's signals of the
-step before.
+failure) inside a decision is reported by that decision, rewarded over its steps up to the end. The last
+observation carries the last plant observation with the base controller's signals of the step before. Autoreset
+(`agents.tasks.base.TaskVectorEnv`): with "next_step" (the vector env's default) the next step starts the new
+episode from the plant's reset state; with "same_step" (training's, and the single env's) the plant restarts
+that env at once, the base controller at its base gains drives the new episode's first steps until the next
+decision and the last observation is `final_obs`.
 
 ## Arguments
 `task` (a registered id of an `ehss_gym` plant task, default "ehss_gym/EHSS-v0"; its registered kwargs are used,
-overridden by any plant kwargs given here), `gains` (a `GainScheduleConfig` or a dict of its fields).
+overridden by any plant kwargs given here), `gains` (a `GainScheduleConfig` or a dict of its fields),
+`render_mode` (None or "rgb_array": the plant's picture, `ehss_gym.render`); the vector env also `num_envs` and
+`autoreset_mode` ("next_step", default, or "same_step").
 """
 
 from __future__ import annotations
@@ -94,8 +98,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+from gymnasium.vector import AutoresetMode
 
 from baselines import EsoArise, make_policy
 from baselines.tuned import RIVALS, tuned_gains
@@ -106,14 +109,13 @@ from .base import (
     DEFAULT_TASK,
     PlantObservation,
     SingleEnv,
+    TaskVectorEnv,
     check_network_spaces,
     check_number,
     config_from_dict,
     decision_hold,
     merge_final_info,
-    open_plant,
     refuse_partial_reset,
-    step_info,
     tracking_reward,
 )
 
@@ -329,30 +331,28 @@ class GainObservation(PlantObservation):
         return self._clipped(cols)
 
 
-class GainScheduleVectorEnv(VectorEnv):
+class GainScheduleVectorEnv(TaskVectorEnv):
     """The gain-scheduling task (module docstring) on N envs: one `ehss_gym.EHSSVectorEnv` of the plant task,
-    the base controller batched over it, Gymnasium's SAME_STEP autoreset (the ending step returns the next
-    episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
+    the base controller batched over it, Gymnasium's NEXT_STEP (default) or SAME_STEP autoreset
+    (`agents.tasks.base.TaskVectorEnv`).
 
     Info: the plant's step info after the decision's last plant step (arrays over envs), plus "multipliers"
     ((N, 3): omega0, k3, kr multipliers the action set), "hf_rms" (RMS of the command's high-pass part u_hf
     over the decision) and "tracking" (the reward's tracking term).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {**TaskVectorEnv.metadata, "render_fps": int(GainScheduleConfig.decision_rate)}
 
     def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 **plant_kw: Any) -> None:
         config = GainScheduleConfig() if gains is None else GainScheduleConfig.from_dict(gains)
         self.gains = config.resolved(task)
-        open_plant(self, num_envs, task, autoreset_mode, plant_kw, self.gains.decision_rate)
+        self._open(num_envs, task, autoreset_mode, plant_kw, self.gains.decision_rate, render_mode)
         self.base = make_base(self.gains, self.plant)
         self.observer = GainObservation(self.plant, self.base, self.gains)
         self.window = DecisionWindow(self.num_envs, self.config.dt)
-        self.single_observation_space = self.observer.space
-        self.single_action_space = ACTION_SPACE
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._spaces(self.observer.space, ACTION_SPACE)
         n = self.num_envs
         self._error_col = self.plant.obs_index["error"]
         self._raw = np.zeros((n, self.plant.single_observation_space.shape[0]), dtype=np.float32)
@@ -368,6 +368,7 @@ class GainScheduleVectorEnv(VectorEnv):
         self.window.new_episode(start)
         self._u = self._base_command(raw, start)
         self._a[:] = 0.0
+        self._restart_all()
         return self.observer.build(raw, self._u, self.window, self._a), info
 
     def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -377,9 +378,14 @@ class GainScheduleVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n, c = self.num_envs, self.gains
         a = check_action(actions, n)
+        # next-step: the envs that ended in the last step, restarted by this one (their actions ignored)
+        waiting = self._waiting
+        restarting = bool(waiting.any())
+        if restarting:
+            a = np.where(waiting[:, None], 0.0, a)
         multipliers = c.multipliers(a)
         self.base.set_multipliers(multipliers)
-        active = np.ones(n, dtype=bool)
+        active = ~waiting
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         tracking = np.zeros(n)
@@ -388,8 +394,9 @@ class GainScheduleVectorEnv(VectorEnv):
         hf_rms = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
+        reset_info = None
         u = self._u
-        for _ in range(self.hold):
+        for k in range(self.hold):
             self.window.add_command(u)
             # float32, as a policy's action reaching the plant env would be
             raw, _, term, trunc, info = self.plant.step(u.astype(np.float32).reshape(n, 1))
@@ -411,20 +418,31 @@ class GainScheduleVectorEnv(VectorEnv):
                 for i in np.flatnonzero(ended):
                     final_obs[i] = final[i]
                 final_info = merge_final_info(final_info, info["final_info"], ended, n)
+                self._note_next_scenarios(ended)
                 active &= ~ended
             if done.any():
                 self.window.new_episode(done)
-            u = self._base_command(raw, done)
+            start = done
+            if restarting and k == self.hold - 1:
+                raw, reset_info = self._restart_waiting(raw)
+                self.window.new_episode(waiting)
+                start = done | waiting
+            u = self._base_command(raw, start)
         self._raw, self._u = raw, u
         hf_rms = np.where(active, self.window.hf_rms(), hf_rms)
+        if restarting:
+            steps[waiting] = 1.0
         tracking = tracking / steps if per_step else tracking_reward(tracking / steps, c)
         reward = (tracking - (2.0 * c.c_hf / c.hf_power) * np.log10(1.0 + (hf_rms / c.hf0) ** c.hf_power)
                   - c.c_change * np.sum((a - self._a) ** 2, axis=1))
+        if restarting:
+            reward[waiting] = tracking[waiting] = 0.0
         ended = terminated | truncated
         self._a = np.where(ended[:, None], 0.0, a)
         obs = self.observer.build(raw, u, self.window, self._a)
         self.window.new_decision(np.ones(n, dtype=bool))
-        info = step_info(info, ended, final_obs, final_info)
+        obs, reward, terminated, truncated, info = self._finish(obs, reward, terminated, truncated, info, final_obs,
+                                                                final_info, reset_info)
         info["multipliers"] = multipliers
         info["hf_rms"] = hf_rms
         info["tracking"] = tracking
@@ -435,11 +453,13 @@ class GainScheduleEnv(SingleEnv):
     """The gain-scheduling task (module docstring) as a single Gymnasium env: `GainScheduleVectorEnv` with one
     env. Info: as `GainScheduleVectorEnv`'s, with scalars instead of arrays of one."""
 
+    metadata = {**SingleEnv.metadata, "render_fps": int(GainScheduleConfig.decision_rate)}
     step_info_keys = ("multipliers", "hf_rms", "tracking")
 
     def __init__(self, task: str = DEFAULT_TASK, gains: GainScheduleConfig | dict | None = None,
-                 **plant_kw: Any) -> None:
-        super().__init__(GainScheduleVectorEnv(1, task, gains, **plant_kw))
+                 render_mode: str | None = None, **plant_kw: Any) -> None:
+        super().__init__(GainScheduleVectorEnv(1, task, gains, autoreset_mode="same_step", render_mode=render_mode,
+                                               **plant_kw))
         self.gains = self.vector.gains
 
 

@@ -96,14 +96,18 @@ pays.
 ## Episode end
 That of the plant task (`ehss_gym.EHSSEnv`); an episode's length must be a whole number of decisions.
 An episode that ends (by failure) inside a decision is reported by that decision, which is rewarded over its
-steps up to the end; the plant restarts that env at once and the base controller alone drives the new
-episode's first steps until the next decision. `final_obs` carries the last plant observation with the base
-controller's signals of the step before (the base never sees an episode's last observation: the plant has
-already restarted it).
+steps up to the end. The last observation carries the last plant observation with the base controller's
+signals of the step before (the base never sees an episode's last observation: the plant has already restarted
+it). Autoreset (`agents.tasks.base.TaskVectorEnv`): with "next_step" (the vector env's default) the next step
+starts the new episode from the plant's reset state; with "same_step" (training's, and the single env's) the
+plant restarts that env at once, the base controller alone drives the new episode's first steps until the next
+decision and the last observation is `final_obs`.
 
 ## Arguments
 `task` (a registered id of an `ehss_gym` plant task, default "ehss_gym/EHSS-v0"; its registered kwargs are
-used, overridden by any plant kwargs given here), `residual` (a `ResidualConfig` or a dict of its fields).
+used, overridden by any plant kwargs given here), `residual` (a `ResidualConfig` or a dict of its fields),
+`render_mode` (None or "rgb_array": the plant's picture, `ehss_gym.render`); the vector env also `num_envs` and
+`autoreset_mode` ("next_step", default, or "same_step").
 """
 
 from __future__ import annotations
@@ -114,8 +118,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+from gymnasium.vector import AutoresetMode
 
 from baselines import EsoArise, make_policy
 from ehss_gym.highpass import CommandHighPass
@@ -124,14 +127,13 @@ from .base import (
     DEFAULT_TASK,
     PlantObservation,
     SingleEnv,
+    TaskVectorEnv,
     check_network_spaces,
     check_number,
     config_from_dict,
     decision_hold,
     merge_final_info,
-    open_plant,
     refuse_partial_reset,
-    step_info,
     tracking_reward,
 )
 
@@ -356,28 +358,26 @@ class ResidualObservation(PlantObservation):
         return self._clipped(cols)
 
 
-class ResidualVectorEnv(VectorEnv):
+class ResidualVectorEnv(TaskVectorEnv):
     """The residual task (module docstring) on N envs: one `ehss_gym.EHSSVectorEnv` of the plant task, the
-    base controller batched over it, Gymnasium's SAME_STEP autoreset (the ending step returns the next
-    episode's first observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`).
+    base controller batched over it, Gymnasium's NEXT_STEP (default) or SAME_STEP autoreset
+    (`agents.tasks.base.TaskVectorEnv`).
 
     Info: the plant's step info after the decision's last plant step (arrays over envs), plus "u_base" (the
     base's command for the next step) and "residual" (the applied residual r of the last step), both in
     action units.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {**TaskVectorEnv.metadata, "render_fps": int(ResidualConfig.decision_rate)}
 
     def __init__(self, num_envs: int = 1, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP, **plant_kw: Any) -> None:
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 **plant_kw: Any) -> None:
         self.residual = ResidualConfig() if residual is None else ResidualConfig.from_dict(residual)
-        open_plant(self, num_envs, task, autoreset_mode, plant_kw, self.residual.decision_rate)
+        self._open(num_envs, task, autoreset_mode, plant_kw, self.residual.decision_rate, render_mode)
         self.base = make_base(self.residual, self.plant)
         self.observer = ResidualObservation(self.plant, self.base, self.residual)
-        self.single_observation_space = self.observer.space
-        self.single_action_space = ACTION_SPACE
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._spaces(self.observer.space, ACTION_SPACE)
         n = self.num_envs
         self._raw = np.zeros((n, self.plant.single_observation_space.shape[0]), dtype=np.float32)
         self._u_base = np.zeros(n)
@@ -412,6 +412,7 @@ class ResidualVectorEnv(VectorEnv):
         self.applied.restart(start)
         self._u_last[:] = 0.0
         self.high_pass.restart(start)
+        self._restart_all()
         return self._observe(), info
 
     def _base_command(self, raw: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -428,7 +429,12 @@ class ResidualVectorEnv(VectorEnv):
         if a.shape not in ((n, 1), (n,)) or not np.isfinite(a).all():
             raise ValueError(f"actions must be finite with shape ({n}, 1), got {a!r}")
         a = np.clip(a.reshape(n), -1.0, 1.0)
-        active = np.ones(n, dtype=bool)
+        # next-step: the envs that ended in the last step, restarted by this one (their actions ignored)
+        waiting = self._waiting
+        restarting = bool(waiting.any())
+        if restarting:
+            a = np.where(waiting, 0.0, a)
+        active = ~waiting
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         tracking = np.zeros(n)
@@ -437,7 +443,8 @@ class ResidualVectorEnv(VectorEnv):
         hf_cost = np.zeros(n)
         final_obs = np.full(n, None, dtype=object)
         final_info: dict[str, Any] = {}
-        for _ in range(self.hold):
+        reset_info = None
+        for k in range(self.hold):
             r = self.applied.step(a, active)
             u, r_sent = valve_command(self._u_base, r, self.high_pass, c)
             raw, _, term, trunc, info = self.plant.step(u.reshape(n, 1))
@@ -459,18 +466,31 @@ class ResidualVectorEnv(VectorEnv):
                 for i in np.flatnonzero(ended):
                     final_obs[i] = final[i]
                 final_info = merge_final_info(final_info, info["final_info"], ended, n)
+                self._note_next_scenarios(ended)
                 active &= ~ended
             self.high_pass.restart(term | trunc)
-            self._u_base = self._base_command(raw, term | trunc)
+            start = term | trunc
+            if restarting and k == self.hold - 1:
+                raw, reset_info = self._restart_waiting(raw)
+                start = start | waiting
+                self.applied.restart(waiting)
+                self.high_pass.restart(waiting)
+                self._u_last[waiting] = 0.0
+            self._u_base = self._base_command(raw, start)
         self._raw = raw
+        if restarting:
+            steps[waiting] = 1.0
         reward = ((tracking - c.c_du * du_cost - self.c_hf * hf_cost) / steps
                   - c.c_residual * a * a - c.c_rate * (a - self._a_prev) ** 2)
+        if restarting:
+            reward[waiting] = 0.0
         ended = terminated | truncated
         self._a_prev = np.where(ended, 0.0, a)
-        info = step_info(info, ended, final_obs, final_info)
+        obs, reward, terminated, truncated, info = self._finish(self._observe(), reward, terminated, truncated, info,
+                                                                final_obs, final_info, reset_info)
         info["u_base"] = self._u_base.copy()
         info["residual"] = r_sent
-        return self._observe(), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
 
 class ResidualEnv(SingleEnv):
@@ -479,11 +499,13 @@ class ResidualEnv(SingleEnv):
     Info: as `ResidualVectorEnv`'s, with scalars instead of arrays of one.
     """
 
+    metadata = {**SingleEnv.metadata, "render_fps": int(ResidualConfig.decision_rate)}
     step_info_keys = ("u_base", "residual")
 
     def __init__(self, task: str = DEFAULT_TASK, residual: ResidualConfig | dict | None = None,
-                 **plant_kw: Any) -> None:
-        super().__init__(ResidualVectorEnv(1, task, residual, **plant_kw))
+                 render_mode: str | None = None, **plant_kw: Any) -> None:
+        super().__init__(ResidualVectorEnv(1, task, residual, autoreset_mode="same_step", render_mode=render_mode,
+                                           **plant_kw))
         self.residual = self.vector.residual
 
 

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from ..highpass import LIMIT_CYCLE_HZ
+from ..layout import FAILURES
 from ..metrics import tracking_indices
 from ..vector_env import EHSSVectorEnv
 from .submissions import SubmissionError, load_policy
@@ -127,6 +128,10 @@ def one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+#: the vector env's failure codes (`info["failure_code"]`) as the names the metrics report
+_FAILURE_NAMES = np.array(FAILURES, dtype=object)
+
+
 @dataclass(frozen=True)
 class BatchTrace:
     """What `drive` recorded over the samples k = 0..steps (sample 0 the reset state) of every env of a batch."""
@@ -176,7 +181,7 @@ def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: i
         err[k, live] = info["error"][live]
         act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
         failed = live & terminated
-        failure[failed] = info["failure"][failed]
+        failure[failed] = _FAILURE_NAMES[info["failure_code"][failed]]
         ended = failed | (live & (k * dt >= t_end - 1e-9))
         length[ended] = k
         live &= ~ended
