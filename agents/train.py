@@ -16,25 +16,30 @@ Stable-Baselines3, read top to bottom:
    "gains"), which the benchmark's safe loader accepts.
 
 ## Hyperparameter files
-`<env id>: {...}` mappings as in rl-baselines3-zoo (`n_timesteps`, `n_envs`, `policy`, `policy_kwargs`,
-`env_kwargs` (plant kwargs over the task's, e.g. `duration`) and the algorithm's keyword arguments, where
-`learning_rate` and `clip_range` may be the Zoo's `lin_<initial value>`: a linear decay to 0), looked up
-by the task's env id: the residual task (`ehss_gym.RESIDUAL_ENV_ID`) or the gain-scheduling task
-(`ehss_gym.GAIN_SCHEDULE_ENV_ID`); a file holds exactly one of them, which says what is trained. `policy_kwargs`
-is a YAML mapping (never a string to evaluate). The keys of this package are under `ehss_gym`:
+rl-baselines3-zoo's format, which `python -m rl_zoo3.train --conf-file FILE` reads as it is (README, "Using
+ehss-gym with other libraries"): an `<env id>: {...}` entry, looked up by the task's env id, the residual task
+(`ehss_gym.RESIDUAL_ENV_ID`) or the gain-scheduling task (`ehss_gym.GAIN_SCHEDULE_ENV_ID`); a file holds
+exactly one of them, which says what is trained. Its keys are the zoo's: `n_timesteps`, `n_envs`, `policy`,
+`policy_kwargs` (a YAML mapping, never a string to evaluate), `env_kwargs` (the task env's kwargs: the task's
+config under `residual` (`ResidualConfig` fields; `--base` sets base) or `gains` (`GainScheduleConfig` fields),
+plant kwargs beside it, e.g. `duration`; the plant task is `--env`), `normalize` (the zoo's meaning: true
+normalises observations and rewards, a mapping is `VecNormalize` kwargs; the statistics go into the zip's
+`obs_normalization` and the checkpoints, npz), `noise_type: normal` with `noise_std` (TD3's Gaussian
+exploration noise, action units), and the algorithm's keyword arguments, where `learning_rate` and
+`clip_range` may be the Zoo's `lin_<initial value>`: a linear decay to 0. What only `ehss-gym train` reads is a
+top-level `ehss_gym:` block beside the entry, which rl_zoo3 never looks at. A nested `ehss_gym:` block inside
+the entry (the former layout, which rl_zoo3 cannot read, and where `agents.studies.ablation`'s dotted `set`
+keys write) is still read, on top of the rest; it may also hold `residual` or `gains` (merged field by field),
+`normalize` (true there: observations only) and `action_noise` (the noise's std). A setting given twice
+otherwise is refused. The `ehss_gym` keys:
 
 | key             | meaning                                                                            |
 |-----------------|------------------------------------------------------------------------------------|
-| residual        | `ResidualConfig` fields but base (`--base`): decision_rate, scale, tau, c_du, ...  |
-| gains           | `GainScheduleConfig` fields (gain-scheduling task; `--base` sets base)             |
 | initial_log_std | SAC: bias of the log-std layer at the start (its weights are zeroed)               |
-| action_noise    | TD3: standard deviation of the Gaussian exploration noise (action units)           |
 | caps            | SAC: {lambda_t, lambda_s, sigma}: CAPS smoothness terms (`agents.sb3.caps.CapsSAC`)    |
 | warm_start      | base-only transitions put in the replay buffer before learning (all envs together) |
 | critic_burn_in  | gradient steps on the critic alone after the warm start                            |
 | eval_envs       | scenarios of each periodic evaluation                                              |
-| normalize       | observation normalisation: false (default), true, or `VecNormalize` kwargs; the    |
-|                 | statistics go into the zip's `obs_normalization` and the checkpoints (npz)         |
 | checkpoint_freq | steps between evaluations and checkpoints                                          |
 | select          | which policy `model.zip` holds: "last" (default) or "best", the evaluated one with |
 |                 | the fewest limit cycles beyond the base's, then the lowest mean log error          |
@@ -111,8 +116,11 @@ def _task(config: dict[str, Any]) -> tuple[str, Any, Any, Any]:
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The settings of `algo` for its task from the RL Zoo-style yaml (default `agents/hyperparams/<algo>.yml`),
-    with "task_id": the task's env id (a key of `TASKS`, exactly one of which the file holds)."""
+    """The settings of `algo` for its task from a hyperparameter file (default `agents/hyperparams/<algo>.yml`;
+    its format in the module docstring), with "task_id": the task's env id (a key of `TASKS`, exactly one of
+    which the file holds). Returned as the env entry's algorithm keys with every setting of this package under
+    "ehss_gym": the top-level block's, the task's config taken out of `env_kwargs`, the zoo's `normalize` and
+    `noise_type`/`noise_std` translated, and a nested block's on top (what `resolve_config` reads)."""
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
     path = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
@@ -120,7 +128,62 @@ def load_hyperparams(algo: str, path: str | Path | None = None) -> dict[str, Any
     found = [task for task in TASKS if isinstance(table, dict) and task in table]
     if len(found) != 1:
         raise ValueError(f"{path} must have an entry for exactly one of {list(TASKS)}, has {found}")
-    return {**table[found[0]], "task_id": found[0]}
+    task_id, key = found[0], TASKS[found[0]]
+    entry = dict(_mapping(table[task_id], f"{path}: the entry {task_id}"))
+    nested = _mapping(entry.pop(_OURS, None) or {}, f"{path}: {task_id}.{_OURS}")
+    ours = dict(_mapping(table.get(_OURS) or {}, f"{path}: the top-level {_OURS} block"))
+
+    def take(name: str, value: Any, where: str) -> None:
+        if name in ours:
+            raise ValueError(f"{path}: {name!r} is given twice, in {where} and in the top-level {_OURS} block")
+        ours[name] = value
+
+    env_kwargs = dict(_mapping(entry.get("env_kwargs") or {}, f"{path}: {task_id}.env_kwargs"))
+    if "task" in env_kwargs:
+        raise ValueError(f"{path}: env_kwargs.task: ehss-gym train takes the plant task from --env")
+    if key in env_kwargs:
+        take(key, dict(_mapping(env_kwargs.pop(key), f"{path}: env_kwargs.{key}")), f"env_kwargs.{key}")
+        entry["env_kwargs"] = env_kwargs
+    if "normalize" in entry:
+        take("normalize", _zoo_normalize(entry.pop("normalize"), path), "the entry's normalize")
+    if "noise_type" in entry or "noise_std" in entry:
+        take("action_noise", _zoo_noise(entry.pop("noise_type", None), entry.pop("noise_std", None), path),
+             "noise_type/noise_std")
+    for name, value in nested.items():  # the former layout, and agents.studies.ablation's `set` overrides
+        both = name in TASKS.values() and isinstance(ours.get(name), dict) and isinstance(value, dict)
+        ours[name] = {**ours[name], **value} if both else value
+    if ours:
+        entry[_OURS] = ours
+    return {**entry, "task_id": task_id}
+
+
+def _mapping(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must be a mapping, got {value!r}")
+    return value
+
+
+def _zoo_normalize(value: Any, path: Path) -> Any:
+    """The entry's `normalize` (rl_zoo3's key and meaning: true normalises observations and rewards, a mapping
+    is `VecNormalize` kwargs over its defaults) as the `ehss_gym.normalize` setting (observations only unless
+    it says otherwise)."""
+    if value is False or value is None:
+        return False
+    if value is True:
+        value = {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{path}: normalize must be true, false or a mapping of VecNormalize kwargs (never a "
+                         f"string to evaluate), got {value!r}")
+    return {"norm_obs": True, "norm_reward": True, **value}
+
+
+def _zoo_noise(noise_type: Any, noise_std: Any, path: Path) -> float:
+    """rl_zoo3's `noise_type: normal` and `noise_std: s` (Gaussian action noise) as the `action_noise` setting."""
+    if noise_type != "normal" or isinstance(noise_std, bool) or not isinstance(noise_std, (int, float)) \
+            or not noise_std > 0:
+        raise ValueError(f"{path}: ehss-gym train reads noise_type 'normal' with a number noise_std > 0, got "
+                         f"noise_type {noise_type!r}, noise_std {noise_std!r}")
+    return float(noise_std)
 
 
 def resolve_config(algo: str, env_id: str, base: str, seed: int, timesteps: int | None,
@@ -608,12 +671,19 @@ def train(algo: str, env_id: str, base: str, timesteps: int | None, seed: int, o
     else:
         if (out / "config.json").exists():
             raise FileExistsError(f"{out} already holds a run; use --resume to continue it or another --out")
+        from agents.tasks.base import plant_kwargs
+
+        try:  # the arguments first: a bad one is refused in one line, before any warning, writing nothing
+            plant_kwargs(env_id)
+        except ValueError:
+            raise ValueError(f"--env {env_id!r} is not a plant task id; expected one of {ehss_gym.ENV_IDS}") from None
         config = resolve_config(algo, env_id, base, seed, timesteps, hyperparams)
+    env = make_env(config, config["seed"])
+    model = make_model(config, env, str(out / "tb"))
+    if not resume:  # config.json once the run's env and model are built from it
         for message in budget_warnings(config):
             print(f"warning: {message}; raise --timesteps or lower it in the hyperparameter file", file=sys.stderr)
         write_json(out / "config.json", config)
-    env = make_env(config, config["seed"])
-    model = make_model(config, env, str(out / "tb"))
     run = Run(out, config, model)
     if resume:
         run.load_checkpoint()

@@ -144,7 +144,8 @@ def test_gain_schedule_run_from_its_hyperparams_file(tmp_path, normalize):
     """A hyperparams file with the gain-schedule entry trains a gain scheduler (PPO, the base's gains at the
     start) and exports a zip with wrapper "gains" (and the observation statistics) that scores as the run's last
     evaluation."""
-    hp = yaml.safe_load((T.HYPERPARAMS_DIR / "gains-ppo-50hz.yml").read_text())[ehss_gym.GAIN_SCHEDULE_ENV_ID]
+    hp = T.load_hyperparams("ppo", T.HYPERPARAMS_DIR / "gains-ppo-50hz.yml")
+    hp.pop("task_id")
     hp.update(n_envs=2, n_steps=16, batch_size=32, n_epochs=1, env_kwargs={"duration": 1.2})
     hp["ehss_gym"].update(eval_envs=2, checkpoint_freq=32, normalize=normalize)
     path = tmp_path / "gains.yml"

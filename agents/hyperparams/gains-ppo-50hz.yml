@@ -16,7 +16,10 @@ ehss_gym/EHSS-GainSchedule-v0:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -2.0
-  ehss_gym:
+  env_kwargs:
     gains: {decision_rate: 50}
-    eval_envs: 32
-    checkpoint_freq: 125000
+
+# ehss-gym train's own settings (agents/train.py); rl_zoo3 reads the env's entry alone
+ehss_gym:
+  eval_envs: 32
+  checkpoint_freq: 125000

@@ -4,6 +4,8 @@
 # training scenarios; the price c_du = 0.02 did not cure it, ablations/round3-pure.md), so the zip holds the
 # evaluated policy with the fewest limit cycles, then the lowest error, on the run's own evaluation scenarios
 # (select: best, every 250k decisions; training distribution, never a suite).
+# Pure RL is `ehss-gym train --base none`, which also sets the residual's scale to 1; rl_zoo3 has no --base, so
+# there the file trains a residual over the env's default base unless env_kwargs.residual says base: none, scale: 1.
 ehss_gym/EHSS-Residual-v0:
   n_timesteps: 1000000
   n_envs: 256
@@ -19,8 +21,11 @@ ehss_gym/EHSS-Residual-v0:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -2.0
-  ehss_gym:
+  env_kwargs:
     residual: {decision_rate: 1000, tau: 0.005}
-    eval_envs: 16
-    checkpoint_freq: 250000
-    select: best
+
+# ehss-gym train's own settings (agents/train.py); rl_zoo3 reads the env's entry alone
+ehss_gym:
+  eval_envs: 16
+  checkpoint_freq: 250000
+  select: best

@@ -21,8 +21,11 @@ ehss_gym/EHSS-Residual-v0:
   policy_kwargs:
     net_arch: [64, 64]
     log_std_init: -2.0
-  ehss_gym:
+  env_kwargs:
     residual: {scale: 0.1, decision_rate: 1000, c_du: 0.02, hf_guard: 0.02}
-    eval_envs: 16
-    checkpoint_freq: 250000
-    select: best
+
+# ehss-gym train's own settings (agents/train.py); rl_zoo3 reads the env's entry alone
+ehss_gym:
+  eval_envs: 16
+  checkpoint_freq: 250000
+  select: best

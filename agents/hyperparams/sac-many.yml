@@ -17,10 +17,13 @@ ehss_gym/EHSS-Residual-v0:
   target_entropy: -3.0    # std of about 0.01 before squashing, 1 % of the residual's range
   policy_kwargs:
     net_arch: [64, 64]
-  ehss_gym:
+  env_kwargs:
     residual: {scale: 0.1, decision_rate: 1000, tau: 0.005}
-    initial_log_std: -3.0
-    warm_start: 25600
-    critic_burn_in: 1000
-    eval_envs: 16
-    checkpoint_freq: 500000
+
+# ehss-gym train's own settings (agents/train.py); rl_zoo3 reads the env's entry alone
+ehss_gym:
+  initial_log_std: -3.0
+  warm_start: 25600
+  critic_burn_in: 1000
+  eval_envs: 16
+  checkpoint_freq: 500000

@@ -17,10 +17,14 @@ ehss_gym/EHSS-Residual-v0:
   target_noise_clip: 0.1
   policy_kwargs:
     net_arch: [64, 64]
-  ehss_gym:
+  env_kwargs:
     residual: {scale: 0.1, decision_rate: 1000}
-    action_noise: 0.05
-    warm_start: 10000
-    critic_burn_in: 2000
-    eval_envs: 8
-    checkpoint_freq: 10000
+  noise_type: normal
+  noise_std: 0.05
+
+# ehss-gym train's own settings (agents/train.py); rl_zoo3 reads the env's entry alone
+ehss_gym:
+  warm_start: 10000
+  critic_burn_in: 2000
+  eval_envs: 8
+  checkpoint_freq: 10000
