@@ -6,6 +6,8 @@ import argparse
 import math
 import os
 import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,9 +38,12 @@ def _throughput(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from .benchmark.reproduce import reproduce
 
+    tic = time.perf_counter()
     reproduce(out=args.out, duration_scale=args.duration_scale, jobs=args.jobs, progress=not args.quiet)
     if not args.quiet:
-        print(f"wrote {args.out}/metrics.json, tables.md, README.md and the figures")
+        # the wall time on the terminal, not in README.md: a rerun that reproduces every number changes no file
+        print(f"wrote {args.out}/metrics.json, tables.md, README.md and the figures "
+              f"({time.perf_counter() - tic:.1f} s)")
     return 0
 
 
@@ -136,8 +141,13 @@ def _tune_tpe(args: argparse.Namespace) -> int:
     from agents.rivals.tpe import TRIAL_SCENARIOS, default_out, report, run_study
     from baselines.tuned import TPE_GAINS_FILE
 
-    out = args.out or default_out(args.env)
-    _kernel_notice(args.quiet)
+    try:  # the env first, before the kernel loads: TPE rivals are defined for three distributions only
+        default = default_out(args.env)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    out = args.out or default
+    _load_kernel(args.quiet)
     rows = run_study(args.env, out, trials=args.trials, scenarios=args.scenarios or TRIAL_SCENARIOS,
                      seed=args.seed, progress=not args.quiet)
     summary = report(args.env, out, rows, gains_file=args.gains_file or TPE_GAINS_FILE)
@@ -156,24 +166,83 @@ def _study(args: argparse.Namespace) -> int:
     return run_study(args.name, args.args)
 
 
-def _kernel_notice(quiet: bool) -> None:
-    """A line before this process's first episode, which waits for numba (about 15 s compiling the plant kernel
-    on a fresh checkout, a second or two loading it from numba's cache afterwards) with no bar moving yet."""
-    from . import kernel
+KERNEL_NOTICE = "compiling the plant kernel (numba: about 15 s on first use, cached afterwards)..."
 
-    if not quiet and not kernel.run.signatures:
-        print("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...", file=sys.stderr,
-              flush=True)
+
+def kernel_cached(dispatcher: object) -> bool | None:
+    """Whether this process has `dispatcher` (one of `ehss_gym.kernel`'s) loaded, or numba's cache (in
+    ehss_gym/__pycache__, or NUMBA_CACHE_DIR) holds its machine code for this source, numba version and CPU, so
+    that its first call loads it in about a second instead of compiling it; None if numba's cache cannot be
+    read this way (its internals, which this reads, changed)."""
+    if dispatcher.signatures:
+        return True
+    try:
+        cache = dispatcher._cache
+        # the index's keys are (signature, CPU and numba's codegen, hashes of the bytecode): any signature will do
+        wanted = cache._index_key(None, dispatcher.targetctx.codegen())[1:]
+        return any(key[1:] == wanted for key in cache._cache_file._load_index())
+    except Exception:  # numba's private API: anything it raises means "cannot tell"
+        return None
+
+
+def _load_kernel(quiet: bool, threads: bool = False) -> None:
+    """Load the plant kernel into this process before the first episode, once the arguments have been checked:
+    from numba's cache (about a second), or compiled (about 15 s, minutes on a busy machine; cached afterwards)
+    after a line saying so, since no bar moves meanwhile. `threads`: batches of more than `kernel.BLOCK` envs
+    will run (the threaded kernel too). Where the cache cannot be read, the line comes if loading takes over a
+    second. Local workers then load the code this cached."""
+    import numpy as np
+
+    from . import kernel
+    from .vector_env import EHSSVectorEnv
+
+    sizes = [1, kernel.BLOCK + 1] if threads else [1]
+    used = [kernel.run, kernel.all_finite] + ([kernel.run_threads] if threads else [])
+    states = [kernel_cached(k) for k in used]
+    timer = None
+    if not quiet and False in states:
+        print(KERNEL_NOTICE, file=sys.stderr, flush=True)
+    elif not quiet and None in states:
+        timer = threading.Timer(1.0, lambda: print(KERNEL_NOTICE, file=sys.stderr, flush=True))
+        timer.daemon = True
+        timer.start()
+    try:
+        for n in sizes:
+            env = EHSSVectorEnv(num_envs=n)
+            env.reset(seed=0)
+            env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
+            env.close()
+    finally:
+        if timer is not None:
+            timer.cancel()
+
+
+def _largest_batch(n: int, workers: int, chunk: int | None) -> int:
+    """The most envs of one batch when `n` scenarios run on `workers` (`backends.split`)."""
+    from .benchmark.backends import split
+
+    return max((len(part) for part in split(list(range(n)), workers, chunk)), default=0)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from .benchmark.evaluate import evaluate, format_summary, result_folder
+    from .benchmark.evaluate import (
+        SCORE_REFERENCES,
+        check_policies,
+        evaluate,
+        format_summary,
+        resolve_suite,
+        result_folder,
+    )
     from .extras import require
+    from .kernel import BLOCK
 
     require("scipy", "tools", "ehss-gym evaluate")
 
-    _kernel_notice(args.quiet)
     try:
+        # the arguments first (evaluate checks them again): a bad one is refused before the kernel loads
+        suite = resolve_suite(args.suite, args.resample)
+        check_policies(suite, [args.policy, *SCORE_REFERENCES, args.reference])
+        _load_kernel(args.quiet, _largest_batch(len(suite), args.workers, args.chunk) > BLOCK)
         result = evaluate(args.suite, args.policy, out=args.out, workers=args.workers, backend=args.backend,
                           chunk=args.chunk, resample=args.resample, reference=args.reference,
                           progress=not args.quiet, address=args.ray_address)
@@ -188,12 +257,15 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _leaderboard(args: argparse.Namespace) -> int:
     from .benchmark.leaderboard import leaderboard
-    from .benchmark.site import build_site, site_page
-    from .benchmark.suite import list_suites
+    from .benchmark.site import build_site, read_boards, site_page
     from .extras import require
 
     if args.site_only:
         try:
+            shown = [board["suite"] for board in read_boards(args.out)]
+            if shown and args.suite != "all" and args.suite not in shown:
+                raise ValueError(f"--suite {args.suite!r}: the page shows no such suite; expected all or one of "
+                                 f"{shown} (the suites of {args.out})")
             page = build_site(args.out)
         except (ValueError, OSError) as exc:
             print(f"error: {exc}".splitlines()[0], file=sys.stderr)
@@ -203,22 +275,26 @@ def _leaderboard(args: argparse.Namespace) -> int:
     for module in ("scipy", "matplotlib"):
         require(module, "tools", "ehss-gym leaderboard")
 
-    suites = list_suites() if args.suite == "all" else [args.suite]
+    def start(suites: list) -> None:
+        # once the suites, submissions and timings have been read
+        from .kernel import BLOCK
 
-    def done(board: dict) -> None:
-        # each suite's result as soon as it is written: a full run takes minutes
-        print(f"{board['suite']}: {', '.join(boards_line(board))} ({board['wall_s_this_run']:.1f} s)", flush=True)
+        _load_kernel(args.quiet, any(_largest_batch(len(s), args.workers, None) > BLOCK for s in suites))
 
-    _kernel_notice(args.quiet)
+    def done(board: dict, seconds: float) -> None:
+        # each suite's result as soon as it is written: a full run takes an hour or more
+        print(suite_line(board, seconds, Path(args.out)), flush=True)
+
     try:
-        leaderboard(suites, out=args.out, submissions=args.submissions, workers=args.workers, backend=args.backend,
-                    progress=not args.quiet, address=args.ray_address, on_board=done)
+        leaderboard(None if args.suite == "all" else [args.suite], out=args.out, submissions=args.submissions,
+                    workers=args.workers, backend=args.backend, progress=not args.quiet, address=args.ray_address,
+                    on_start=start, on_board=done)
     except BrokenPipeError:
         raise  # an OSError, but no failure of the leaderboard: `main` ends quietly
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         print(f"error: {exc}".splitlines()[0], file=sys.stderr)
         return 1
-    print(f"wrote {args.out}/<suite>.md, .csv, .json, figures/ and site/index.html")
+    print(f"wrote {args.out}/<suite>.md, .csv, .json, timings.json, figures/ and site/index.html")
     return _screenshot(site_page(args.out), args.screenshot, args.suite)
 
 
@@ -235,11 +311,15 @@ def _screenshot(page: Path, png: str | None, suite: str) -> int:
     return 0
 
 
-def boards_line(board: dict) -> list[str]:
+def suite_line(board: dict, seconds: float, out: Path, best: int = 3) -> str:
+    """One line of a suite's result: its best `best` policies by IQM, and where the full table is."""
     from .benchmark.evaluate import format_number
 
-    return [f"{name} IQM {row['mu_mm']['iqm']['value']:.3g} mm, score {format_number(row['score']['value'], '.0f')}"
-            for name, row in board["policies"].items()]
+    rows = list(board["policies"].items())
+    top = ", ".join(f"{name} {row['mu_mm']['iqm']['value'] * 1e3:.3g} um (score "
+                    f"{format_number(row['score']['value'], '.0f')})" for name, row in rows[:best])
+    return (f"{board['suite']}: best IQM {top}; {len(rows)} policies in {out / (board['suite'] + '.md')} "
+            f"({seconds:.1f} s)")
 
 
 def _parsed(text: str, kind: type, ok: Callable[[float], bool], expected: str) -> float:

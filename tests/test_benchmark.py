@@ -165,7 +165,9 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
             assert len(row["mu_mm"][stat]["ci95"]) == 2
         assert {"failure_rate", "limit_cycle_rate", "score"} <= set(row) and len(row["score"]["ci95"]) == 2
     assert board["suite_hash"] == tiny_suite(n=3, t1=0.3).sha256
-    assert {"git_commit", "versions", "seeds", "wall_s"} <= set(board)
+    assert "seeds" in board and not {"git_commit", "versions", "wall_s"} & set(board)  # timings.json holds those
+    assert {"git_commit", "versions", "wall_s"} <= set(json.loads((tmp_path / "lb" / "timings.json").read_text())
+                                                      ["suites"]["tiny"])
     assert board["policies"]["opener"]["failure_rate"]["value"] == 1.0
     csv_lines = (tmp_path / "lb" / "tiny.csv").read_text().splitlines()
     assert len(csv_lines) == 6 and csv_lines[0].startswith("policy,iqm_mm")

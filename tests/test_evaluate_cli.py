@@ -4,6 +4,7 @@ value, with a non-zero exit, never a traceback."""
 
 import json
 import os
+import re
 import sys
 
 import gymnasium as gym
@@ -11,9 +12,10 @@ import pytest
 from test_benchmark import tiny_suite
 
 import ehss_gym.benchmark.evaluate
+from ehss_gym import cli
 from ehss_gym.benchmark.submissions import load_policy
 from ehss_gym.benchmark.suite import build_suite, load_suite, suite_text
-from ehss_gym.cli import main
+from ehss_gym.cli import KERNEL_NOTICE, kernel_cached, main
 
 POLICIES = """\
 from baselines import make_policy
@@ -258,7 +260,7 @@ def test_a_ray_head_that_never_answers_times_out(monkeypatch):
     backends.check_reachable("auto", timeout=0.5)  # Ray's own forms are Ray's to resolve
 
 
-def test_output_into_a_closed_pipe_ends_quietly_after_the_compile_notice(workdir):
+def test_output_into_a_closed_pipe_ends_quietly(workdir):
     import subprocess
 
     proc = subprocess.Popen([sys.executable, "-m", "ehss_gym.cli", "evaluate", "--policy", "pi", "--suite",
@@ -267,27 +269,222 @@ def test_output_into_a_closed_pipe_ends_quietly_after_the_compile_notice(workdir
     proc.stdout.close()  # the reader is gone before the first line, as `| head` is after its lines
     err = proc.stderr.read()
     assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipeError" not in err
-    # numba's wait is announced before the first bar
-    assert err.startswith("compiling the plant kernel (numba: about 15 s on first use, cached afterwards)...\n")
+    # stderr is no terminal: no bar; at most numba's notice, if the cache had to be rebuilt
+    assert err in ("", KERNEL_NOTICE + "\n")
 
 
-def test_leaderboard_reports_each_suite_as_it_finishes_and_keeps_the_bars(workdir, capsys):
+def test_the_kernel_cache_check_tells_a_compile_from_a_load(tmp_path):
+    """`kernel_cached` reads numba's cache index: an empty NUMBA_CACHE_DIR means a compile, the cache this
+    process has just used (or written) a load."""
+    import subprocess
+
+    import numpy as np
+
+    from ehss_gym import EHSSVectorEnv, kernel
+
+    env = EHSSVectorEnv(num_envs=1)
+    env.reset(seed=0)
+    env.step(np.zeros((1, 1), dtype=np.float32))
+    assert kernel_cached(kernel.run) is True
+    script = ("from ehss_gym import kernel; from ehss_gym.cli import kernel_cached; "
+              "print(kernel_cached(kernel.run), kernel_cached(kernel.all_finite))")
+    fresh = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
+    assert fresh.stdout.split() == ["False", "False"]
+    here = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert here.stdout.split() == ["True", "True"]
+
+
+@pytest.mark.parametrize("cached, notice", [(True, ""), (False, KERNEL_NOTICE + "\n"), (None, "")])
+def test_the_compile_notice_comes_only_when_numba_will_compile(cached, notice, monkeypatch, capsys):
+    """Unknown (numba's cache unreadable): the notice only if loading takes over a second, which a kernel this
+    process has loaded does not."""
+    monkeypatch.setattr(cli, "kernel_cached", lambda dispatcher: cached)
+    cli._load_kernel(quiet=False)
+    assert capsys.readouterr().err == notice
+    cli._load_kernel(quiet=True)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("args, message", [
+    (["evaluate", "--policy", "pi", "--suite", "robsut"],
+     "error: ValueError: unknown suite 'robsut': neither a built-in name ['paper', 'paper-oracle', 'nominal', "
+     "'robust', 'wide', 'realistic', 'held-out'] nor a file"),
+    (["evaluate", "--policy", "pj", "--suite", "tiny.json"], "error: SubmissionError: unknown policy 'pj': "),
+    (["leaderboard", "--suite", "robsut"],
+     "error: unknown suite 'robsut': neither a built-in name ['paper', 'paper-oracle', 'nominal', 'robust', "
+     "'wide', 'realistic', 'held-out'] nor a file"),
+    (["leaderboard", "--site-only", "--suite", "robsut"],
+     "error: --suite 'robsut': the page shows no such suite; expected all or one of ['nominal'] (the suites of "
+     "out)"),
+])
+def test_bad_arguments_are_refused_first_in_one_line_writing_nothing(args, message, workdir, monkeypatch, capsys):
+    """Before numba's notice (as if the kernel had to be compiled) and before any file is written."""
+    import shutil
+    from pathlib import Path
+
+    (workdir / "out").mkdir()
+    shutil.copy(Path(__file__).parents[1] / "results" / "leaderboard" / "nominal.json", workdir / "out")
+    monkeypatch.setattr(cli, "kernel_cached", lambda dispatcher: False)
+    capsys.readouterr()
+    assert main([*args, "--out", "out"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(message) and len(err.splitlines()) == 1, err
+    assert sorted(p.name for p in (workdir / "out").iterdir()) == ["nominal.json"]
+
+
+def _tiny_suites(workdir, *names):
+    for name in names:
+        (workdir / f"{name}.json").write_text(suite_text(tiny_suite(n=2, t1=0.3, name=name).to_dict()))
+
+
+def test_leaderboard_counts_each_policy_and_reports_each_suite_in_one_short_line(workdir, capsys):
     from ehss_gym.benchmark.leaderboard import leaderboard
 
-    for name in ("first", "second"):
-        (workdir / f"{name}.json").write_text(suite_text(tiny_suite(n=2, t1=0.3, name=name).to_dict()))
+    _tiny_suites(workdir, "first", "second")
     seen = []
 
-    def on_board(board):
-        seen.append((board["suite"], sorted(p.name for p in (workdir / "lb").glob("*.json"))))
+    def on_board(board, seconds):
+        seen.append((board["suite"], sorted(p.name for p in (workdir / "lb").glob("*.json")), seconds > 0))
+        print(cli.suite_line(board, seconds, workdir / "lb"))
 
     leaderboard(["first.json", "second.json"], out=workdir / "lb", on_board=on_board)
-    assert seen == [("first", ["first.json"]), ("second", ["first.json", "second.json"])]
-    # every finished bar stays as a line of its own, named with the suite counter
-    done = [line.rsplit("\r", 1)[-1] for line in capsys.readouterr().err.split("\n")]
-    for counter, suite in (("1/2", "first"), ("2/2", "second")):
-        for policy in ("eso-arise", "arise", "pi", "bp-pid"):
-            assert any(line.startswith(f"[suite {counter}] {suite}: {policy}: 100%") for line in done), policy
+    assert seen == [("first", ["first.json", "timings.json"], True),
+                    ("second", ["first.json", "second.json", "timings.json"], True)]
+    captured = capsys.readouterr()
+    # stderr is no terminal here: no bars, one line per evaluation with the counters and, but for the last, an
+    # estimate of the time left
+    lines = captured.err.splitlines()
+    assert "\r" not in captured.err and len(lines) == 8
+    for k, (suite, policy) in enumerate([(s, p) for s in ("first", "second")
+                                         for p in ("eso-arise", "arise", "pi", "bp-pid")]):
+        prefix = f"[suite {k // 4 + 1}/2, policy {k % 4 + 1}/4] {suite}: {policy} "
+        assert lines[k].startswith(prefix), (lines[k], prefix)
+        assert re.fullmatch(r"\d+\.\d s(; (under a minute|about \d+ min) left)?", lines[k][len(prefix):]), lines[k]
+    assert "left" in lines[0] and "left" not in lines[-1]
+    out = captured.out.splitlines()
+    assert len(out) == 2 and all(len(line) < 300 for line in out)
+    assert out[0].startswith("first: best IQM ") and out[0].count(" um (score ") == 3
+    assert f"; 4 policies in {workdir / 'lb' / 'first.md'} (" in out[0]
+
+
+def test_the_estimate_counts_the_work_left_at_the_pace_so_far(workdir, capsys):
+    """Work in env-steps with each batch step's overhead (`suite_cost`): 3 scenarios of 30 s cost more than 128
+    of 5 s; an evaluation whose episodes out/runs holds costs nothing."""
+    from ehss_gym.benchmark import leaderboard as lb
+    from ehss_gym.benchmark.suite import load_suite
+
+    paper, robust = load_suite("paper"), load_suite("robust")
+    assert lb.suite_cost(paper) == 30000 * (lb.BATCH_STEP_COST + 3)
+    assert lb.suite_cost(robust, workers=2) == 5000 * (lb.BATCH_STEP_COST + 64)
+    assert 1.5 < lb.suite_cost(paper) / lb.suite_cost(robust) < 2.5  # the committed wall times: 906 s and 483 s
+    progress = lb._Progress([paper, robust], {"a": "pi", "b": "eso-arise"}, workdir / "lb", workers=1)
+    assert progress.estimate() is None
+    progress.finished(1, 1, paper, "a", 120.0)
+    left = 120.0 / lb.suite_cost(paper) * (lb.suite_cost(paper) + 2 * lb.suite_cost(robust))
+    assert progress.estimate() == pytest.approx(left)
+    assert capsys.readouterr().err == f"[suite 1/2, policy 1/2] paper: a 120.0 s; {lb.time_left(left)}\n"
+    assert [lb.time_left(s) for s in (20, 7 * 60 + 10, 65 * 60)] == [
+        "under a minute left", "about 7 min left", "about 1 h 05 min left"]
+    # the episodes saved: no work left there
+    lb.evaluate(tiny_suite(n=2, t1=0.3), "pi", out=workdir / "lb" / "runs", progress=False)
+    tiny = tiny_suite(n=2, t1=0.3)
+    progress = lb._Progress([tiny], {"pi": "pi", "arise": "arise"}, workdir / "lb", workers=1)
+    assert progress.left == {(1, "pi"): 0.0, (1, "arise"): lb.suite_cost(tiny)}
+
+
+def _leaderboard_process(workdir, out, stderr):
+    import subprocess
+
+    return subprocess.Popen([sys.executable, "-m", "ehss_gym.cli", "leaderboard", "--suite", "first.json", "--out",
+                             out, "--submissions", "none.json"], cwd=workdir, stdout=subprocess.DEVNULL,
+                            stderr=stderr)
+
+
+def test_bars_are_drawn_on_a_terminal_only(workdir):
+    """Redirected to a file, the log holds one line per evaluation; on a terminal (a pty) the bars are drawn."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    _tiny_suites(workdir, "first")
+    (workdir / "none.json").write_text('{"submissions": []}')
+    with open(workdir / "log.txt", "w") as log:
+        assert _leaderboard_process(workdir, "lb-file", log).wait(timeout=300) == 0
+    text = (workdir / "log.txt").read_text()
+    assert "\r" not in text and "|" not in text
+    assert [line.split("] ")[0] for line in text.splitlines() if line.startswith("[")] == [
+        f"[suite 1/1, policy {j}/4" for j in range(1, 5)]
+    main_fd, terminal = pty.openpty()
+    # a terminal of 100 columns (a new pty has none, and tqdm draws nothing in them)
+    fcntl.ioctl(terminal, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    try:
+        proc = _leaderboard_process(workdir, "lb-tty", terminal)
+        os.close(terminal)
+        seen = b""
+        while True:  # read as it comes: a full pty buffer would block the writer
+            try:
+                chunk = os.read(main_fd, 65536)
+            except OSError:  # the other end closed (EIO)
+                break
+            if not chunk:
+                break
+            seen += chunk
+        assert proc.wait(timeout=300) == 0
+    finally:
+        os.close(main_fd)
+    assert b"\r" in seen and b"[suite 1/1, policy 1/4] first: eso-arise:" in seen and b"step/s" in seen
+
+
+def test_timings_live_apart_and_change_only_with_the_results(workdir):
+    """The suite's .json, .csv, .md and the page hold results only; timings.json the times and stamps. A rerun
+    that recomputes every episode reproduces every file byte for byte; a board written before timings.json
+    existed keeps its times and commit there; a changed result records this run's."""
+    import shutil
+
+    from ehss_gym.benchmark import leaderboard as lb
+    from ehss_gym.benchmark.site import POLICY_TIMINGS, SUITE_TIMINGS
+
+    _tiny_suites(workdir, "first")
+    out = workdir / "lb"
+    lb.leaderboard(["first.json"], out=out, progress=False)
+    board = json.loads((out / "first.json").read_text())
+    assert not set(SUITE_TIMINGS) & set(board)
+    assert all(not set(POLICY_TIMINGS) & set(row) for row in board["policies"].values())
+    timings = json.loads((out / "timings.json").read_text())["suites"]["first"]
+    assert set(timings) == {"git_commit", "git_dirty", "versions", "date", "wall_s", "policies"}
+    assert list(timings["policies"]) == list(board["policies"])
+    assert all(set(t) == {"wall_s", "predict_us"} for t in timings["policies"].values())
+    assert (out / "first.csv").read_text().splitlines()[0].endswith(",ratio_lo,ratio_hi,u_tv_per_s,saturation")
+    md = (out / "first.md").read_text()
+    assert "| policy | IQM mean abs(e) [mm] | median [mm] | failures | limit cycles | score | error ratio vs " \
+           "eso-arise |" in md and "[timings.json](timings.json)" in md
+    assert timings["git_commit"] is None or timings["git_commit"] not in md
+
+    files = ("first.json", "first.csv", "first.md", "timings.json", "site/index.html")
+    before = {name: (out / name).read_bytes() for name in files}
+    shutil.rmtree(out / "runs")  # every episode recomputed, with other wall and predict times
+    lb.leaderboard(["first.json"], out=out, progress=False)
+    assert {name: (out / name).read_bytes() for name in files} == before
+
+    # a board of the former format: its times and commit move to timings.json, results unchanged
+    legacy = {**board, "git_commit": "0123abc", "git_dirty": False, "versions": {"numpy": "1"}, "wall_s": 9.0,
+              "wall_s_this_run": 1.0,
+              "policies": {name: {**row, "wall_s": 2.0, "predict_us": 3.0} for name, row in board["policies"].items()}}
+    (out / "first.json").write_text(json.dumps(legacy))
+    (out / "timings.json").unlink()
+    lb.leaderboard(["first.json"], out=out, progress=False)
+    assert (out / "first.json").read_bytes() == before["first.json"]
+    moved = json.loads((out / "timings.json").read_text())["suites"]["first"]
+    assert (moved["git_commit"], moved["wall_s"], moved["date"]) == ("0123abc", 9.0, None)
+    assert all(t == {"wall_s": 2.0, "predict_us": 3.0} for t in moved["policies"].values())
+
+    # another result: this run's timings
+    (workdir / "subs.json").write_text(json.dumps({"submissions": [{"name": "tuned", "policy": "eso-arise-tuned"}]}))
+    lb.leaderboard(["first.json"], out=out, submissions=workdir / "subs.json", progress=False)
+    fresh = json.loads((out / "timings.json").read_text())["suites"]["first"]
+    assert fresh["git_commit"] != "0123abc" and "tuned" in fresh["policies"]
 
 
 def test_a_finished_result_read_back_keeps_its_provenance(workdir, monkeypatch):
@@ -308,3 +505,53 @@ def test_a_finished_result_read_back_keeps_its_provenance(workdir, monkeypatch):
     assert other["provenance"]["git_commit"] == "another-commit"
     assert json.loads(path.read_text())["summary"]["vs_reference"] == other["summary"]["vs_reference"]
     assert other["summary"]["vs_reference"] != first["summary"]["vs_reference"]
+
+
+def test_the_profile_draws_a_learned_agents_seeds_as_one_line(tmp_path, monkeypatch):
+    """60 policies were 60 lines in 10 colours: now each learned agent's seeds are one line (their median, the
+    range shaded) beside each other policy's, and the legend names each line once."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from ehss_gym.benchmark import leaderboard as lb
+
+    rng = np.random.default_rng(0)
+    specs = {"pi": "pi", "eso-arise": "eso-arise", "eso-arise-tuned": "baselines.tuned:eso_arise_tuned",
+             **{f"residual-ppo-robust-s{i}": f"runs/r{i}/model.zip" for i in range(5)},
+             **{f"gains-ppo-wide-s{i}": f"runs/g{i}/model.zip" for i in range(3)}, "solo-s0": "runs/x/model.zip"}
+    assert lb.profile_groups({name: {"policy": spec} for name, spec in specs.items()}) == {
+        "pi": ["pi"], "eso-arise": ["eso-arise"], "eso-arise-tuned": ["eso-arise-tuned"],
+        "residual-ppo-robust": [f"residual-ppo-robust-s{i}" for i in range(5)],
+        "gains-ppo-wide": [f"gains-ppo-wide-s{i}" for i in range(3)], "solo-s0": ["solo-s0"]}
+    stat = {"value": 0.01, "ci95": [0.005, 0.02]}
+    rows = {name: {"policy": spec, "mu_mm": {"iqm": stat}, "score": stat} for name, spec in specs.items()}
+    episodes = {name: [{"index": i, "mu_mm": float(m), "failure": ""} for i, m in enumerate(rng.lognormal(-4, 1, 20))]
+                for name in specs}
+    figures, close = [], plt.close
+    monkeypatch.setattr(plt, "close", figures.append)
+    lb.figures({"suite": "s", "policies": rows}, episodes, tmp_path)
+    profile = figures[-1]
+    lines = [line for line in profile.axes[0].get_lines() if not line.get_label().startswith("_")]
+    assert [line.get_label() for line in lines] == [
+        "pi", "eso-arise", "eso-arise-tuned", "solo-s0", "residual-ppo-robust (5 seeds)", "gains-ppo-wide (3 seeds)"]
+    assert [t.get_text() for t in profile.legends[0].get_texts()] == [line.get_label() for line in lines]
+    assert {line.get_linestyle() for line in lines[:4]} == {"-"} and {line.get_linestyle() for line in lines[4:]} == {
+        "--"}
+    for fig in figures:
+        close(fig)
+
+
+def test_train_refuses_an_unknown_env_first_writing_nothing(workdir, capsys):
+    """Before any warning about the run's budget, and before config.json."""
+    pytest.importorskip("stable_baselines3")
+    import ehss_gym as package
+
+    capsys.readouterr()
+    assert main(["train", "--env", "ehss_gym/EHSS-Nope-v0", "--out", "run", "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert captured.err == (f"error: --env 'ehss_gym/EHSS-Nope-v0' is not a plant task id; expected one of "
+                            f"{package.ENV_IDS}\n")
+    assert captured.out == "" and not (workdir / "run").exists()

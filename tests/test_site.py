@@ -1,5 +1,6 @@
 """The leaderboard page in a real browser (Debian's headless Chromium driven by playwright): every suite and policy
-row of the JSON with its numbers, sorting, the family filter, the per-scenario drill-down, no console errors and
+row of the JSON with its numbers (errors in um) and its timings, sorting, the family filter, the per-scenario
+drill-down, the suite it opens on, a table that fits a 1400 px window, figures loaded at once, no console errors and
 no request that leaves the page's own origin; from the file system and from a static server."""
 
 import functools
@@ -15,7 +16,16 @@ import pytest
 from test_benchmark import tiny_suite
 
 from ehss_gym.benchmark.leaderboard import leaderboard
-from ehss_gym.benchmark.site import FAMILIES, build_site, family, launch_chromium, read_boards
+from ehss_gym.benchmark.site import (
+    DEFAULT_SUITE,
+    FAMILIES,
+    build_site,
+    family,
+    launch_chromium,
+    read_boards,
+    read_timings,
+    split_timings,
+)
 from ehss_gym.benchmark.suite import suite_text
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need the 'test' extra")
@@ -104,26 +114,37 @@ def close(shown, expected, percent=False):
     return all(abs(a - b) <= 5e-3 * abs(b) + 1e-12 for a, b in zip(numbers, expected, strict=True))
 
 
-def expected_cells(row):
-    """column key -> (numbers shown, whether as percentages, the exact sort value) from a JSON row."""
+def timings_of(board, out):
+    """The timings the page shows for `board`: its entry of out/timings.json, else those a board written before
+    that file existed holds."""
+    return read_timings(out).get(board["suite"]) or split_timings(board)[1]
+
+
+def expected_cells(row, timing):
+    """column key -> (numbers shown, whether as percentages, the exact sort value) from a JSON row and its
+    timings entry; errors are shown in um, their sort values are the JSON's mm."""
     mu, vs, means = row["mu_mm"], row["vs_reference"], row["metric_means"]
-    with_ci = {"iqm": (mu["iqm"], False), "median": (mu["median"], False), "score": (row["score"], False),
-               "failure": (row["failure_rate"], True), "limit_cycle": (row["limit_cycle_rate"], True),
+    with_ci = {"score": (row["score"], False), "failure": (row["failure_rate"], True),
+               "limit_cycle": (row["limit_cycle_rate"], True),
                "ratio": ({"value": vs["ratio"], "ci95": vs["ci95"]}, False)}
     cells = {key: ([d["value"], *d["ci95"]], pct, d["value"]) for key, (d, pct) in with_ci.items()}
+    for key in ("iqm", "median"):
+        d = mu[key]
+        cells[key] = ([1000 * v for v in (d["value"], *d["ci95"])], False, d["value"])
     for key in ("u_tv_per_s", "u_hf_rms"):
         if key in means:
             cells[key] = ([means[key]], False, means[key])
-    cells["predict_us"] = ([row["predict_us"]], False, row["predict_us"])
+    cells["predict_us"] = ([timing["predict_us"]], False, timing["predict_us"])
     return cells
 
 
-def assert_rows_match(view, board):
-    """The table shows every policy of `board` in its order, each cell with the JSON's numbers."""
+def assert_rows_match(view, board, out):
+    """The table shows every policy of `board` in its order, each cell with the JSON's numbers and timings."""
     cells = board_cells(view)
     assert list(cells) == list(board["policies"])
+    timings = timings_of(board, out)["policies"]
     for name, row in board["policies"].items():
-        for key, (numbers, percent, value) in expected_cells(row).items():
+        for key, (numbers, percent, value) in expected_cells(row, timings[name]).items():
             text, shown_value = cells[name][key]
             assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
             assert float(shown_value) == value, (board["suite"], name, key)
@@ -137,6 +158,9 @@ def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_it
     assert [b["suite"] for b in boards] == ["paper", "paper-oracle", "nominal", "robust", "wide", "realistic",
                                             "held-out"]
     open_page(page, committed_site)
+    # it opens on robust (the paper suites' 3 scenarios say the least), the nav in the suites' order
+    assert page.locator("#suite-name").inner_text() == f"suite {DEFAULT_SUITE}" == "suite robust"
+    assert page.locator("#suites button[aria-current='true']").all_text_contents() == ["robust (128)"]
     assert page.locator("#suites button").all_text_contents() == [f"{b['suite']} ({b['n_scenarios']})"
                                                                   for b in boards]
     for board in boards:
@@ -145,11 +169,21 @@ def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_it
         facts = page.locator("#suite-facts").inner_text()
         assert board["suite_hash"] in facts and board["training_env"]["id"] in facts
         assert page.locator("#suite-description").inner_text() == board["description"]
-        assert board["git_commit"] in page.locator("#provenance-facts").inner_text()
-        assert_rows_match(page, board)
+        assert timings_of(board, committed_site.parents[1])["git_commit"] in page.locator(
+            "#provenance-facts").inner_text()
+        assert_rows_match(page, board, committed_site.parents[1])
+        # every column in view at 1400 px: the table fits its box, nothing to scroll to
+        assert page.evaluate("() => { const box = document.getElementById('board').parentNode; "
+                             "return box.scrollWidth <= box.clientWidth; }"), board["suite"]
+        headers = page.locator("#board thead th").all_text_contents()
+        assert headers[2:4] == ["IQM mean |e| [\u00b5m]", "median [\u00b5m]"]
         srcs = page.locator("#figures img").evaluate_all("imgs => imgs.map(i => i.getAttribute('src'))")
         assert srcs == [f"figures/{board['suite']}-{kind}.png" for kind in ("bars", "errors", "profile")]
         assert all((committed_site.parent / src).is_file() for src in srcs)
+        # loaded at once, never scrolled to (a page saved from the browser keeps the figures it has loaded)
+        assert page.locator("#figures img").evaluate_all("imgs => imgs.map(i => i.loading)") == ["auto"] * 3
+        page.wait_for_function("[...document.querySelectorAll('#figures img')].every(i => i.complete && "
+                               "i.naturalWidth > 0)")
     # the figures are files next to the page; nothing else is requested
     assert page.requests and all(url.startswith("file://") for url in page.requests)
 
@@ -199,7 +233,8 @@ def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
     open_page(page, tiny_site)
     assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned"}
     assert all("u_hf_rms" in row["metric_means"] for row in board["policies"].values())
-    assert_rows_match(page, board)
+    assert "git_commit" not in board and (tiny_site.parents[1] / "timings.json").is_file()
+    assert_rows_match(page, board, tiny_site.parents[1])
     assert page.locator("#board tr[data-policy='tuned'] td[data-key='family']").inner_text() == "tuned rivals"
     page.locator("#board tr[data-policy='opener']").click()
     page.wait_for_selector("#scenarios tbody tr")
@@ -216,6 +251,10 @@ def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
     page.wait_for_function("document.getElementById('drill-title').textContent.includes('pi on tiny')")
     errors = scenarios["results"]["pi"]["mu_mm"]
     assert column_values(page, "scenarios", "mu_mm") == errors
+    # shown in um, sorted by the JSON's mm
+    assert page.locator("#scenarios th[data-key='mu_mm']").inner_text() == "mean |e| [\u00b5m]"
+    shown = page.locator("#scenarios tbody td[data-key='mu_mm']").all_text_contents()
+    assert all(close(text, [1000 * e]) for text, e in zip(shown, errors, strict=True)), shown
     page.locator("#scenarios th[data-key='mu_mm']").click()
     page.locator("#scenarios th[data-key='mu_mm']").click()
     assert column_values(page, "scenarios", "mu_mm") == sorted(errors, reverse=True)

@@ -167,3 +167,40 @@ def test_the_runs_table_shows_the_evaluation_whose_policy_the_zip_holds(tmp_path
     row = "| tiny | 1 | 128 | 2 | 64 | {} | 2 |"
     assert row.format(9) in A.format_tables(sweep, {}, [], {"tiny": [{"curve": curve}]})
     assert row.format(1) in A.format_tables(sweep, {}, [], {"tiny": [{"curve": {**curve, "selected": 0}}]})
+
+
+def test_the_learning_curve_figure_keeps_its_labels_inside_and_names_every_line_style(tmp_path, tiny_hp, monkeypatch):
+    """The y label is not clipped, the decisions axis has no offset text ("1e6") to run into its label, and the
+    legend names the three kinds of line (median, one seed, the base alone, dotted) beside the groups."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sweep = S.load_sweep(_sweep_file(tmp_path, tiny_hp))
+
+    def run(seed, scale):
+        return {"seed": seed, "curve": {"base": {"iqm": 2e-6}, "timesteps": [500_000, 1_000_000, 3_000_000],
+                                        "results": [{"iqm": scale * v, "wall_s": w}
+                                                    for v, w in ((1e-6, 10.0), (8e-7, 20.0), (7e-7, 60.0))]}}
+
+    figures, close = [], plt.close
+    monkeypatch.setattr(plt, "close", figures.append)
+    A.plot_curves(sweep, {"tiny": [run(0, 1.0), run(1, 1.2)]}, tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+    fig = figures[0]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    left, right = fig.axes[0], fig.axes[1]
+    assert left.xaxis.get_offset_text().get_text() == ""
+    assert {"500k", "1M", "3M"} <= {t.get_text() for t in left.get_xticklabels()}
+    for artist in (left.yaxis.label, left.xaxis.label, right.xaxis.label, *fig.legends):
+        extent = artist.get_window_extent(renderer)
+        assert box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1, artist
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0] == "tiny (2 seeds)"
+    assert labels[-3:] == ["median over the seeds", "one seed", "the group's base controller alone"]
+    styles = {line.get_label(): line.get_linestyle() for line in fig.legends[0].get_lines()}
+    assert styles["the group's base controller alone"] == ":" and styles["median over the seeds"] == "-"
+    close(fig)

@@ -263,13 +263,19 @@ def format_tables(sweep: Sweep, tables: dict[str, dict[str, Any]], checks: list[
 
 def plot_curves(sweep: Sweep, curves: dict[str, list[dict[str, Any]]], path: Path) -> None:
     """IQM on the training runs' evaluation scenarios against decisions and against wall time: the median over
-    seeds bold, each seed thin, each group's base controller alone dotted."""
+    seeds bold, each seed thin, each group's base controller alone dotted (the legend names the groups by colour
+    and the three kinds of line by style)."""
     from ehss_gym.extras import require
 
     plt = require("matplotlib.pyplot", "plot", "the learning-curve figure")
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import EngFormatter
+
     labels = {g.name: g.label or g.name for g in sweep.groups}
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-    styles = ["-", "--", "-.", ":"]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True, layout="constrained")
+    # dotted is the base controllers' line: the groups past 10 colours go dashed, then dash-dotted
+    styles = ["-", "--", "-."]
+    handles = []
     for k, (name, runs) in enumerate(curves.items()):
         color, style = f"C{k % 10}", styles[(k // 10) % len(styles)]
         n = min(len(r["curve"]["timesteps"]) for r in runs)
@@ -279,19 +285,26 @@ def plot_curves(sweep: Sweep, curves: dict[str, list[dict[str, Any]]], path: Pat
                            else [res["wall_s"] for res in r["curve"]["results"][:n]] for r in runs])
             for x, y in zip(xs, iqm_um, strict=True):
                 ax.plot(x, y, color=color, linestyle=style, alpha=0.25, linewidth=0.8)
-            ax.plot(np.median(xs, axis=0), np.median(iqm_um, axis=0), color=color, linestyle=style, linewidth=2,
-                    label=f"{labels[name]} ({len(runs)} seeds)")
+            ax.plot(np.median(xs, axis=0), np.median(iqm_um, axis=0), color=color, linestyle=style, linewidth=2)
             base = runs[0]["curve"].get("base")
             if base:
                 ax.axhline(base["iqm"] * 1e6, color=color, linestyle=":", linewidth=1)
+        handles.append(Line2D([], [], color=color, linestyle=style, linewidth=2,
+                              label=f"{labels[name]} ({len(runs)} seeds)"))
+    grey = "0.35"
+    handles += [Line2D([], [], color="none", label=" "),
+                Line2D([], [], color=grey, linewidth=2, label="median over the seeds"),
+                Line2D([], [], color=grey, linewidth=0.8, alpha=0.5, label="one seed"),
+                Line2D([], [], color=grey, linestyle=":", linewidth=1, label="the group's base controller alone")]
     axes[0].set_xlabel("agent decisions per seed (all envs)")
+    # 500k, 1M, 1.5M: no offset text ("1e6") to collide with the axis label
+    axes[0].xaxis.set_major_formatter(EngFormatter(sep=""))
     axes[1].set_xlabel("wall time per seed [s]")
-    axes[0].set_ylabel("IQM mean abs(e) [um], training-distribution eval scenarios")
+    axes[0].set_ylabel("IQM mean abs(e) [um]\n(evaluation scenarios of the training distribution)")
     for ax in axes:
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.tight_layout()
+    fig.legend(handles=handles, fontsize=8, loc="outside right upper", frameon=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

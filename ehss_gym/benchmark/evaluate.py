@@ -147,10 +147,11 @@ def _read_done(path: Path, suite: Suite, key: str, stamp: dict[str, str]) -> tup
 
 def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend: str = "local",
                chunk: int | None = None, progress: bool = True, address: str | None = None,
-               label: str | None = None) -> tuple[list[dict[str, Any]], float]:
+               label: str | None = None, leave: bool = True) -> tuple[list[dict[str, Any]], float]:
     """All episodes of `policy` on `suite`, resumed from `path` and checkpointed there after every chunk.
     Returns the episodes in index order and the total wall time spent on them [s]. The progress bar, named
-    "<label (default: the suite's name)>: <policy>", stays on the terminal when done."""
+    "<label (default: the suite's name)>: <policy>", is drawn on a terminal only (a redirected stderr gets
+    none: a log file would fill with redrawn bars) and stays there when done if `leave`."""
     key, stamp = policy_key(policy), _stamp(policy)
     done, wall = _read_done(path, suite, key, stamp)
     todo = [i for i in range(len(suite)) if i not in done]
@@ -161,7 +162,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
         if progress:
             tqdm = require("tqdm", "tools", "progress bars").tqdm
             steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
-            bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=True,
+            bar = tqdm(total=steps * len(chunks) if in_process else len(todo), leave=leave, disable=None,
                        unit="step" if in_process else "episode", desc=f"{label or suite.name}: {policy}")
         base = {"suite": {"name": suite.name, "sha256": suite.sha256}, "policy": policy, "policy_key": key, **stamp}
         tic = time.perf_counter()
@@ -184,7 +185,7 @@ def run_policy(suite: Suite, policy: str, path: Path, workers: int = 1, backend:
 def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = None, workers: int = 1,
              backend: str = "local", chunk: int | None = None, resample: int | None = None,
              reference: str = "eso-arise", progress: bool = True, address: str | None = None,
-             label: str | None = None) -> dict[str, Any]:
+             label: str | None = None, leave: bool = True) -> dict[str, Any]:
     """Evaluate `policy` on `suite`; write and return the result (see the module docstring).
 
     Args:
@@ -196,6 +197,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
         resample: draw a fresh set of scenarios of the suite's distribution with this seed.
         reference: the policy of the paired comparison (`vs_reference` in the summary).
         label: the start of the progress bars' names (default: the suite's name).
+        leave: whether a finished bar stays on the terminal (bars are drawn on a terminal only).
     """
     from .scoring import BOOTSTRAP_SEED, summarize
 
@@ -207,7 +209,7 @@ def evaluate(suite: str | Path | Suite, policy: str, out: str | Path | None = No
     check_policies(suite, list(keys))
     for name, key in keys.items():
         runs[name], walls[name] = run_policy(suite, name, folder / f"{key}.json", workers, backend, chunk,
-                                             progress, address, label)
+                                             progress, address, label, leave)
     summary = summarize(runs[policy], {name: runs[name] for name in {*SCORE_REFERENCES, reference}}, reference)
     result = {
         "suite": {"name": suite.name, "sha256": suite.sha256, "version": suite.version, "seed": suite.seed,

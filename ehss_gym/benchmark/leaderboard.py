@@ -7,6 +7,12 @@ per-episode results go to out/runs/<suite>/<policy>.json, the checkpoints an int
 by suite hash and policy); they are not committed, so that the command run on a fresh checkout recomputes every
 number. Delete them to recompute after changing the code.
 
+Those files hold results only. What changes from run to run without any result changing, the wall and predict
+times and the provenance stamps (commit, tree state, package versions, date), is kept apart in out/timings.json,
+one entry per suite, and that entry is rewritten only when the suite's results change (or it has none): a rerun
+that reproduces every result leaves every file as it was, and the times and commit it shows are those of the
+run that computed the results. Delete out/timings.json to record the next run's.
+
 Submissions are listed in a committed JSON file (default results/leaderboard/submissions.json):
 {"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}.
 """
@@ -16,8 +22,11 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
+import sys
 import time
 from collections.abc import Callable
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +35,8 @@ from ..io import write_atomic, write_json
 from .evaluate import evaluate, provenance
 from .evaluate import format_ci as _ci
 from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
-from .site import build_site, scenario_table
-from .suite import list_suites, load_suite
+from .site import TIMINGS_FILE, build_site, read_timings, scenario_table, split_timings
+from .suite import Suite, list_suites, load_suite
 
 DEFAULT_OUT = "results/leaderboard"
 
@@ -59,40 +68,121 @@ def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
     return policies
 
 
-def suite_board(suite_spec: str, policies: dict[str, str], out: Path, workers: int = 1, backend: str = "local",
-                progress: bool = True, address: str | None = None, counter: str = ""
-                ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
-    """Evaluate every policy on one suite; returns the leaderboard record (the .json's content) and the
-    episodes of each policy. `counter` (e.g. "suite 2/7") starts the progress bars' names."""
-    suite = load_suite(suite_spec)
-    rows, episodes = {}, {}
-    tic = time.perf_counter()
-    label = f"[{counter}] {suite.name}" if counter else suite.name
-    for name, spec in policies.items():
-        result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=progress,
-                          address=address, label=label)
+def suite_board(suite_spec: str | Suite, policies: dict[str, str], out: Path, workers: int = 1,
+                backend: str = "local", progress: bool | _Progress = True, address: str | None = None,
+                counter: int = 1) -> tuple[dict[str, Any], dict[str, Any], dict[str, list[dict[str, Any]]]]:
+    """Evaluate every policy on one suite; returns the leaderboard record (the .json's content: results only),
+    its timings (wall and predict times, provenance: its entry of timings.json) and the episodes of each policy.
+    `progress`: a `_Progress` (the leaderboard's counters and estimate; `counter` is this suite's number in it),
+    or whether to draw the evaluator's bars."""
+    suite = suite_spec if isinstance(suite_spec, Suite) else load_suite(suite_spec)
+    rows, times, episodes = {}, {}, {}
+    tracker = progress if isinstance(progress, _Progress) else None
+    for j, (name, spec) in enumerate(policies.items(), 1):
+        tic = time.perf_counter()
+        label = tracker.label(counter, j, suite) if tracker is not None else suite.name
+        result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=bool(progress),
+                          address=address, label=label, leave=tracker is None)
         s = result["summary"]
         rows[name] = {"policy": spec, "policy_key": result["policy_key"], "mu_mm": s["mu_mm"],
                       "failure_rate": s["failure_rate"], "limit_cycle_rate": s["limit_cycle_rate"],
                       "score": s["score"], "vs_reference": s["vs_reference"], "profile": s["profile"],
-                      "metric_means": s["metric_means"], "predict_us": s["predict_us"],
-                      "wall_s": result["provenance"]["wall_s"]}
+                      "metric_means": s["metric_means"]}
+        times[name] = {"wall_s": result["provenance"]["wall_s"], "predict_us": s["predict_us"]}
         episodes[name] = result["episodes"]
+        if tracker is not None:
+            tracker.finished(counter, j, suite, name, time.perf_counter() - tic)
+    order = sorted(rows, key=lambda name: rows[name]["mu_mm"]["iqm"]["value"])
     prov = provenance()
-    return {"suite": suite.name, "suite_hash": suite.sha256, "version": suite.version,
-            "description": suite.description, "n_scenarios": len(suite), "training_env": suite.training_env,
-            "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"], "versions": prov["versions"],
-            "seeds": {"suite": suite.seed, "bootstrap": BOOTSTRAP_SEED},
-            "wall_s": sum(row["wall_s"] for row in rows.values()),
-            "wall_s_this_run": time.perf_counter() - tic,
-            "policies": dict(sorted(rows.items(), key=lambda kv: kv[1]["mu_mm"]["iqm"]["value"])),
-            "scenarios": scenario_table(suite, episodes)}, episodes
+    board = {"suite": suite.name, "suite_hash": suite.sha256, "version": suite.version,
+             "description": suite.description, "n_scenarios": len(suite), "training_env": suite.training_env,
+             "seeds": {"suite": suite.seed, "bootstrap": BOOTSTRAP_SEED},
+             "policies": {name: rows[name] for name in order},
+             "scenarios": scenario_table(suite, episodes)}
+    timings = {"git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"], "versions": prov["versions"],
+               "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+               "wall_s": sum(t["wall_s"] for t in times.values()),
+               "policies": {name: times[name] for name in order}}
+    return board, timings, episodes
+
+
+#: what one step of a batch costs besides its envs' own share, in env-steps (the policy's predict call and the
+#: Python around the kernel): fitted on the committed leaderboard's per-policy wall times, about 0.45 ms a batch
+#: step and 0.009 ms an env-step; it makes the 3 scenarios of 30 s of the paper suites cost about twice as much
+#: as 128 scenarios of 5 s, as they do
+BATCH_STEP_COST = 50
+
+
+def suite_cost(suite: Suite, workers: int = 1) -> float:
+    """The work of evaluating one policy on `suite` on `workers` workers (one batch each, at most one per
+    scenario, side by side), in env-steps: the estimate of the time left counts the work done in these units."""
+    steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
+    return float(steps * (BATCH_STEP_COST + -(-len(suite) // min(workers, len(suite)))))
+
+
+def _pending_share(out: Path, suite: Suite, spec: str, key: str) -> float:
+    """The share of `suite`'s episodes of `spec` that out/runs holds no result of (1.0 for a file that is not one:
+    the evaluation will say so)."""
+    from .evaluate import _read_done, _stamp
+
+    try:
+        done, _ = _read_done(out / "runs" / suite.name / f"{key}.json", suite, key, _stamp(spec))
+    except (ValueError, OSError):
+        return 1.0
+    return 1.0 - len(done) / len(suite)
+
+
+def time_left(seconds: float) -> str:
+    """An estimate of `seconds` left, to the minute: "under a minute left", "about 7 min left", "about 1 h 05
+    min left"."""
+    minutes = int(round(seconds / 60))
+    if minutes < 1:
+        return "under a minute left"
+    return f"about {minutes} min left" if minutes < 60 else f"about {minutes // 60} h {minutes % 60:02d} min left"
+
+
+class _Progress:
+    """The leaderboard's progress: each evaluation is named "[suite k/K, policy j/J] <suite>", and one line on
+    stderr after each says how long it took and about how long the rest will take. The estimate counts the work
+    left in `suite_cost` units, less what out/runs already holds, at the pace of the work computed so far, so it
+    holds from the first policy on, whichever suite comes first."""
+
+    def __init__(self, suites: list[Suite], policies: dict[str, str], out: Path, workers: int) -> None:
+        from .evaluate import policy_key
+
+        self.n_suites, self.n_policies = len(suites), len(policies)
+        keys = {spec: policy_key(spec) for spec in policies.values()}
+        self.left = {(k, name): suite_cost(suite, workers) * _pending_share(out, suite, spec, keys[spec])
+                     for k, suite in enumerate(suites, 1) for name, spec in policies.items()}
+        self.spent_s = self.done = 0.0
+
+    def label(self, k: int, j: int, suite: Suite) -> str:
+        return f"[suite {k}/{self.n_suites}, policy {j}/{self.n_policies}] {suite.name}"
+
+    def estimate(self) -> float | None:
+        """Seconds left at the pace so far (None before any work was computed)."""
+        if self.done <= 0:
+            return None
+        return self.spent_s / self.done * sum(self.left.values())
+
+    def finished(self, k: int, j: int, suite: Suite, name: str, seconds: float) -> None:
+        units = self.left.pop((k, name))
+        if units > 0:
+            self.spent_s += seconds
+            self.done += units
+        line = f"{self.label(k, j, suite)}: {name} {seconds:.1f} s"
+        if units == 0:
+            line += " (episodes saved in runs/)"
+        left = self.estimate()
+        if self.left and left is not None:
+            line += f"; {time_left(left)}"
+        print(line, file=sys.stderr, flush=True)
 
 
 CSV_FIELDS = ("policy", "iqm_mm", "iqm_lo", "iqm_hi", "median_mm", "median_lo", "median_hi", "mean_mm", "mean_lo",
               "mean_hi", "failure_rate", "failure_lo", "failure_hi", "limit_cycle_rate", "limit_cycle_lo",
               "limit_cycle_hi", "score", "score_lo", "score_hi", "ratio_vs_ref", "ratio_lo", "ratio_hi",
-              "u_tv_per_s", "saturation", "predict_us", "wall_s")
+              "u_tv_per_s", "saturation")
 
 
 def _csv_row(name: str, row: dict[str, Any]) -> list[Any]:
@@ -100,8 +190,7 @@ def _csv_row(name: str, row: dict[str, Any]) -> list[Any]:
     out: list[Any] = [name]
     for d in (mu["iqm"], mu["median"], mu["mean"], f, lc, sc):
         out += [d["value"], *d["ci95"]]
-    return out + [vs["ratio"], *vs["ci95"], row["metric_means"]["u_tv_per_s"], row["metric_means"]["saturation"],
-                  row["predict_us"], row["wall_s"]]
+    return out + [vs["ratio"], *vs["ci95"], row["metric_means"]["u_tv_per_s"], row["metric_means"]["saturation"]]
 
 
 def to_csv(board: dict[str, Any]) -> str:
@@ -120,13 +209,12 @@ def _pct(d: dict[str, Any]) -> str:
 def table_rows(board: dict[str, Any]) -> list[str]:
     """The Markdown table of one suite: one row per policy, best IQM first."""
     lines = ["| policy | IQM mean abs(e) [mm] | median [mm] | failures | limit cycles | score | error ratio vs "
-             "eso-arise | predict [us/env-step] | wall [s] |", "|---|---|---|---|---|---|---|---|---|"]
+             "eso-arise |", "|---|---|---|---|---|---|---|"]
     for name, row in board["policies"].items():
         vs = row["vs_reference"]
         lines.append(f"| {name} | {_ci(row['mu_mm']['iqm'], '.3g')} | {_ci(row['mu_mm']['median'], '.3g')} | "
                      f"{_pct(row['failure_rate'])} | {_pct(row['limit_cycle_rate'])} | {_ci(row['score'], '.0f')} | "
-                     f"{vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}] | {row['predict_us']:.2f} | "
-                     f"{row['wall_s']:.1f} |")
+                     f"{vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}] |")
     return lines
 
 
@@ -136,9 +224,8 @@ def to_markdown(board: dict[str, Any]) -> str:
     lines = [f"# Leaderboard: suite `{name}`", "",
              f"{board['n_scenarios']} scenarios, suite sha256 `{board['suite_hash']}`, training distribution "
              f"`{board['training_env']['id']}`{' ' + str(kwargs) if kwargs else ''}. "
-             f"Written by "
-             f"`ehss-gym leaderboard`; git commit `{board['git_commit']}`"
-             f"{' (with local changes)' if board['git_dirty'] else ''}; wall time {board['wall_s']:.0f} s.", "",
+             f"Written by `ehss-gym leaderboard`; the wall and predict times of the evaluations and the commit they "
+             f"ran at: [{TIMINGS_FILE}]({TIMINGS_FILE}).", "",
              board["description"], "",
              "95 % intervals in brackets (bootstrap over scenarios; Wilson for rates). Failed episodes count as "
              f"{FAIL_MM:g} mm. Score: PI = 0, ESO-ARISE = 100 on a log-error scale (docs/benchmark.md).", "",
@@ -208,20 +295,59 @@ def figures(board: dict[str, Any], episodes: dict[str, list[dict[str, Any]]], fo
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
     write_atomic(folder / f"{name}-errors.png", _png(fig, plt))
 
-    fig, ax = plt.subplots(figsize=(10, max(4.0, 0.9 + 0.22 * len(labels))))
-    for p, style in zip(labels, _styles(len(labels)), strict=True):
-        # the exact empirical profile of the scenarios (the JSON holds it on a fixed grid of tau)
-        e = np.sort(scored_error(episodes[p]))
-        ax.step(np.concatenate(([FLOOR_MM], e, [FAIL_MM * 2])), np.concatenate(([0.0], np.arange(1, e.size + 1)
-                / e.size, [1.0])), where="post", label=p, **style)
+    groups = profile_groups(rows)
+    fig, ax = plt.subplots(figsize=(11, max(4.5, 1.6 + 0.2 * len(groups))), layout="constrained")
+    solo = [label for label, names in groups.items() if len(names) == 1]
+    seeds = [label for label, names in groups.items() if len(names) > 1]
+    # the policies alone solid (dotted past 10 colours), the groups of seeds dashed (dash-dotted past 10)
+    styles = {label: {"color": f"C{k % 10}", "linestyle": "-" if k < 10 else ":"} for k, label in enumerate(solo)}
+    styles.update({label: {"color": f"C{k % 10}", "linestyle": "--" if k < 10 else "-."}
+                   for k, label in enumerate(seeds)})
+    lowest = FAIL_MM
+    for label in solo + seeds:
+        names = groups[label]
+        # the exact empirical profile of the scenarios (the JSON holds it on a fixed grid of tau); a group's seeds
+        # as their median at every tau, their range shaded
+        errors = [np.sort(scored_error(episodes[p])) for p in names]
+        tau = np.unique(np.concatenate(errors))
+        lowest = min(lowest, tau[0])
+        shares = np.array([np.searchsorted(e, tau, side="right") / e.size for e in errors])
+        x = np.concatenate(([FLOOR_MM], tau, [FAIL_MM * 2]))
+
+        def padded(share: np.ndarray) -> np.ndarray:
+            return np.concatenate(([0.0], share, [1.0]))
+
+        ax.step(x, padded(np.median(shares, axis=0)), where="post",
+                label=label if len(names) == 1 else f"{label} ({len(names)} seeds)", **styles[label])
+        if len(names) > 1:
+            ax.fill_between(x, padded(shares.min(axis=0)), padded(shares.max(axis=0)), step="post", alpha=0.1,
+                            color=styles[label]["color"], linewidth=0)
     ax.set_xscale("log")
+    ax.set_xlim(max(FLOOR_MM, lowest / 2), FAIL_MM * 2)
     ax.set_xlabel("tau [mm] (log scale)")
-    ax.set_ylabel("share of scenarios with mean |e| < tau")
+    ax.set_ylabel("share of scenarios with mean |e| <= tau")
     ax.grid(alpha=0.3)
     ax.set_title(f"suite {name}: performance profile")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
-    fig.tight_layout()
+    fig.legend(loc="outside right upper", fontsize="small", frameon=False, ncol=1 if len(groups) <= 26 else 2,
+               title="solid: one policy each\ndashed: a learned agent's seeds,\nmedian and range (shaded)"
+               if seeds else None, title_fontsize="small", alignment="left")
     write_atomic(folder / f"{name}-profile.png", _png(fig, plt))
+
+
+def profile_groups(rows: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
+    """The lines of the performance profile, label -> the policies drawn as one: the seeds of a learned agent
+    (model files named "<group>-s<seed>") as the group "<group>", every other policy alone under its name; in
+    the board's order (best IQM first) of each group's best."""
+    from .site import family
+
+    groups: dict[tuple[str, str], list[str]] = {}
+    for name, row in rows.items():
+        seed = re.fullmatch(r"(.+)-s\d+", name) if family(row["policy"]) == "learned" else None
+        groups.setdefault(("group", seed.group(1)) if seed else ("policy", name), []).append(name)
+    alone = {names[0] for names in groups.values() if len(names) == 1}
+    # a group of one seed is that policy; a group named like a policy (e.g. "x" and "x-s0", "x-s1") says "-s*"
+    return {names[0] if len(names) == 1 else key if key not in alone else f"{key}-s*": names
+            for (_, key), names in groups.items()}
 
 
 def _png(fig: Any, plt: Any) -> bytes:
@@ -235,41 +361,86 @@ def index_markdown(boards: list[dict[str, Any]]) -> str:
     lines = ["# Leaderboards", "", "Written by `ehss-gym leaderboard`; one file per suite with its description, "
              "figures and the full table. IQM of the per-scenario mean abs(e) [mm] with its 95 % CI; failure and "
              "limit-cycle rates; score (PI = 0, ESO-ARISE = 100). See docs/benchmark.md. To sort, filter and see each "
-             "policy's per-scenario results, open [site/index.html](site/index.html) in a browser.", "",
-             "| suite | scenarios | policy | IQM mean abs(e) [mm] | failures | limit cycles | score | wall [s] |",
-             "|---|---|---|---|---|---|---|---|"]
+             "policy's per-scenario results, open [site/index.html](site/index.html) in a browser. Wall and predict "
+             f"times, and the commit they were measured at: [{TIMINGS_FILE}]({TIMINGS_FILE}).", "",
+             "| suite | scenarios | policy | IQM mean abs(e) [mm] | failures | limit cycles | score |",
+             "|---|---|---|---|---|---|---|"]
     for board in boards:
         for name, row in board["policies"].items():
             lines.append(f"| [{board['suite']}]({board['suite']}.md) | {board['n_scenarios']} | {name} | "
                          f"{_ci(row['mu_mm']['iqm'], '.3g')} | {_pct(row['failure_rate'])} | "
-                         f"{_pct(row['limit_cycle_rate'])} | {_ci(row['score'], '.0f')} | {row['wall_s']:.1f} |")
+                         f"{_pct(row['limit_cycle_rate'])} | {_ci(row['score'], '.0f')} |")
     return "\n".join(lines) + "\n"
+
+
+def _timings_to_write(out: Path, board: dict[str, Any], timings: dict[str, Any]) -> dict[str, Any]:
+    """The timings entry of `board`'s suite: the one recorded (in timings.json, or in a board file written
+    before it existed) while the suite's results stay as out/<suite>.json holds them, else this run's."""
+    try:
+        old = json.loads((out / f"{board['suite']}.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return timings
+    if not isinstance(old, dict) or not isinstance(old.get("policies"), dict):
+        return timings
+    old_results, legacy = split_timings(old)
+    recorded = read_timings(out).get(board["suite"]) or legacy
+    if recorded is not None and _same_json(old_results, board):
+        return recorded
+    return timings
+
+
+def _write_timings(out: Path, name: str, entry: dict[str, Any]) -> None:
+    """Put `entry` in out/timings.json as suite `name`'s; the suites in their order (built-in first), whatever
+    order they ran in."""
+    from .site import TIMINGS_ABOUT
+
+    suites = {**read_timings(out), name: entry}
+    order = {suite: i for i, suite in enumerate(list_suites())}
+    suites = dict(sorted(suites.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))
+    write_json(out / TIMINGS_FILE, {"about": TIMINGS_ABOUT, "suites": suites})
+
+
+def _same_json(a: Any, b: Any) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
 def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, submissions: str | Path | None = None,
                 workers: int = 1, backend: str = "local", progress: bool = True, address: str | None = None,
-                on_board: Callable[[dict[str, Any]], Any] | None = None) -> list[dict[str, Any]]:
+                on_start: Callable[[list[Suite]], Any] | None = None,
+                on_board: Callable[[dict[str, Any], float], Any] | None = None) -> list[dict[str, Any]]:
     """Evaluate the baselines and submissions on `suites` (names or suite files; default: all built-in) and
-    write the leaderboard files; `on_board`, if given, is called with each suite's record as soon as that
-    suite's files are written."""
+    write the leaderboard files. The suites, the submissions file and out/timings.json are read before anything
+    runs: a bad name or file fails at once and writes nothing; then `on_start`, if given, is called with the
+    suites, and `on_board` with each suite's record and the seconds this run spent on it as soon as that suite's
+    files are written. With
+    `progress`, each evaluation is counted and followed by a line with the time it took and an estimate of the
+    time left (`_Progress`); the evaluator's bars are drawn on a terminal only."""
     out = Path(out)
-    suites = list_suites() if suites is None else suites
+    specs = list_suites() if suites is None else suites
+    loaded = [load_suite(spec) for spec in specs]
     if submissions is not None and not Path(submissions).is_file():
         raise ValueError(f"submissions file {str(submissions)!r} does not exist")
     policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
+    read_timings(out)
+    if on_start is not None:
+        on_start(loaded)
+    tracker = _Progress(loaded, policies, out, workers) if progress else False
     boards = []
-    for i, spec in enumerate(suites, 1):
-        board, episodes = suite_board(spec, policies, out, workers, backend, progress, address,
-                                      counter=f"suite {i}/{len(suites)}")
+    for i, suite in enumerate(loaded, 1):
+        tic = time.perf_counter()
+        board, timings, episodes = suite_board(suite, policies, out, workers, backend, tracker, address, counter=i)
         name = board["suite"]
+        timings = _timings_to_write(out, board, timings)
         figures(board, episodes, out / "figures")
         write_json(out / f"{name}.json", board)
         write_atomic(out / f"{name}.csv", to_csv(board))
         write_atomic(out / f"{name}.md", to_markdown(board))
+        _write_timings(out, name, timings)
         boards.append(board)
         if on_board is not None:
-            on_board(board)
-    if set(suites) == set(list_suites()):
-        write_atomic(out / "README.md", index_markdown(boards))
+            on_board(board, time.perf_counter() - tic)
+    if set(specs) == set(list_suites()):
+        order = {name: i for i, name in enumerate(list_suites())}
+        write_atomic(out / "README.md", index_markdown(sorted(boards, key=lambda b: order.get(b["suite"], len(order)))))
     build_site(out)
     return boards

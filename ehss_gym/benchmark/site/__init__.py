@@ -7,7 +7,9 @@ written for it, inlined), and the suite figures are copied next to it (OUT/site/
 opens from the file system or any static server and fetches nothing from the network.
 
 Per-scenario results (the drill-down) come from the "scenarios" entry that `scenario_table` adds to each suite's
-JSON; a JSON written before that entry existed still builds, and its drill-down says how to get them.
+JSON; a JSON written before that entry existed still builds, and its drill-down says how to get them. The wall and
+predict times and the provenance stamps come from OUT/timings.json (`read_timings`), or, for a suite JSON written
+before that file existed, from the JSON itself (`split_timings`). The page opens on `DEFAULT_SUITE`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,21 @@ ASSETS = Path(__file__).parent
 FAMILIES = {"article": "article baselines", "rival": "tuned rivals", "learned": "learned agents",
             "reference": "compensated references", "other": "other submissions"}
 FIGURE_KINDS = ("bars", "errors", "profile")
+#: the suite the page opens on (unless its address names another): 128 scenarios of every reference and force
+#: class on the training plants, where the policies differ most in every column; the paper suites' 3 scenarios
+#: say the least
+DEFAULT_SUITE = "robust"
+#: the leaderboard's file of timings and provenance stamps, beside the suites' JSON files
+TIMINGS_FILE = "timings.json"
+TIMINGS_ABOUT = ("Timings and provenance of the leaderboard files, kept apart from their results: per suite the git "
+                 "commit, tree state (dirty: changes outside results/), package versions and date of the run that "
+                 "last changed its results, the summed wall time of its evaluations [s], and per policy its "
+                 "evaluation's wall time [s] and median predict time per env and step [us]. Rewritten for a suite "
+                 "only when its results change (delete this file to record the next run's); written by "
+                 "`ehss-gym leaderboard`.")
+#: a suite JSON's timings and provenance stamps, which files written before timings.json existed held
+SUITE_TIMINGS = ("git_commit", "git_dirty", "versions", "wall_s", "wall_s_this_run")
+POLICY_TIMINGS = ("wall_s", "predict_us")
 #: Debian's Chromium, which `take_screenshot` and the browser tests drive (playwright's own browser download is
 #: not used), and its flags for a headless run that contacts nothing by itself
 CHROMIUM = "/usr/bin/chromium"
@@ -104,16 +121,62 @@ def read_boards(out: str | Path) -> list[dict[str, Any]]:
     return sorted(boards, key=lambda b: (order.get(b["suite"], len(order)), b["suite"]))
 
 
-def site_data(boards: Sequence[dict[str, Any]], figures: dict[str, list[str]]) -> dict[str, Any]:
-    """What the page shows: each board as written (less the profile grids, which the figures show), each policy
-    with its family, and the figure files of each suite (relative to the page)."""
+def split_timings(board: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """`board` (a suite's JSON) without timings and provenance stamps, and those as an entry of timings.json
+    (None if it holds none: a board written since timings.json exists)."""
+    results = {k: v for k, v in board.items() if k not in SUITE_TIMINGS}
+    results["policies"] = {name: {k: v for k, v in row.items() if k not in POLICY_TIMINGS}
+                           for name, row in board["policies"].items()}
+    if not any(k in board for k in SUITE_TIMINGS):
+        return results, None
+    return results, {"git_commit": board.get("git_commit"), "git_dirty": board.get("git_dirty"),
+                     "versions": board.get("versions", {}), "date": None, "wall_s": board.get("wall_s"),
+                     "policies": {name: {k: row.get(k) for k in POLICY_TIMINGS}
+                                  for name, row in board["policies"].items()}}
+
+
+def read_timings(out: str | Path) -> dict[str, dict[str, Any]]:
+    """The suites' entries of OUT/timings.json (none if the file does not exist); a malformed file raises
+    `ValueError` naming it."""
+    path = Path(out) / TIMINGS_FILE
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    suites = data.get("suites") if isinstance(data, dict) else None
+    if not isinstance(suites, dict) or not all(isinstance(t, dict) and isinstance(t.get("policies"), dict)
+                                               for t in suites.values()):
+        raise ValueError(f"{path}: expected {{\"suites\": {{<suite>: {{..., \"policies\": {{...}}}}}}}}; delete it "
+                         "and rerun `ehss-gym leaderboard` to rewrite it")
+    return suites
+
+
+def default_suite(boards: Sequence[dict[str, Any]]) -> str:
+    """The suite the page opens on: `DEFAULT_SUITE` if shown, else the first of those with the most scenarios."""
+    names = [b["suite"] for b in boards]
+    if DEFAULT_SUITE in names:
+        return DEFAULT_SUITE
+    return max(boards, key=lambda b: b["n_scenarios"])["suite"]
+
+
+def site_data(boards: Sequence[dict[str, Any]], figures: dict[str, list[str]],
+              timings: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """What the page shows: each board's results (less the profile grids, which the figures show), each policy
+    with its family, the figure files of each suite (relative to the page), its timings (`timings`, the entries
+    of timings.json, else those a board written before it holds; None if neither has them) and the suite to
+    open on."""
     suites = []
     for board in boards:
+        results, legacy = split_timings(board)
         policies = {name: {**{k: v for k, v in row.items() if k != "profile"}, "family": family(row["policy"])}
-                    for name, row in board["policies"].items()}
-        suites.append({**board, "policies": policies, "figures": figures.get(board["suite"], []),
-                       "scenarios": board.get("scenarios")})
-    return {"suites": suites, "families": FAMILIES, "fail_mm": FAIL_MM}
+                    for name, row in results["policies"].items()}
+        suites.append({**results, "policies": policies, "figures": figures.get(board["suite"], []),
+                       "scenarios": board.get("scenarios"),
+                       "timings": (timings or {}).get(board["suite"]) or legacy})
+    return {"suites": suites, "families": FAMILIES, "fail_mm": FAIL_MM,
+            "default_suite": default_suite(boards) if boards else None}
 
 
 def _inline_json(obj: Any) -> str:
@@ -147,7 +210,7 @@ def build_site(out: str | Path) -> Path:
     page = (ASSETS / "page.html").read_text()
     for marker, text in (("/*STYLE*/", (ASSETS / "style.css").read_text()),
                          ("/*SCRIPT*/", (ASSETS / "app.js").read_text()),
-                         ("/*DATA*/", _inline_json(site_data(boards, figures)))):
+                         ("/*DATA*/", _inline_json(site_data(boards, figures, read_timings(out))))):
         page = page.replace(marker, text, 1)
     return write_atomic(site_page(out), page)
 
@@ -161,8 +224,8 @@ def launch_chromium(playwright: Any) -> Any:
 
 
 def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1600) -> Path:
-    """Save a screenshot of the top of `page` (the view of `suite`, default the first: its table and the start of
-    the best policy's drill-down) to `png`, `width` CSS pixels wide."""
+    """Save a screenshot of the top of `page` (the view of `suite`, default the one it opens on: its table and
+    the start of the best policy's drill-down) to `png`, `width` CSS pixels wide."""
     from ...extras import require
 
     sync_api = require("playwright.sync_api", "test", "a screenshot of the leaderboard page")

@@ -10,8 +10,12 @@ function fmt(v) {
   return text === "-0" ? "0" : text;
 }
 const pct = (v) => (100 * v).toFixed(1);
+// errors are stored in mm and shown in um (0.29 um, not 0.00029 mm)
+const UM_PER_MM = 1000;
+const um = (mm) => (typeof mm === "number" ? fmt(mm * UM_PER_MM) : fmt(mm));
 // a value and its interval: shown as the value over the bracket, in one cell
 const ci = (d) => [fmt(d.value), `[${fmt(d.ci95[0])}, ${fmt(d.ci95[1])}]`];
+const ciUm = (d) => [um(d.value), `[${um(d.ci95[0])}, ${um(d.ci95[1])}]`];
 const rate = (d) => [`${pct(d.value)} %`, `[${pct(d.ci95[0])}, ${pct(d.ci95[1])}]`];
 
 function el(tag, attrs = {}, text) {
@@ -36,11 +40,13 @@ function column(key, label, value, show, text = false) {
 function boardColumns(suite) {
   const reference = Object.values(suite.policies)[0]?.vs_reference.reference ?? "reference";
   const mean = (key) => (p) => p.metric_means[key] ?? null;
+  // timings live apart from the results (timings.json): null where none were recorded
+  const predict = (p) => suite.timings?.policies?.[p.name]?.predict_us ?? null;
   return [
     column("policy", "policy", (p) => p.name, (p) => p.name, true),
     column("family", "family", (p) => DATA.families[p.family], (p) => DATA.families[p.family], true),
-    column("iqm", "IQM mean |e| [mm]", (p) => p.mu_mm.iqm.value, (p) => ci(p.mu_mm.iqm)),
-    column("median", "median [mm]", (p) => p.mu_mm.median.value, (p) => ci(p.mu_mm.median)),
+    column("iqm", "IQM mean |e| [\u00b5m]", (p) => p.mu_mm.iqm.value, (p) => ciUm(p.mu_mm.iqm)),
+    column("median", "median [\u00b5m]", (p) => p.mu_mm.median.value, (p) => ciUm(p.mu_mm.median)),
     column("failure", "failures", (p) => p.failure_rate.value, (p) => rate(p.failure_rate)),
     column("limit_cycle", "limit cycles", (p) => p.limit_cycle_rate.value, (p) => rate(p.limit_cycle_rate)),
     column("score", "score", (p) => p.score.value, (p) => ci(p.score)),
@@ -48,7 +54,7 @@ function boardColumns(suite) {
       (p) => ci({ value: p.vs_reference.ratio, ci95: p.vs_reference.ci95 })),
     column("u_hf_rms", "u_hf_rms [-]", mean("u_hf_rms"), (p) => fmt(mean("u_hf_rms")(p))),
     column("u_tv_per_s", "u_tv_per_s [1/s]", mean("u_tv_per_s"), (p) => fmt(mean("u_tv_per_s")(p))),
-    column("predict_us", "predict [\u00b5s]", (p) => p.predict_us, (p) => fmt(p.predict_us)),
+    column("predict_us", "predict [\u00b5s]", predict, (p) => fmt(predict(p))),
   ];
 }
 
@@ -129,17 +135,27 @@ function renderSuite() {
     ["sha256", s.suite_hash], ["scenarios", String(s.n_scenarios)], ["version", String(s.version)],
     ["training distribution", env.id + kwargs]]);
   document.getElementById("fail-mm").textContent = fmt(DATA.fail_mm);
-  const prov = s.git_dirty === null ? "unknown tree" : s.git_dirty ? "dirty tree (local changes)" : "clean tree";
-  facts(document.getElementById("provenance-facts"), [
-    ["git commit", `${s.git_commit ?? "unknown"}, ${prov}`],
-    ["versions", Object.entries(s.versions).map(([k, v]) => `${k} ${v}`).join(", ")],
-    ["seeds", Object.entries(s.seeds).map(([k, v]) => `${k} ${v}`).join(", ")],
-    ["evaluation wall time", `${fmt(s.wall_s)} s`]]);
+  const t = s.timings;
+  const seeds = ["seeds", Object.entries(s.seeds).map(([k, v]) => `${k} ${v}`).join(", ")];
+  if (t) {
+    const tree = t.git_dirty === null || t.git_dirty === undefined ? "unknown tree"
+      : t.git_dirty ? "dirty tree (local changes)" : "clean tree";
+    facts(document.getElementById("provenance-facts"), [
+      ["git commit", `${t.git_commit ?? "unknown"}, ${tree}`],
+      ["date", t.date ?? "not recorded"],
+      ["versions", Object.entries(t.versions ?? {}).map(([k, v]) => `${k} ${v}`).join(", ")],
+      seeds,
+      ["evaluation wall time", `${fmt(t.wall_s)} s`]]);
+  } else {
+    facts(document.getElementById("provenance-facts"), [
+      ["git commit", "not recorded (no timings.json entry for this suite)"], seeds]);
+  }
   renderFamilies();
   renderBoard();
   const figures = document.getElementById("figures");
   figures.replaceChildren();
-  for (const src of s.figures) figures.appendChild(el("img", { src, alt: `${s.suite}: ${src}`, loading: "lazy" }));
+  // loaded at once, not lazily: a page saved from the browser keeps only the figures it has loaded
+  for (const src of s.figures) figures.appendChild(el("img", { src, alt: `${s.suite}: ${src}` }));
   if (!s.figures.length) figures.appendChild(el("p", { class: "note" }, "No figures were written for this suite."));
 }
 
@@ -197,8 +213,8 @@ function renderDrill() {
   }
   const fails = res.failure.filter((f) => f).length, cycles = res.limit_cycle.filter((c) => c).length;
   note.textContent = `${sc.label.length} scenarios, ${fails} failed, ${cycles} with a limit cycle. ` +
-    `Mean |e| as scored (failures count as ${fmt(DATA.fail_mm)} mm); parameters that vary over the suite, SI units. ` +
-    "Click a header to sort.";
+    `Mean |e| as scored, in \u00b5m (failures count as ${fmt(DATA.fail_mm)} mm); parameters that vary over the ` +
+    "suite, SI units. Click a header to sort.";
   const rows = sc.label.map((label, i) => ({ i, label }));
   const columns = [
     column("index", "#", (r) => r.i, (r) => String(r.i)),
@@ -207,7 +223,7 @@ function renderDrill() {
     column("force", "force", (r) => sc.force[r.i], (r) => sc.force[r.i], true),
     ...Object.entries(sc.params).map(([k, values]) =>
       column(`param-${k}`, k, (r) => (typeof values[r.i] === "number" ? values[r.i] : null), (r) => fmt(values[r.i]))),
-    column("mu_mm", "mean |e| [mm]", (r) => res.mu_mm[r.i], (r) => fmt(res.mu_mm[r.i])),
+    column("mu_mm", "mean |e| [\u00b5m]", (r) => res.mu_mm[r.i], (r) => um(res.mu_mm[r.i])),
     { ...column("failure", "failure", (r) => res.failure[r.i], (r) => res.failure[r.i] || "no", true),
       cls: (r) => (res.failure[r.i] ? "bad" : "") },
     { ...column("limit_cycle", "limit cycle", (r) => (res.limit_cycle[r.i] ? 1 : 0),
@@ -219,7 +235,7 @@ function renderDrill() {
   if (ref && reference !== name) {
     const ratio = (r) => res.mu_mm[r.i] / ref.mu_mm[r.i];
     columns.splice(columns.length - 3, 0,
-      column("ref_mu_mm", `${reference} [mm]`, (r) => ref.mu_mm[r.i], (r) => fmt(ref.mu_mm[r.i])),
+      column("ref_mu_mm", `${reference} [\u00b5m]`, (r) => ref.mu_mm[r.i], (r) => um(ref.mu_mm[r.i])),
       column("ratio", `ratio vs ${reference}`, ratio, (r) => fmt(ratio(r))));
   }
   fillTable(table, columns, rows, (tr, r) => { tr.dataset.index = String(r.i); });
@@ -233,7 +249,8 @@ function go(suite, policy) {
 }
 function route() {
   const params = new URLSearchParams(location.hash.slice(1));
-  const suite = DATA.suites.find((s) => s.suite === params.get("suite")) ?? DATA.suites[0];
+  const named = (name) => DATA.suites.find((s) => s.suite === name);
+  const suite = named(params.get("suite")) ?? named(DATA.default_suite) ?? DATA.suites[0];
   const policy = params.get("policy");
   const changed = suite !== state.suite;
   state.suite = suite;
