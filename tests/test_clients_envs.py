@@ -483,3 +483,23 @@ def test_torchrl_gym_env_over_the_single_env():
     assert td.batch_size == (70,) and int(td["next", "done"].sum()) >= 3
     space = gym.make("ehss_gym/EHSS-v0").observation_space
     assert all(space.contains(o) for o in td["next", "observation"].numpy())
+
+
+def test_the_readme_lines_for_gymnasiums_vector_wrappers_and_torchrl_run_as_written():
+    """The README's python block for Gymnasium's vector wrappers and TorchRL, run as it stands there, then stepped."""
+    _torchrl()
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    section = readme.split("## Using ehss-gym with other libraries", 1)[1].split("\n## ", 1)[0]
+    block = next(b for b in re.findall(r"```python\n(.*?)```", section, re.S) if "GymWrapper" in b)
+    script = "\n".join(line[2:] if line.startswith("  ") else line for line in block.splitlines()) + (
+        "\nobs, _ = vec.reset(seed=0)\nobs, *_ = vec.step(vec.action_space.sample())\n"
+        "print(obs.shape, batched.rollout(3).batch_size, single.rollout(3).batch_size)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("(", 1)[1].startswith("4, ") and "torch.Size([4, 3])" in out.stdout
