@@ -29,6 +29,23 @@ assert (L.Out.truncated, L.Out.failure) == (_TERMINATED + 1, _TERMINATED + 2) an
 _TRACE_ROWS = [int(L.Out.t), int(L.Out.x), int(L.Out.x_ref), int(L.Out.error), int(L.Out.u)]
 
 
+#: the autoreset modes, by their names
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
+                   "disabled": AutoresetMode.DISABLED}
+
+
+def autoreset_mode_of(value: str | AutoresetMode, allowed: tuple[str, ...] = tuple(AUTORESET_MODES),
+                      owner: str = "") -> AutoresetMode:
+    """`value` (one of the names `allowed`, any case, or its `AutoresetMode`) as an `AutoresetMode`; anything else
+    raises `ValueError` naming the valid names (after `owner`, if given)."""
+    modes = {name: AUTORESET_MODES[name] for name in allowed}
+    if isinstance(value, str) and value.lower() in modes:
+        return modes[value.lower()]
+    if isinstance(value, AutoresetMode) and value in modes.values():
+        return value
+    raise ValueError(f"{owner}autoreset_mode must be one of {list(modes)}, got {value!r}")
+
+
 class EHSSVectorEnv(VectorEnv):
     """N independent copies of `ehss_gym.EHSSEnv` (same task, spaces, reward and info; see its docstring),
     stepped together by the compiled kernel. Env i seeded with s + i (`reset(seed=s)`) gives bit for bit
@@ -72,14 +89,7 @@ class EHSSVectorEnv(VectorEnv):
                  num_threads: int | None = None, render_mode: str | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
-                 "disabled": AutoresetMode.DISABLED}
-        if isinstance(autoreset_mode, str):
-            if autoreset_mode.lower() not in modes:
-                raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
-            autoreset_mode = modes[autoreset_mode.lower()]
-        if autoreset_mode not in modes.values():
-            raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
+        autoreset_mode = autoreset_mode_of(autoreset_mode)
         check_render_mode(render_mode)
         self.metadata = {"autoreset_mode": autoreset_mode, "render_modes": list(RENDER_MODES)}
         # read by Gymnasium's wrappers from the metadata, by TorchRL as an attribute

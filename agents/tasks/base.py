@@ -28,6 +28,7 @@ from gymnasium.vector.utils import batch_space
 
 from ehss_gym.layout import OBS_TO_SI
 from ehss_gym.render import RENDER_MODES, render_fps
+from ehss_gym.vector_env import autoreset_mode_of
 
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
 
@@ -143,20 +144,9 @@ class PlantObservation:
         return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
 
 
-#: the autoreset modes of the task vector envs, by their names
-AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+#: the autoreset modes the task vector envs take (`ehss_gym.vector_env.AUTORESET_MODES`)
+TASK_AUTORESET_MODES = ("next_step", "same_step")
 _FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
-
-
-def autoreset_mode_of(value: str | AutoresetMode, owner: str) -> AutoresetMode:
-    """`value` ("next_step", "same_step" or the `AutoresetMode`) as an `AutoresetMode`; anything else raises
-    `ValueError` naming `owner`."""
-    if isinstance(value, str) and value.lower() in AUTORESET_MODES:
-        return AUTORESET_MODES[value.lower()]
-    if isinstance(value, AutoresetMode) and value in AUTORESET_MODES.values():
-        return value
-    raise ValueError(f"{owner} autoresets in the next step or in the same step: autoreset_mode must be one of "
-                     f"{list(AUTORESET_MODES)}, got {value!r}")
 
 
 class TaskVectorEnv(VectorEnv):
@@ -198,7 +188,8 @@ class TaskVectorEnv(VectorEnv):
         episode)."""
         from ehss_gym import EHSSVectorEnv
 
-        mode = autoreset_mode_of(autoreset_mode, type(self).__name__)
+        mode = autoreset_mode_of(autoreset_mode, TASK_AUTORESET_MODES,
+                                 f"{type(self).__name__} autoresets in the next step or in the same step: ")
         self.task = task
         self.plant = EHSSVectorEnv(num_envs, autoreset_mode="same_step", render_mode=render_mode,
                                    **plant_kwargs(task, plant_kw))
@@ -280,8 +271,7 @@ def step_info(info: dict[str, Any], ended: np.ndarray, final_obs: np.ndarray, fi
               ) -> dict[str, Any]:
     """The plant's last step info without its own final entries, with the decision's `final_obs` and
     `final_info` of the envs that `ended` during it."""
-    info = {key: value for key, value in info.items()
-            if key not in ("final_obs", "_final_obs", "final_info", "_final_info")}
+    info = {key: value for key, value in info.items() if key not in _FINAL_KEYS}
     if ended.any():
         info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
         info["final_info"], info["_final_info"] = final_info, ended.copy()
