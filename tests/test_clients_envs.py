@@ -486,7 +486,8 @@ def test_torchrl_gym_env_over_the_single_env():
 
 
 def test_the_readme_lines_for_gymnasiums_vector_wrappers_and_torchrl_run_as_written():
-    """The README's python block for Gymnasium's vector wrappers and TorchRL, run as it stands there, then stepped."""
+    """docs/libraries.md's python block for Gymnasium's vector wrappers and TorchRL, run as it stands there, then
+    stepped."""
     _torchrl()
     import re
     import subprocess
@@ -494,8 +495,7 @@ def test_the_readme_lines_for_gymnasiums_vector_wrappers_and_torchrl_run_as_writ
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    readme = (root / "README.md").read_text()
-    section = readme.split("## Using ehss-gym with other libraries", 1)[1].split("\n## ", 1)[0]
+    section = (root / "docs" / "libraries.md").read_text()  # the README's section points there
     block = next(b for b in re.findall(r"```python\n(.*?)```", section, re.S) if "GymWrapper" in b)
     script = "\n".join(line[2:] if line.startswith("  ") else line for line in block.splitlines()) + (
         "\nobs, _ = vec.reset(seed=0)\nobs, *_ = vec.step(vec.action_space.sample())\n"

@@ -48,11 +48,11 @@ def _task_id(path: Path) -> str:
 
 
 def _readme_section() -> str:
+    """The page the README's section "Using ehss-gym with other libraries" points to (docs/libraries.md)."""
     readme = (ROOT / "README.md").read_text()
-    assert "## Using ehss-gym with other libraries" in readme
     section = readme.split("## Using ehss-gym with other libraries", 1)[1].split("\n## ", 1)[0]
-    assert readme.index("## Using ehss-gym with other libraries") < readme.index("## Layout")
-    return _flat(section)
+    assert "(docs/libraries.md)" in section and "ehss_gym:ehss_gym/EHSS-v0" in section
+    return _flat((ROOT / "docs" / "libraries.md").read_text())
 
 
 def _flat(text: str) -> str:
