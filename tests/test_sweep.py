@@ -100,6 +100,8 @@ def test_stratified_iqm_resamples_seeds_within_scenarios():
     # bootstrap that drew the seeds once for all scenarios would also give all 1s or all 2s, an interval [1, 2]
     ci = A.stratified_iqm(np.array([[1.0] * 200, [2.0] * 200]))["ci95"]
     assert 1.2 < ci[0] <= ci[1] < 1.8
+    # and a bootstrap that did not resample the seeds at all would give exactly 1.5, an interval of no width
+    assert ci[1] - ci[0] > 0.02
     # identical seeds: nothing to resample, the interval collapses
     same = A.stratified_iqm(np.tile(x[:1], (5, 1)))
     assert same["ci95"] == pytest.approx([same["value"]] * 2)
@@ -121,6 +123,24 @@ def test_paired_ratio_is_the_geometric_mean_over_seeds_and_scenarios():
     assert res["ci95"][0] < 1.0 < res["ci95"][1]
     half = A.paired_ratio_by_seed_and_scenario(x[:1], y)
     assert half["ratio"] == pytest.approx(0.5) and half["ci95"] == pytest.approx([0.5, 0.5])
+
+
+def test_paired_ratio_resamples_scenarios_then_seeds_within_each():
+    """Each level of the two-level bootstrap, checked by a case where only that level makes the interval."""
+    rng = np.random.default_rng(1)
+    y = np.ones(200)
+    # the scenarios differ, the seeds do not: the width is the scenarios' alone, and five copies of one seed must
+    # give the interval of that seed alone (a bootstrap that drew scenarios anew for each seed would narrow it)
+    one = rng.lognormal(sigma=1.0, size=(1, 200))
+    alone = A.paired_ratio_by_seed_and_scenario(one, y)["ci95"]
+    assert alone[1] / alone[0] > 1.2  # dropping the scenario level would give no width
+    assert A.paired_ratio_by_seed_and_scenario(np.tile(one, (5, 1)), y)["ci95"] == pytest.approx(alone, rel=1e-12)
+    # the seeds differ, every scenario alike: seed 0 halves every error, seed 1 doubles it. Scenario resampling
+    # alone leaves the ratio at 1 (no width); seeds drawn per scenario average out over 200 scenarios (a narrow
+    # interval around 1); seeds drawn once for all scenarios would put it at 0.5, 1 or 2 (an interval [0.5, 2])
+    both = np.array([[0.5] * 200, [2.0] * 200])
+    ci = A.paired_ratio_by_seed_and_scenario(both, y)["ci95"]
+    assert 0.8 < ci[0] < 1.0 < ci[1] < 1.25
 
 
 def _episodes(mu_mm, limit_cycle=False, hf=0.001):
