@@ -37,7 +37,12 @@ the new error dynamics.
 
 from __future__ import annotations
 
+from typing import Any
+
+import numba
 import numpy as np
+
+from ehss_gym.targets import NRT_OFF
 
 from .base import check_gain
 
@@ -80,6 +85,8 @@ class ExtendedStateObserver:
         self._G0 = np.zeros((4, 2, n))
         self._G1 = np.zeros((4, 2, n))
         self._map_theta = np.full((2, n), np.nan)
+        # the compiled refresh's matrices X, X^2, X^3, X^4, Q0, Q1, B
+        self._work = np.zeros((7, 4, 4))
         if self.measured_rates:
             self._refresh(np.ones(n, dtype=bool), np.zeros(n), np.zeros(n))
 
@@ -117,34 +124,9 @@ class ExtendedStateObserver:
 
     def _refresh(self, mask: np.ndarray, th3: np.ndarray, th4: np.ndarray) -> None:
         """Recompute the RK4 one-step maps of the envs in `mask` for their (theta3, theta4)."""
-        k = int(mask.sum())
-        gains = self._gains[:, mask].T
-        A = np.zeros((k, 4, 4))
-        A[:, :, 0] = -gains
-        A[:, 0, 1] = A[:, 1, 2] = A[:, 2, 3] = 1.0
-        if not self.measured_rates:
-            A[:, 2, 1], A[:, 2, 2] = -th3[mask], -th4[mask]
-        eye = np.eye(4)[None]
-        X = self.dt * A
-
-        # elementwise products summed over a length-4 axis: the same arithmetic for every env, whatever k is
-        def mul(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-            return (P[:, :, :, None] * Q[:, None, :, :]).sum(axis=2)
-
-        X2 = mul(X, X)
-        X3 = mul(X2, X)
-        X4 = mul(X3, X)
-        # RK4 applied to z' = A z + b0 + (t/h) b1 over one step h is exactly this linear map
-        R = eye + X + X2 / 2 + X3 / 6 + X4 / 24
-        Q0 = self.dt * (eye + X / 2 + X2 / 6 + X3 / 24)
-        Q1 = self.dt * (eye / 2 + X / 6 + X2 / 24)
-        B = np.zeros((k, 4, 2))
-        B[:, :, 0] = gains
-        B[:, 2, 1] = 1.0
-        self._R[:, :, mask] = R.transpose(1, 2, 0)
-        self._G0[:, :, mask] = mul(Q0, B).transpose(1, 2, 0)
-        self._G1[:, :, mask] = mul(Q1, B).transpose(1, 2, 0)
-        self._map_theta[:, mask] = np.stack([th3[mask], th4[mask]])
+        for j in np.flatnonzero(mask):
+            refresh_env(j, th3[j], th4[j], self.measured_rates, self.dt, self._gains, self._R, self._G0, self._G1,
+                        self._map_theta, self._work)
 
     def start(self, mask: np.ndarray, x: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None
               ) -> None:
@@ -152,6 +134,7 @@ class ExtendedStateObserver:
         zero otherwise, the state of rest the episodes start from) with zero disturbance estimate."""
         v = np.zeros_like(x) if v is None else v
         a = np.zeros_like(x) if a is None else a
+        # in place: the compiled update is bound to these arrays
         self.z[:, mask] = np.stack([x[mask], v[mask], a[mask], np.zeros_like(x[mask])])
         self._prev[:, mask] = np.stack([x[mask], v[mask], a[mask]])
 
@@ -169,35 +152,105 @@ class ExtendedStateObserver:
         """
         if self.measured_rates and (v is None or a is None):
             raise ValueError("this ESO uses measured rates: update() needs v and a")
-        th1, th2, th3, th4 = theta
-        if not self.measured_rates:
-            cached = self._map_theta
-            stale = ~((np.abs(th3 - cached[0]) <= self.refresh_rtol * np.abs(th3))
-                      & (np.abs(th4 - cached[1]) <= self.refresh_rtol * np.abs(th4)))
-            if stale.any():
-                self._refresh(stale, th3, th4)
-        x0, v0, a0 = self._prev
-        dx = x - x0
-        # model part of the third line at the start of the period and its change over it (first-order hold)
-        mod0 = th1 * u - th2 * x0
-        dmod = -th2 * dx
-        if self.measured_rates:
-            dv, da = v - v0, a - a0
-            mod0 = mod0 - th3 * v0 - th4 * a0
-            dmod = dmod - th3 * dv - th4 * da
-        R, G0, G1, z = self._R, self._G0, self._G1, self.z
-        z_new = (R[:, 0] * z[0] + R[:, 1] * z[1] + R[:, 2] * z[2] + R[:, 3] * z[3]
-                 + G0[:, 0] * x0 + G0[:, 1] * mod0 + G1[:, 0] * dx + G1[:, 1] * dmod)
-        if mask is None:
-            self.z = z_new
-            self._prev = np.stack([x, v, a]) if self.measured_rates else np.stack([x, v0, a0])
-        else:
-            self.z = np.where(mask, z_new, z)
-            if self.measured_rates:
-                self._prev = np.where(mask, np.stack([x, v, a]), self._prev)
-            else:
-                self._prev[0] = np.where(mask, x, x0)
+        n = self.num_envs
+        advance = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(n)
+        theta = np.ascontiguousarray(theta, dtype=np.float64)
+        # unmeasured rates are not read: any (N,) float array will do
+        v = x if v is None else v
+        a = x if a is None else a
+        args = [np.ascontiguousarray(w, dtype=np.float64) for w in (x, u, v, a)]
+        update_all(*self.arrays(), *args, theta, advance)
         return self.z
+
+    def arrays(self) -> tuple[Any, ...]:
+        """The settings and arrays `advance_env` takes, in its order (for compiled callers)."""
+        return (self.measured_rates, self.refresh_rtol, self.dt, self._gains, self.z, self._prev, self._R, self._G0,
+                self._G1, self._map_theta, self._work)
+
+
+_jit = numba.njit(cache=True, **NRT_OFF)
+
+
+@_jit
+def refresh_env(j: int, th3: float, th4: float, measured_rates: bool, dt: float, gains: np.ndarray, R: np.ndarray,
+                G0: np.ndarray, G1: np.ndarray, map_theta: np.ndarray, work: np.ndarray) -> None:
+    """The RK4 one-step maps of env j for (th3, th4): R = I + X + X^2/2 + X^3/6 + X^4/24, G0 = Ts (I + X/2 + X^2/6
+    + X^3/24) B and G1 = Ts (I/2 + X/6 + X^2/24) B with X = Ts A. Each matrix product's entry is summed over its
+    4 terms in order, as numpy's reduction of a length-4 axis does, so the maps are those numpy computed, to the
+    bit (tests/test_baselines_bits.py)."""
+    X, X2, X3, X4, Q0, Q1, B = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    for r in range(4):
+        for c in range(4):
+            X[r, c] = 0.0
+            B[r, c] = 0.0
+        X[r, 0] = dt * -gains[r, j]
+        B[r, 0] = gains[r, j]
+    X[0, 1] = X[1, 2] = X[2, 3] = dt * 1.0
+    if not measured_rates:
+        X[2, 1] = dt * -th3
+        X[2, 2] = dt * -th4
+    B[2, 1] = 1.0
+    _matmul(X, X, X2)
+    _matmul(X2, X, X3)
+    _matmul(X3, X, X4)
+    for r in range(4):
+        for c in range(4):
+            eye = 1.0 if r == c else 0.0
+            R[r, c, j] = eye + X[r, c] + X2[r, c] / 2 + X3[r, c] / 6 + X4[r, c] / 24
+            Q0[r, c] = dt * (eye + X[r, c] / 2 + X2[r, c] / 6 + X3[r, c] / 24)
+            Q1[r, c] = dt * (eye / 2 + X[r, c] / 6 + X2[r, c] / 24)
+    for r in range(4):
+        for c in range(2):
+            G0[r, c, j] = Q0[r, 0] * B[0, c] + Q0[r, 1] * B[1, c] + Q0[r, 2] * B[2, c] + Q0[r, 3] * B[3, c]
+            G1[r, c, j] = Q1[r, 0] * B[0, c] + Q1[r, 1] * B[1, c] + Q1[r, 2] * B[2, c] + Q1[r, 3] * B[3, c]
+    map_theta[0, j] = th3
+    map_theta[1, j] = th4
+
+
+@_jit
+def _matmul(P: np.ndarray, Q: np.ndarray, out: np.ndarray) -> None:
+    for r in range(4):
+        for c in range(4):
+            out[r, c] = P[r, 0] * Q[0, c] + P[r, 1] * Q[1, c] + P[r, 2] * Q[2, c] + P[r, 3] * Q[3, c]
+
+
+@_jit
+def advance_env(measured_rates: bool, refresh_rtol: float, dt: float, gains: np.ndarray, z: np.ndarray,
+                prev: np.ndarray, R: np.ndarray, G0: np.ndarray, G1: np.ndarray, map_theta: np.ndarray,
+                work: np.ndarray, j: int, x: float, u: float, v: float, a: float, th1: float, th2: float, th3: float,
+                th4: float, advance: bool) -> None:
+    """One `ExtendedStateObserver.update` of env j: its maps rebuilt if its (th3, th4) moved (whether it advances
+    or not), then, if `advance`, z+ = R z + G0 (x0, mod0) + G1 (dx, dmod) and the new previous measurement."""
+    if not measured_rates and not (abs(th3 - map_theta[0, j]) <= refresh_rtol * abs(th3)
+                                   and abs(th4 - map_theta[1, j]) <= refresh_rtol * abs(th4)):
+        refresh_env(j, th3, th4, measured_rates, dt, gains, R, G0, G1, map_theta, work)
+    if not advance:
+        return
+    x0, v0, a0 = prev[0, j], prev[1, j], prev[2, j]
+    dx = x - x0
+    # model part of the third line at the start of the period and its change over it (first-order hold)
+    mod0 = th1 * u - th2 * x0
+    dmod = -th2 * dx
+    if measured_rates:
+        mod0 = mod0 - th3 * v0 - th4 * a0
+        dmod = dmod - th3 * (v - v0) - th4 * (a - a0)
+        prev[1, j] = v
+        prev[2, j] = a
+    z0, z1, z2, z3 = z[0, j], z[1, j], z[2, j], z[3, j]
+    for i in range(4):
+        z[i, j] = (R[i, 0, j] * z0 + R[i, 1, j] * z1 + R[i, 2, j] * z2 + R[i, 3, j] * z3 + G0[i, 0, j] * x0
+                   + G0[i, 1, j] * mod0 + G1[i, 0, j] * dx + G1[i, 1, j] * dmod)
+    prev[0, j] = x
+
+
+@_jit
+def update_all(measured_rates: bool, refresh_rtol: float, dt: float, gains: np.ndarray, z: np.ndarray,
+               prev: np.ndarray, R: np.ndarray, G0: np.ndarray, G1: np.ndarray, map_theta: np.ndarray,
+               work: np.ndarray, x: np.ndarray, u: np.ndarray, v: np.ndarray, a: np.ndarray, theta: np.ndarray,
+               advance: np.ndarray) -> None:
+    for j in range(z.shape[1]):
+        advance_env(measured_rates, refresh_rtol, dt, gains, z, prev, R, G0, G1, map_theta, work, j, x[j], u[j],
+                    v[j], a[j], theta[0, j], theta[1, j], theta[2, j], theta[3, j], advance[j])
 
 
 def theta_from_alpha(alpha: np.ndarray) -> np.ndarray:
