@@ -2,11 +2,12 @@
 `episode_start`, and the conversion of the observation into SI signals.
 
 A controller subclasses `BatchPolicy` and implements `_start(mask, s)` (initialise the internal state of the
-envs in `mask` from the signals `s` of their first observation) and `_control(s, start) -> u` (valve voltage
-[V] for all N envs; `start` marks the envs that have just been started from this observation, whose dynamic
-states must not be advanced on this call). Everything is elementwise over the batch axis (no reductions or
-matrix products across envs), so env i of a batch gets bit for bit the actions of a single env fed the same
-observations.
+envs in `mask` from the signals `s` of their first observation) and `_actions(obs, start)` (the float32 actions
+of all N envs for the observations `obs`, (N, n_obs) float64 C-contiguous; `start` marks the envs that have just
+been started from this observation, whose dynamic states must not be advanced on this call). `_signals` converts
+observations to SI signals; the columns it reads and their scales are `_cols` and `_scale` for compiled code.
+Everything is elementwise over the batch axis (no reductions or matrix products across envs), so env i of a batch
+gets bit for bit the actions of a single env fed the same observations.
 """
 
 from __future__ import annotations
@@ -73,8 +74,8 @@ class BatchPolicy:
         self.n_obs = max(obs_index.values()) + 1
         names = (list(_COLUMNS) + (["v", "a"] if self.measured_rates else [])
                  + (["P1", "P2"] if self.measured_pressures else []))
-        self._columns = [obs_index[k] for k in names]
-        self._scales = np.array([OBS_TO_SI.get(k, self.u_max) for k in names])[:, None]
+        self._cols = np.array([obs_index[k] for k in names], dtype=np.int64)
+        self._scale = np.array([OBS_TO_SI.get(k, self.u_max) for k in names])
         self._started = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -101,7 +102,7 @@ class BatchPolicy:
         Returns:
             (actions, state): float32 actions of shape (1,) or (N, 1), and `state` unchanged.
         """
-        obs = np.asarray(observation, dtype=np.float64)
+        obs = np.ascontiguousarray(observation, dtype=np.float64)
         single = obs.ndim == 1
         obs2 = obs.reshape(1, -1) if single else obs
         if obs2.shape != (self.num_envs, self.n_obs):
@@ -109,17 +110,15 @@ class BatchPolicy:
                              f"for this {self.name} policy of num_envs={self.num_envs}, got {obs.shape}")
         start = ~self._started
         if episode_start is not None:
-            start = start | np.asarray(episode_start, dtype=bool).reshape(self.num_envs)
-        s = self._signals(obs2)
+            start |= np.asarray(episode_start, dtype=bool).reshape(self.num_envs)
         if start.any():
-            self._start(start, s)
+            self._start(start, self._signals(obs2))
             self._started[start] = True
-        u = self._control(s, start)
-        actions = np.minimum(np.maximum(u / self.u_max, -1.0), 1.0).astype(np.float32)
+        actions = self._actions(obs2, start)
         return (actions.reshape(1) if single else actions.reshape(self.num_envs, 1)), state
 
     def _signals(self, obs: np.ndarray) -> Signals:
-        rows = obs[:, self._columns].T * self._scales
+        rows = obs[:, self._cols].T * self._scale[:, None]
         s = Signals(e=rows[0], x=rows[1], xd=rows[2:7], u_prev=rows[7])
         if self.measured_rates:
             s.v, s.a = rows[8], rows[9]
@@ -130,8 +129,12 @@ class BatchPolicy:
     def _start(self, mask: np.ndarray, s: Signals) -> None:
         raise NotImplementedError
 
-    def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
+    def _actions(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    def _to_actions(self, u: np.ndarray) -> np.ndarray:
+        """float32 actions clip(u / u_max, -1, 1) of the commands u [V]."""
+        return np.minimum(np.maximum(u / self.u_max, -1.0), 1.0).astype(np.float32)
 
 
 def as_vector(value: Any, n: int, label: str) -> np.ndarray:

@@ -93,7 +93,8 @@ class BPPID(BatchPolicy):
         self._u[mask] = 0.0
         self._y_prev[mask] = s.x[mask]
 
-    def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
+    def _actions(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        s = self._signals(obs)
         eps = -s.e
         self._eps = np.stack([eps, self._eps[:, 0], self._eps[:, 1]], axis=1)
         e0, e1, e2 = self._eps[:, 0], self._eps[:, 1], self._eps[:, 2]
@@ -122,4 +123,4 @@ class BPPID(BatchPolicy):
         self._dw_out, self._dw_hidden = dw_out, dw_hidden
         self._u = np.stack([u_applied, self._u[:, 0]], axis=1)
         self._y_prev = s.x
-        return u
+        return self._to_actions(u)

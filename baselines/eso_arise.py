@@ -80,14 +80,19 @@ the dither and its governor: results/agents/ablations/compensation-realistic*.md
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
+from typing import Any
 
+import numba
 import numpy as np
 
 from ehss_gym.highpass import CommandHighPass
+from ehss_gym.kernel import compiled_for
+from ehss_gym.targets import NRT_OFF
 
 from .base import BatchPolicy, Signals, as_vector, check_gain
-from .eso import ARTICLE_OMEGA0, ExtendedStateObserver, theta_from_alpha
+from .eso import ARTICLE_OMEGA0, ExtendedStateObserver, advance_env
 
 #: The article's bounds, initial estimate and adaptation rates (section 6). alpha1 [V s^3/m], alpha2 [V/m],
 #: alpha3 [V s/m], alpha4 [V s^2/m]; Gamma in [alpha unit / (regressor unit * m/s)].
@@ -200,8 +205,7 @@ class EsoArise(BatchPolicy):
             raise ValueError(f"pressure_feedback={pressure_feedback!r} needs the chamber pressures P1, P2 in the "
                              f"observation (sensors 'pressure' or 'full'), got sensors={sensors!r}")
         self._hp_a = self.pressure_feedback_tau / (self.pressure_feedback_tau + dt)
-        self._gamma_col, self._min_col, self._max_col = (c[:, None] for c in (self.gamma, self.alpha_min,
-                                                                                self.alpha_max))
+        self._dither_step = 2.0 * np.pi * self.dither_frequency * self.dt
         self.eso = ExtendedStateObserver(omega0, dt, self.measured_rates, self.num_envs)
         n = self.num_envs
         # internal arrays are (4, N): one row per parameter keeps the per-step numpy calls few
@@ -224,6 +228,37 @@ class EsoArise(BatchPolicy):
         # the governor's filter runs only where there is a dither to govern
         governed = self.dither > 0 and self.dither_limit > 0
         self._command_hf = CommandHighPass(dt, n, DITHER_RMS_TAU) if governed else None
+        # the dither's and the dead-zone feedforward's terms of this step (numpy's sin and tanh), and the command
+        # clip(u / u_max, -1, 1) the compiled step returns with the actions
+        self._dither_term = np.zeros(n)
+        self._ff_term = np.zeros(n)
+        self._command = np.zeros(n)
+        self._bind()
+
+    def _bind(self) -> None:
+        """The compiled step for this policy's settings and arrays (which every update changes in place), so that
+        a step is one call, without numba's type dispatch."""
+        eso = self.eso
+        args = (self.measured_rates, self.measured_pressures, self.compensate, self.regressor == "phi2_dot",
+                self.dither > 0, self.deadzone_ff > 0, self.pressure_feedback > 0, self._cols, self._scale,
+                self.k1 + self.k2, self.k1 * self.k2, self.k3r * self.dt, self.k3r, self.dt, self.beta * self.dt,
+                self.u_max, self._hp_a, self.pressure_feedback, self.gamma, self.alpha_min, self.alpha_max,
+                self._alpha, self._z3_0, self._z3_prev, self._integral, self._reg_prev, self._k3, self._kr,
+                self._pl_hp, self._pl_prev, self._dither_term, self._ff_term, self._command, *eso.arrays())
+        kernel = compiled_for(_step, *args, np.zeros((self.num_envs, self.n_obs)), self._started,
+                              np.zeros(self.num_envs, dtype=np.float32))
+        self._kernel = functools.partial(kernel, *args)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The state for `copy.deepcopy` and pickle: everything but the compiled step bound to the arrays, which
+        `__setstate__` binds again to the copy's own."""
+        state = self.__dict__.copy()
+        del state["_kernel"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @property
     def u_s2(self) -> np.ndarray:
@@ -321,29 +356,9 @@ class EsoArise(BatchPolicy):
         if (self.eso.omega[mask] != self.eso.omega0).any():
             self.eso.set_omega0(np.full(self.num_envs, self.eso.omega0), mask)
 
-    def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
-        any_start = bool(start.any())
+    def _actions(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
         if self._ramp_left.any():
             self._advance_gains()
-        self.eso.update(s.x, s.u_prev, theta_from_alpha(self._alpha), s.v, s.a, mask=~start if any_start else None)
-        z3 = self._z3(s)
-        z3p = self._z3_prev
-        # r Ts = dz3 + k3r z3 Ts: the realisable form of tau = -r R
-        r_ts = z3 - z3p + (self.k3r * self.dt) * z3p
-        d_alpha = self._gamma_col * self._reg_prev * r_ts
-        d_integral = (self._kr * self.k3r * self.dt) * z3p + (self.beta * self.dt) * np.sign(z3p)
-        if any_start:
-            d_alpha = d_alpha * ~start
-            d_integral = d_integral * ~start
-        self._alpha = np.minimum(np.maximum(self._alpha - d_alpha, self._min_col), self._max_col)
-        self._integral = self._integral + d_integral
-        al, phi2 = self._alpha, s.xd[_PHI2_ROWS]
-        u = (al[0] * phi2[0] + al[1] * phi2[1] + al[2] * phi2[2] + al[3] * phi2[3]
-             - self._k3 * z3 - self._kr * (z3 - self._z3_0) - self._integral)
-        if self.compensate:
-            u = u - al[0] * self.eso.z[3]
-        self._z3_prev = z3
-        self._reg_prev = self._regressor(s)
         if self.dither > 0:
             amplitude = self.dither
             if self._command_hf is not None:
@@ -351,17 +366,98 @@ class EsoArise(BatchPolicy):
                 self._dither_gain = np.clip(self._dither_gain + np.where(loud, -self.dt / self.dither_backoff,
                                                                          self.dt / self.dither_recovery), 0.0, 1.0)
                 amplitude = self.dither * self._dither_gain
-            u = u + amplitude * np.sin((2.0 * np.pi * self.dither_frequency * self.dt) * self._dither_k)
+            np.multiply(amplitude, np.sin(self._dither_step * self._dither_k), out=self._dither_term)
             self._dither_k += 1.0
         if self.deadzone_ff > 0:
-            u = u + self.deadzone_ff * np.tanh(s.xd[1] / self.deadzone_ff_velocity)
-        if self.pressure_feedback > 0:
-            p_l = s.P1 - s.P2
-            # an env started on this call has its filter at rest (set by _start): the first difference is 0
-            self._pl_hp = self._hp_a * (self._pl_hp + p_l - self._pl_prev)
-            self._pl_prev = p_l
-            u = u - self.pressure_feedback * self._pl_hp
+            # x_d' (row 3 of the signals) as a contiguous (N,) array, on which numpy's tanh takes the path it did
+            xd1 = obs[:, self._cols[3]] * self._scale[3]
+            np.multiply(self.deadzone_ff, np.tanh(xd1 / self.deadzone_ff_velocity), out=self._ff_term)
+        actions = np.empty(self.num_envs, dtype=np.float32)
+        self._kernel(obs, start, actions)
         if self._command_hf is not None:
             # the governor watches the command the valve gets: the action predict returns
-            self._command_hf.step(np.minimum(np.maximum(u / self.u_max, -1.0), 1.0))
-        return u
+            self._command_hf.step(self._command)
+        return actions
+
+
+_jit = numba.njit(cache=True, **NRT_OFF)
+
+
+@_jit
+def _maximum(x: float, bound: float) -> float:
+    """np.maximum(x, bound) for a bound that is not NaN: NaN stays NaN."""
+    return x if x >= bound or x != x else bound
+
+
+@_jit
+def _minimum(x: float, bound: float) -> float:
+    """np.minimum(x, bound) for a bound that is not NaN."""
+    return x if x <= bound or x != x else bound
+
+
+@_jit
+def _sign(x: float) -> float:
+    """np.sign: 0.0 for both zeros, NaN for NaN."""
+    return 1.0 if x > 0 else (-1.0 if x < 0 else (0.0 if x == 0 else x))
+
+
+@_jit
+def _step(measured_rates, measured_pressures, compensate, phi2_dot, dithered, feedforward, pressure_fb, cols, scale,
+          k12_sum, k12_product, k3r_dt, k3r, dt, beta_dt, u_max, hp_a, pf, gamma, alpha_min, alpha_max, alpha, z3_0,
+          z3_prev, integral, reg_prev, k3, kr, pl_hp, pl_prev, dither_term, ff_term, command, eso_measured_rates,
+          refresh_rtol, eso_dt, gains, z, prev, R, G0, G1, map_theta, work, obs, start, actions):
+    """One `EsoArise` step of every env: the ESO update, z3, the adaptation and the RISE integral, the law and the
+    compensations, elementwise with the operations of the module docstring's laws in the order numpy evaluated
+    them before they were compiled (the same float64 rounding: tests/test_baselines_bits.py). The dither's and the
+    feedforward's terms come in computed (numpy's sin and tanh); `command` gets clip(u / u_max, -1, 1) and
+    `actions` its float32 value."""
+    for j in range(obs.shape[0]):
+        e = obs[j, cols[0]] * scale[0]
+        x = obs[j, cols[1]] * scale[1]
+        xd0, xd1, xd2 = obs[j, cols[2]] * scale[2], obs[j, cols[3]] * scale[3], obs[j, cols[4]] * scale[4]
+        xd3, xd4 = obs[j, cols[5]] * scale[5], obs[j, cols[6]] * scale[6]
+        u_prev = obs[j, cols[7]] * scale[7]
+        v = a = 0.0
+        if measured_rates:
+            v, a = obs[j, cols[8]] * scale[8], obs[j, cols[9]] * scale[9]
+        # theta_hat of the current alpha_hat (`baselines.eso.theta_from_alpha`)
+        th1 = 1.0 / alpha[0, j]
+        advance_env(eso_measured_rates, refresh_rtol, eso_dt, gains, z, prev, R, G0, G1, map_theta, work, j, x,
+                    u_prev, v, a, th1, alpha[1, j] * th1, alpha[2, j] * th1, alpha[3, j] * th1, not start[j])
+        if not measured_rates:
+            v, a = z[1, j], z[2, j]
+        z3 = (a - xd2) + k12_sum * (v - xd1) + k12_product * e
+        z3p = z3_prev[j]
+        # r Ts = dz3 + k3r z3 Ts: the realisable form of tau = -r R
+        r_ts = z3 - z3p + k3r_dt * z3p
+        d_integral = (kr[j] * k3r * dt) * z3p + beta_dt * _sign(z3p)
+        if start[j]:
+            d_integral = d_integral * 0.0
+        for i in range(4):
+            d_alpha = gamma[i] * reg_prev[i, j] * r_ts
+            if start[j]:
+                d_alpha = d_alpha * 0.0
+            alpha[i, j] = _minimum(_maximum(alpha[i, j] - d_alpha, alpha_min[i]), alpha_max[i])
+        integral[j] = integral[j] + d_integral
+        u = (alpha[0, j] * xd3 + alpha[1, j] * xd0 + alpha[2, j] * xd1 + alpha[3, j] * xd2
+             - k3[j] * z3 - kr[j] * (z3 - z3_0[j]) - integral[j])
+        if compensate:
+            u = u - alpha[0, j] * z[3, j]
+        z3_prev[j] = z3
+        if phi2_dot:
+            reg_prev[0, j], reg_prev[1, j], reg_prev[2, j], reg_prev[3, j] = xd4, xd1, xd2, xd3
+        else:
+            reg_prev[0, j], reg_prev[1, j], reg_prev[2, j], reg_prev[3, j] = xd3, xd0, xd1, xd2
+        if dithered:
+            u = u + dither_term[j]
+        if feedforward:
+            u = u + ff_term[j]
+        if pressure_fb:
+            n_cols = cols.shape[0]
+            p_l = obs[j, cols[n_cols - 2]] * scale[n_cols - 2] - obs[j, cols[n_cols - 1]] * scale[n_cols - 1]
+            # an env started on this call has its filter at rest (set by _start): the first difference is 0
+            pl_hp[j] = hp_a * (pl_hp[j] + p_l - pl_prev[j])
+            pl_prev[j] = p_l
+            u = u - pf * pl_hp[j]
+        command[j] = _minimum(_maximum(u / u_max, -1.0), 1.0)
+        actions[j] = np.float32(command[j])

@@ -36,6 +36,7 @@ class PI(BatchPolicy):
     def _start(self, mask: np.ndarray, s: Signals) -> None:
         self.integral[mask] = 0.0
 
-    def _control(self, s: Signals, start: np.ndarray) -> np.ndarray:
-        self.integral = self.integral + s.e * self.dt
-        return -(self.kP * s.e + self.kI * self.integral)
+    def _actions(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        e = obs[:, self._cols[0]] * self._scale[0]
+        self.integral = self.integral + e * self.dt
+        return self._to_actions(-(self.kP * e + self.kI * self.integral))
