@@ -21,7 +21,9 @@ RK4 step. The command u is the voltage that was actually applied over that perio
 enters exactly); the measurements are known at both ends of the period and are interpolated linearly in
 between (a first-order hold), so the estimate at t_k already uses the measurement of t_k. For this linear
 system the RK4 step is a linear map z+ = R z + G0 b0 + G1 b1 (R, G0, G1 polynomials of Ts A), which is what
-is evaluated: with few numpy calls per step. A depends on theta3_hat, theta4_hat in the position-only case,
+is evaluated, compiled (numba: one loop over envs, the operations in the order numpy evaluated them before,
+so the same float64 rounding; tests/test_baselines_bits.py). A depends on theta3_hat, theta4_hat in the
+position-only case,
 so an env's maps are recomputed when either has moved by more than `refresh_rtol` (1e-6) relative since they
 were built (with the article's Gamma they move by about 1e-4 over a whole run). `start` keeps the maps, so an
 env restarted inside a batch (a new episode) runs on the last episode's maps while its theta_hat is within
