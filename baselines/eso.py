@@ -16,21 +16,19 @@ the quadruple pole -w0 with measured rates; position-only, the model part -theta
 the poles: on the nominal plant (theta3 = 4.7e4 1/s^2 > w0^2) they are about -327, -100 +- 287j and -3.3 rad/s,
 so the disturbance estimate converges with a time constant of about 0.3 s (measured in tests/test_baselines.py).
 
-Discretisation: one `update` per control period Ts advances the observer from t_{k-1} to t_k by one classical
-RK4 step. The command u is the voltage that was actually applied over that period (piecewise constant, so it
-enters exactly); the measurements are known at both ends of the period and are interpolated linearly in
-between (a first-order hold), so the estimate at t_k already uses the measurement of t_k. For this linear
-system the RK4 step is a linear map z+ = R z + G0 b0 + G1 b1 (R, G0, G1 polynomials of Ts A), which is what
-is evaluated, compiled (numba: one loop over envs, the operations in the order numpy evaluated them before,
-so the same float64 rounding; tests/test_baselines_bits.py). A depends on theta3_hat, theta4_hat in the
-position-only case,
-so an env's maps are recomputed when either has moved by more than `refresh_rtol` (1e-6) relative since they
-were built (with the article's Gamma they move by about 1e-4 over a whole run). `start` keeps the maps, so an
-env restarted inside a batch (a new episode) runs on the last episode's maps while its theta_hat is within
-refresh_rtol of theirs: its episode can differ in the last bits from the same episode on a fresh observer.
-(Rebuilding them at every start would remove that and change every committed training run that restarted
-episodes.) With w0 = 100 rad/s and the
-model modes near 220 rad/s, h |lambda| <= 0.25 at Ts = 1 ms, where RK4's local error is below 1e-5.
+Discretisation: one `update` per control period Ts advances the observer from t_{k-1} to t_k by one classical RK4 step.
+The command u is the voltage that was actually applied over that period (piecewise constant, so it enters exactly); the
+measurements are known at both ends of the period and are interpolated linearly in between (a first-order hold), so the
+estimate at t_k already uses the measurement of t_k. For this linear system the RK4 step is a linear map z+ = R z + G0
+b0 + G1 b1 (R, G0, G1 polynomials of Ts A), which is what is evaluated, compiled (numba: one loop over envs, the
+operations in the order numpy evaluated them before, so the same float64 rounding; tests/test_baselines_bits.py). A
+depends on theta3_hat, theta4_hat in the position-only case, so an env's maps are recomputed when either has moved by
+more than `refresh_rtol` (1e-6) relative since they were built (with the article's Gamma they move by about 1e-4 over a
+whole run). `start` keeps the maps, so an env restarted inside a batch (a new episode) runs on the last episode's maps
+while its theta_hat is within refresh_rtol of theirs: its episode can differ in the last bits from the same episode on a
+fresh observer. (Rebuilding them at every start would remove that and change every committed training run that restarted
+episodes.) With w0 = 100 rad/s and the model modes near 220 rad/s, h |lambda| <= 0.25 at Ts = 1 ms, where RK4's local
+error is below 1e-5.
 
 The bandwidth can differ per env and change during an episode (`set_omega0`, used by gain scheduling): the
 estimate z is kept and only the envs' one-step maps are rebuilt, so the observer continues from its state with
