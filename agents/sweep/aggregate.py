@@ -18,13 +18,14 @@ controller, deterministic) has one row.
 - **Limit-cycle and failure rates** over all R x T episodes, **median u_hf_rms and u_tv_per_s** (the command's
   high-frequency RMS and its travel per second, `ehss_gym.benchmark.runner`).
 
-Resamples: `N_RESAMPLES` from `scoring.BOOTSTRAP_SEED`, as the leaderboard's intervals.
+The statistics (`stratified_iqm`, `probability_of_improvement`, `paired_ratio_by_seed_and_scenario`) are defined in
+`ehss_gym.benchmark.scoring`, which the leaderboard's learned groups use as well; resamples: `N_RESAMPLES` from
+`scoring.BOOTSTRAP_SEED`.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,61 +33,14 @@ import numpy as np
 
 from agents.sweep.stages import Sweep, references, run_state
 from ehss_gym.benchmark.evaluate import policy_key
-from ehss_gym.benchmark.scoring import BOOTSTRAP_SEED, N_RESAMPLES, iqm, scored_error
+from ehss_gym.benchmark.scoring import (
+    iqm,
+    paired_ratio_by_seed_and_scenario,
+    probability_of_improvement,
+    scored_error,
+    stratified_iqm,
+)
 from ehss_gym.io import write_atomic, write_json
-
-
-def _ci(samples: np.ndarray) -> list[float]:
-    return [float(np.percentile(samples, 2.5)), float(np.percentile(samples, 97.5))]
-
-
-def _stratified(x: np.ndarray, statistic: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
-    """`statistic` of the (R, T) values `x` and its stratified-bootstrap 95 % interval: each of the N_RESAMPLES
-    resamples draws R seeds with replacement for every scenario; `statistic` maps (..., R, T) to (...)."""
-    r, t = x.shape
-    value = float(statistic(x))
-    if r == 1:
-        return {"value": value, "ci95": [value, value]}
-    idx = np.random.default_rng(BOOTSTRAP_SEED).integers(0, r, size=(N_RESAMPLES, r, t))
-    return {"value": value, "ci95": _ci(statistic(x[idx, np.arange(t)]))}
-
-
-def _iqm_all(x: np.ndarray) -> np.ndarray:
-    """IQM over the last two axes together (seeds x scenarios)."""
-    return iqm(x.reshape(*x.shape[:-2], -1), axis=-1)
-
-
-def stratified_iqm(x: np.ndarray) -> dict[str, Any]:
-    """IQM of the (R, T) scores with its stratified-bootstrap 95 % interval (module docstring)."""
-    return _stratified(np.atleast_2d(np.asarray(x, dtype=np.float64)), _iqm_all)
-
-
-def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
-    """P(X < Y) of the group's (R, T) errors over a reference's (T,) (module docstring), with its interval."""
-    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    y = np.asarray(y, dtype=np.float64).reshape(1, -1)
-    if x.shape[1] != y.shape[1]:
-        raise ValueError(f"the group has {x.shape[1]} scenarios, the reference {y.shape[1]}")
-    wins = (x < y) + 0.5 * (x == y)
-    return _stratified(wins, lambda w: w.mean(axis=(-2, -1)))
-
-
-def paired_ratio_by_seed_and_scenario(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
-    """Geometric mean over seeds and scenarios of X / Y, the group's (R, T) errors over a reference's (T,), with a
-    two-level bootstrap (scenarios, then seeds). (One error per scenario against a reference:
-    `ehss_gym.benchmark.scoring.paired_ratio_by_scenario`.)"""
-    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    y = np.asarray(y, dtype=np.float64).reshape(1, -1)
-    if x.shape[1] != y.shape[1]:
-        raise ValueError(f"the group has {x.shape[1]} scenarios, the reference {y.shape[1]}")
-    log_ratio = np.log10(x) - np.log10(y)
-    r, t = x.shape
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    scen = rng.integers(0, t, size=(N_RESAMPLES, 1, t))
-    seeds = rng.integers(0, r, size=(N_RESAMPLES, r, t))
-    boot = log_ratio[seeds, scen].mean(axis=(1, 2))
-    return {"ratio": float(10.0 ** log_ratio.mean()), "ci95": [float(10.0 ** v) for v in _ci(boot)],
-            "wins": float(np.mean(x < y))}
 
 
 def episodes_file(eval_dir: Path, suite: str, policy: str) -> list[dict[str, Any]] | None:

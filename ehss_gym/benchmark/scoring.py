@@ -16,6 +16,18 @@ the two references tie.
 Confidence intervals: 95 %, percentile bootstrap over scenarios (scipy.stats.bootstrap, 2000 resamples, a
 fixed generator so that the same episodes give the same intervals); paired statistics resample scenarios
 jointly. Rates: Wilson score intervals (scipy.stats.binomtest).
+
+Groups of seeds (a learned agent trained with R seeds, on a suite of T scenarios), the way rliable aggregates runs
+over tasks (Agarwal et al. 2021) with the scenarios as the tasks: X[r, t] is seed r's scored error on scenario t.
+- IQM of all R x T values, with a 95 % stratified bootstrap interval: each resample draws, for every scenario
+  independently, R seeds with replacement (rliable's `StratifiedBootstrap`), so the interval is the uncertainty
+  over training seeds on this suite's scenarios (`stratified_iqm`).
+- Probability of improvement over a reference Y: mean over seeds and scenarios of [X[r,t] < Y[t]] + 0.5
+  [X[r,t] = Y[t]], same stratified bootstrap (`probability_of_improvement`).
+- Paired ratio against a reference: the geometric mean over seeds and scenarios of X[r,t] / Y[t], with a bootstrap
+  that resamples scenarios (paired with the reference) and, within each, seeds: the scenarios are a sample of a
+  distribution as well, so both levels count (`paired_ratio_by_seed_and_scenario`).
+Resamples: N_RESAMPLES from BOOTSTRAP_SEED, as above.
 """
 
 from __future__ import annotations
@@ -122,14 +134,67 @@ def score(errors: np.ndarray, pi: np.ndarray, eso: np.ndarray) -> dict[str, Any]
 def paired_ratio_by_scenario(errors: np.ndarray, reference: np.ndarray) -> dict[str, Any]:
     """Geometric mean over scenarios of errors / reference, one error each per scenario (< 1: better than the
     reference), its paired bootstrap 95 % interval over scenarios, and the share of scenarios where the policy's
-    error is the smaller. (A group of training seeds against a reference: `agents.sweep.aggregate`'s
-    `paired_ratio_by_seed_and_scenario`.)"""
+    error is the smaller. (A group of training seeds against a reference: `paired_ratio_by_seed_and_scenario`.)"""
 
     def stat(p: np.ndarray, r: np.ndarray, axis: int = -1) -> np.ndarray:
         return 10.0 ** np.mean(np.log10(p) - np.log10(r), axis=axis)
 
     return {"ratio": float(stat(errors, reference)), "ci95": bootstrap_ci([errors, reference], stat),
             "wins": float(np.mean(errors < reference))}
+
+
+def _ci(samples: np.ndarray) -> list[float]:
+    return [float(np.percentile(samples, 2.5)), float(np.percentile(samples, 97.5))]
+
+
+def _stratified(x: np.ndarray, statistic: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
+    """`statistic` of the (R, T) values `x` and its stratified-bootstrap 95 % interval: each of the N_RESAMPLES
+    resamples draws R seeds with replacement for every scenario; `statistic` maps (..., R, T) to (...)."""
+    r, t = x.shape
+    value = float(statistic(x))
+    if r == 1:
+        return {"value": value, "ci95": [value, value]}
+    idx = np.random.default_rng(BOOTSTRAP_SEED).integers(0, r, size=(N_RESAMPLES, r, t))
+    return {"value": value, "ci95": _ci(statistic(x[idx, np.arange(t)]))}
+
+
+def _iqm_all(x: np.ndarray) -> np.ndarray:
+    """IQM over the last two axes together (seeds x scenarios)."""
+    return iqm(x.reshape(*x.shape[:-2], -1), axis=-1)
+
+
+def stratified_iqm(x: np.ndarray) -> dict[str, Any]:
+    """IQM of the (R, T) scores with its stratified-bootstrap 95 % interval (module docstring: groups of seeds)."""
+    return _stratified(np.atleast_2d(np.asarray(x, dtype=np.float64)), _iqm_all)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
+    """P(X < Y) of the group's (R, T) errors over a reference's (T,) (module docstring: groups of seeds), with
+    its interval."""
+    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+    y = np.asarray(y, dtype=np.float64).reshape(1, -1)
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"the group has {x.shape[1]} scenarios, the reference {y.shape[1]}")
+    wins = (x < y) + 0.5 * (x == y)
+    return _stratified(wins, lambda w: w.mean(axis=(-2, -1)))
+
+
+def paired_ratio_by_seed_and_scenario(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
+    """Geometric mean over seeds and scenarios of X / Y, the group's (R, T) errors over a reference's (T,), with a
+    two-level bootstrap (scenarios, then seeds). (One error per scenario against a reference:
+    `paired_ratio_by_scenario`.)"""
+    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+    y = np.asarray(y, dtype=np.float64).reshape(1, -1)
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"the group has {x.shape[1]} scenarios, the reference {y.shape[1]}")
+    log_ratio = np.log10(x) - np.log10(y)
+    r, t = x.shape
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    scen = rng.integers(0, t, size=(N_RESAMPLES, 1, t))
+    seeds = rng.integers(0, r, size=(N_RESAMPLES, r, t))
+    boot = log_ratio[seeds, scen].mean(axis=(1, 2))
+    return {"ratio": float(10.0 ** log_ratio.mean()), "ci95": [float(10.0 ** v) for v in _ci(boot)],
+            "wins": float(np.mean(x < y))}
 
 
 def summarize(episodes: Sequence[dict[str, Any]], references: dict[str, Sequence[dict[str, Any]]],
