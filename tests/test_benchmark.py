@@ -156,9 +156,15 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
     suite_file = tmp_path / "tiny.json"
     suite_file.write_text(suite_text(tiny_suite(n=3, t1=0.3).to_dict()))
     subs = tmp_path / "subs.json"
-    subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open"}]}))
+    subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open",
+                                                 "group": "openers"}]}))
     leaderboard([str(suite_file)], out=tmp_path / "lb", submissions=subs, progress=False)
     board = json.loads((tmp_path / "lb" / "tiny.json").read_text())
+    # a group of one seed: its IQM is the seed's, every episode failed
+    group = board["groups"]["openers"]
+    assert group["seeds"] == ["opener"] and group["failure_rate"]["value"] == 1.0
+    assert group["iqm_mm"]["value"] == board["policies"]["opener"]["mu_mm"]["iqm"]["value"] == FAIL_MM
+    assert "## Learned groups" in (tmp_path / "lb" / "tiny.md").read_text()
     assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener"}
     for row in board["policies"].values():
         for stat in ("mean", "median", "iqm"):
@@ -174,6 +180,28 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
     assert "| opener |" in (tmp_path / "lb" / "tiny.md").read_text()
     for kind in ("bars", "errors", "profile"):
         assert (tmp_path / "lb" / "figures" / f"tiny-{kind}.png").stat().st_size > 1000
+
+
+def test_the_committed_submissions_name_ten_learned_groups_of_five_seeds_and_a_bad_group_is_named(tmp_path):
+    from pathlib import Path
+
+    from ehss_gym.benchmark.leaderboard import _policies, learned_groups, read_submissions
+
+    subs = read_submissions(Path(__file__).parents[1] / "results" / "leaderboard" / "submissions.json")
+    groups = learned_groups(subs, _policies(subs))
+    assert len(groups) == 10 and all(seeds == [f"{name}-s{k}" for k in range(5)] for name, seeds in groups.items())
+    # every SB3 agent is in a group, and a group's seeds are its runs
+    by_name = {sub["name"]: sub for sub in subs}
+    assert sorted(s for seeds in groups.values() for s in seeds) == sorted(
+        sub["name"] for sub in subs if sub["policy"].endswith(".zip"))
+    assert all(by_name[s]["policy"] == f"results/agents/runs/{name}/s{s[-1]}/model.zip"
+               for name, seeds in groups.items() for s in seeds)
+    bad = tmp_path / "subs.json"
+    bad.write_text(json.dumps({"submissions": [{"name": "x-s0", "policy": "pi", "group": 3}]}))
+    with pytest.raises(ValueError, match=r"submission 'x-s0' has group 3: a group is the non-empty name"):
+        read_submissions(bad)
+    with pytest.raises(ValueError, match="group name 'pi' is already a policy's name"):
+        learned_groups([{"name": "x-s0", "policy": "pi", "group": "pi"}], {"pi": "pi", "x-s0": "pi"})
 
 
 def test_an_sb3_zip_is_evaluated_in_one_batch_as_its_single_env_predictions(tmp_path):

@@ -5,9 +5,11 @@ import pytest
 from scipy.stats import trim_mean
 
 from ehss_gym.benchmark.scoring import (
+    BOOTSTRAP_SEED,
     FAIL_MM,
     FLOOR_MM,
     M_PER_MM,
+    N_RESAMPLES,
     bootstrap_ci,
     clip_scored,
     episode_rates,
@@ -16,6 +18,7 @@ from ehss_gym.benchmark.scoring import (
     paired_ratio_by_scenario,
     score,
     scored_error,
+    stratified_iqm,
     summarize,
     wilson,
     with_ci,
@@ -110,3 +113,55 @@ def test_bootstrap_ci_is_deterministic_and_covers_the_statistic():
     a, b = bootstrap_ci([x], np.median), bootstrap_ci([x], np.median)
     assert a == b
     assert a[0] < np.median(x) < a[1]
+
+
+def _seed_episodes(mu, failure, limit_cycle, u_hf_rms, u_tv_per_s):
+    return [{"index": i, "mu_mm": m, "failure": f, "limit_cycle": c, "u_hf_rms": h, "u_tv_per_s": v}
+            for i, (m, f, c, h, v) in enumerate(zip(mu, failure, limit_cycle, u_hf_rms, u_tv_per_s, strict=True))]
+
+
+def test_a_boards_groups_aggregate_their_seeds_over_seeds_x_scenarios_with_a_stratified_interval():
+    from ehss_gym.benchmark.leaderboard import group_records
+
+    rng = np.random.default_rng(3)
+    scale = np.array([1e-3, 1e-2, 1e-1, 1.0, 3.0])  # scenarios of very different difficulty
+    mu = rng.lognormal(sigma=0.5, size=(3, 5)) * scale
+    ok = [""] * 5
+    episodes = {
+        "a-s0": _seed_episodes(mu[0], ["stroke"] + ok[1:], [True, False, False, False, False], [0.1] * 5, [1.0] * 5),
+        "a-s1": _seed_episodes(mu[1], ok, [False] * 5, [0.2] * 5, [2.0] * 5),
+        "a-s2": _seed_episodes(mu[2], ok, [True, True, False, False, False], [0.3] * 5, [3.0, 3.0, 3.0, 3.0, 9.0]),
+        # three seeds alike on every scenario, the scenarios far apart
+        **{f"b-s{k}": _seed_episodes(scale, ok, [False] * 5, [0.0] * 5, [0.0] * 5) for k in range(3)},
+        "eso-arise": _seed_episodes(2 * scale, ok, [False] * 5, [0.0] * 5, [0.0] * 5),
+    }
+    rows = {name: {"vs_reference": {"reference": "eso-arise"}} for name in episodes}
+    groups = group_records({"b": ["b-s0", "b-s1", "b-s2"], "a": ["a-s0", "a-s1", "a-s2"]}, rows, episodes)
+    x = np.stack([scored_error(episodes[f"a-s{k}"]) for k in range(3)])
+    assert x[0, 0] == FAIL_MM
+    a = groups["a"]
+    assert a["seeds"] == ["a-s0", "a-s1", "a-s2"] and a["n_seeds"] == 3
+    assert a["iqm_mm"] == stratified_iqm(x)
+    assert a["iqm_mm"]["value"] == iqm(x.reshape(-1))
+    assert a["iqm_mm_per_seed"] == [iqm(row) for row in x]
+    # the interval of resamples that draw 3 seeds with replacement within each scenario
+    idx = np.random.default_rng(BOOTSTRAP_SEED).integers(0, 3, size=(N_RESAMPLES, 3, 5))
+    boot = iqm(x[idx, np.arange(5)].reshape(N_RESAMPLES, -1))
+    assert a["iqm_mm"]["ci95"] == pytest.approx(np.percentile(boot, [2.5, 97.5]), rel=1e-12)
+    # seeds alike: nothing to resample, the interval is the value (one pooled over the 15 values would resample
+    # the scenarios and be wide)
+    b = groups["b"]
+    assert b["iqm_mm"]["ci95"] == [b["iqm_mm"]["value"]] * 2 and b["iqm_mm"]["value"] == pytest.approx(iqm(scale))
+    # best IQM first
+    assert list(groups) == ["b", "a"] and b["iqm_mm"]["value"] < a["iqm_mm"]["value"]
+    # rates, medians and means over all 15 episodes
+    assert {k: a["failure_rate"][k] for k in ("k", "n")} == {"k": 1, "n": 15}
+    assert {k: a["limit_cycle_rate"][k] for k in ("k", "n")} == {"k": 3, "n": 15}
+    assert a["limit_cycle_rate"]["ci95"] == wilson(3, 15)["ci95"]
+    assert a["median_u_hf_rms"] == 0.2 and a["median_u_tv_per_s"] == 2.0
+    assert a["metric_means"] == pytest.approx({"u_hf_rms": 0.2, "u_tv_per_s": 36 / 15})
+    assert a["vs_reference"]["reference"] == "eso-arise"
+    assert a["vs_reference"]["ratio"] == pytest.approx(10 ** np.mean(np.log10(x / (2 * scale))))
+    assert b["vs_reference"]["ratio"] == pytest.approx(0.5) and b["vs_reference"]["wins"] == 1.0
+    with pytest.raises(ValueError, match="same scenarios"):
+        group_records({"a": ["a-s0"]}, rows, {**episodes, "a-s0": episodes["a-s0"][::-1]})

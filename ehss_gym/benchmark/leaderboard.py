@@ -14,7 +14,10 @@ that reproduces every result leaves every file as it was, and the times and comm
 run that computed the results. Delete out/timings.json to record the next run's.
 
 Submissions are listed in a committed JSON file (default results/leaderboard/submissions.json):
-{"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}.
+{"submissions": [{"name": "...", "policy": "<baseline name | module:factory | path/to/model.zip>"}]}. An entry
+may name its learned group, {..., "group": "<name>"}: the seeds of one agent share it, and each board gets a
+"groups" section, one record per group aggregated over its seeds (`ehss_gym.benchmark.scoring.summarize_group`),
+beside the per-seed rows (each submission is still scored on its own).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from ..extras import require
 from ..io import write_atomic, write_json
 from .evaluate import evaluate, provenance
 from .evaluate import format_ci as _ci
-from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error
+from .scoring import BOOTSTRAP_SEED, FAIL_MM, FLOOR_MM, scored_error, summarize_group
 from .site import TIMINGS_FILE, build_site, read_timings, scenario_table, split_timings
 from .suite import Suite, list_suites, load_suite
 
@@ -54,7 +57,25 @@ def read_submissions(path: str | Path) -> list[dict[str, str]]:
     subs = data.get("submissions") if isinstance(data, dict) else None
     if not isinstance(subs, list) or not all(isinstance(s, dict) and {"name", "policy"} <= set(s) for s in subs):
         raise ValueError(f"{path}: expected {{\"submissions\": [{{\"name\": ..., \"policy\": ...}}, ...]}}")
+    for sub in subs:
+        group = sub.get("group")
+        if group is not None and (not isinstance(group, str) or not group.strip()):
+            raise ValueError(f"{path}: submission {sub['name']!r} has group {group!r}: a group is the non-empty "
+                             "name its seeds share")
     return subs
+
+
+def learned_groups(submissions: list[dict[str, str]], policies: dict[str, str]) -> dict[str, list[str]]:
+    """Group name -> the names of its submissions (its seeds), in the file's order; a group named like a policy
+    raises `ValueError` (the page shows both as rows)."""
+    groups: dict[str, list[str]] = {}
+    for sub in submissions:
+        if "group" in sub:
+            groups.setdefault(sub["group"], []).append(sub["name"])
+    for name in groups:
+        if name in policies:
+            raise ValueError(f"group name {name!r} is already a policy's name")
+    return groups
 
 
 def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
@@ -70,11 +91,13 @@ def _policies(submissions: list[dict[str, str]]) -> dict[str, str]:
 
 def suite_board(suite_spec: str | Suite, policies: dict[str, str], out: Path, workers: int = 1,
                 backend: str = "local", progress: bool | _Progress = True, address: str | None = None,
-                counter: int = 1) -> tuple[dict[str, Any], dict[str, Any], dict[str, list[dict[str, Any]]]]:
+                counter: int = 1, groups: dict[str, list[str]] | None = None,
+                ) -> tuple[dict[str, Any], dict[str, Any], dict[str, list[dict[str, Any]]]]:
     """Evaluate every policy on one suite; returns the leaderboard record (the .json's content: results only),
     its timings (wall and predict times, provenance: its entry of timings.json) and the episodes of each policy.
     `progress`: a `_Progress` (the leaderboard's counters and estimate; `counter` is this suite's number in it),
-    or whether to draw the evaluator's bars."""
+    or whether to draw the evaluator's bars. `groups`: learned group -> its seeds (policies' names), aggregated
+    in the record's "groups" (`group_records`)."""
     suite = suite_spec if isinstance(suite_spec, Suite) else load_suite(suite_spec)
     rows, times, episodes = {}, {}, {}
     tracker = progress if isinstance(progress, _Progress) else None
@@ -98,12 +121,25 @@ def suite_board(suite_spec: str | Suite, policies: dict[str, str], out: Path, wo
              "description": suite.description, "n_scenarios": len(suite), "training_env": suite.training_env,
              "seeds": {"suite": suite.seed, "bootstrap": BOOTSTRAP_SEED},
              "policies": {name: rows[name] for name in order},
+             "groups": group_records(groups or {}, rows, episodes),
              "scenarios": scenario_table(suite, episodes)}
     timings = {"git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"], "versions": prov["versions"],
                "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
                "wall_s": sum(t["wall_s"] for t in times.values()),
                "policies": {name: times[name] for name in order}}
     return board, timings, episodes
+
+
+def group_records(groups: dict[str, list[str]], rows: dict[str, dict[str, Any]],
+                  episodes: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """The "groups" section of a board: per learned group its seeds and `summarize_group` of their episodes,
+    against the reference of its seeds' paired ratio (the per-policy rows'); best IQM first."""
+    records = {}
+    for name, seeds in groups.items():
+        reference = rows[seeds[0]]["vs_reference"]["reference"]
+        records[name] = {"seeds": seeds, **summarize_group([episodes[s] for s in seeds], episodes[reference],
+                                                           reference)}
+    return dict(sorted(records.items(), key=lambda kv: kv[1]["iqm_mm"]["value"]))
 
 
 #: what one step of a batch costs besides its envs' own share, in env-steps (the policy's predict call and the
@@ -218,6 +254,26 @@ def table_rows(board: dict[str, Any]) -> list[str]:
     return lines
 
 
+def group_table_rows(board: dict[str, Any]) -> list[str]:
+    """The Markdown table of a board's learned groups (none if it has none): one row per group, best IQM first."""
+    if not board.get("groups"):
+        return []
+    lines = ["## Learned groups", "",
+             "Each learned agent's seeds together: IQM over seeds x scenarios with its stratified-bootstrap 95 % "
+             "interval (seeds resampled within each scenario), rates over all its episodes, the medians over them of "
+             "the command's RMS above 10 Hz [u/u_max] and of its travel [u/u_max per s], and the geometric-mean "
+             "error ratio vs eso-arise over seeds x scenarios (bootstrap over scenarios, then seeds).", "",
+             "| group | seeds | IQM mean abs(e) [mm] | per seed [mm] | failures | limit cycles | median u_hf_rms | "
+             "median u_tv_per_s | error ratio vs eso-arise |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, g in board["groups"].items():
+        vs = g["vs_reference"]
+        lines.append(f"| {name} | {', '.join(g['seeds'])} | {_ci(g['iqm_mm'], '.3g')} | "
+                     f"{', '.join(f'{v:.3g}' for v in g['iqm_mm_per_seed'])} | {_pct(g['failure_rate'])} | "
+                     f"{_pct(g['limit_cycle_rate'])} | {g['median_u_hf_rms']:.3g} | {g['median_u_tv_per_s']:.3g} | "
+                     f"{vs['ratio']:.3g} [{vs['ci95'][0]:.3g}, {vs['ci95'][1]:.3g}] |")
+    return [*lines, ""]
+
+
 def to_markdown(board: dict[str, Any]) -> str:
     name = board["suite"]
     kwargs = board["training_env"]["kwargs"]
@@ -229,7 +285,7 @@ def to_markdown(board: dict[str, Any]) -> str:
              board["description"], "",
              "95 % intervals in brackets (bootstrap over scenarios; Wilson for rates). Failed episodes count as "
              f"{FAIL_MM:g} mm. Score: PI = 0, ESO-ARISE = 100 on a log-error scale (docs/benchmark.md).", "",
-             *table_rows(board), "",
+             *table_rows(board), "", *group_table_rows(board),
              f"![IQM and score](figures/{name}-bars.png)", f"![errors per scenario](figures/{name}-errors.png)",
              f"![performance profile](figures/{name}-profile.png)", ""]
     return "\n".join(lines)
@@ -420,7 +476,9 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
     loaded = [load_suite(spec) for spec in specs]
     if submissions is not None and not Path(submissions).is_file():
         raise ValueError(f"submissions file {str(submissions)!r} does not exist")
-    policies = _policies(read_submissions(submissions if submissions is not None else out / "submissions.json"))
+    listed = read_submissions(submissions if submissions is not None else out / "submissions.json")
+    policies = _policies(listed)
+    groups = learned_groups(listed, policies)
     read_timings(out)
     if on_start is not None:
         on_start(loaded)
@@ -428,7 +486,8 @@ def leaderboard(suites: list[str] | None = None, out: str | Path = DEFAULT_OUT, 
     boards = []
     for i, suite in enumerate(loaded, 1):
         tic = time.perf_counter()
-        board, timings, episodes = suite_board(suite, policies, out, workers, backend, tracker, address, counter=i)
+        board, timings, episodes = suite_board(suite, policies, out, workers, backend, tracker, address, counter=i,
+                                               groups=groups)
         name = board["suite"]
         timings = _timings_to_write(out, board, timings)
         figures(board, episodes, out / "figures")

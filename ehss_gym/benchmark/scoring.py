@@ -217,3 +217,28 @@ def summarize(episodes: Sequence[dict[str, Any]], references: dict[str, Sequence
         "metric_means": means,
         "predict_us": float(np.median([ep["predict_us"] for ep in episodes])),
     }
+
+
+def summarize_group(per_seed: Sequence[Sequence[dict[str, Any]]], reference_episodes: Sequence[dict[str, Any]],
+                    reference: str = "eso-arise") -> dict[str, Any]:
+    """Every aggregate of a learned group's seeds on a suite (one episode list per seed, all on the scenarios of
+    `reference_episodes`, the episodes of the policy `reference`, in the same order): the IQM over seeds x
+    scenarios with its stratified interval and each seed's IQM, the failure and limit-cycle rates over all its
+    episodes (Wilson intervals, the episodes counted as independent), the median and the mean over all its
+    episodes of u_hf_rms and u_tv_per_s, and the two-level paired ratio against the reference."""
+    indices = [ep["index"] for ep in reference_episodes]
+    if any([ep["index"] for ep in eps] != indices for eps in per_seed):
+        raise ValueError(f"the group's seeds and {reference!r} were not run on the same scenarios")
+    x = np.stack([scored_error(eps) for eps in per_seed])
+    flat = [ep for eps in per_seed for ep in eps]
+    smoothness = ("u_hf_rms", "u_tv_per_s")
+    return {
+        "n_seeds": len(per_seed),
+        "iqm_mm": stratified_iqm(x),
+        "iqm_mm_per_seed": [float(iqm(row)) for row in x],
+        **episode_rates(flat),
+        **{f"median_{key}": float(np.median([ep[key] for ep in flat])) for key in smoothness},
+        "metric_means": {key: float(np.mean([ep[key] for ep in flat])) for key in smoothness},
+        "vs_reference": {"reference": reference,
+                         **paired_ratio_by_seed_and_scenario(x, scored_error(reference_episodes))},
+    }
