@@ -85,8 +85,11 @@ def tiny_site(tmp_path_factory):
     suite_file = tmp / "tiny.json"
     suite_file.write_text(suite_text(tiny_suite(n=3, t1=0.3).to_dict()))
     subs = tmp / "subs.json"
+    # a group of two seeds, whose episodes are those of pi and bp-pid (evaluated once, under the same key)
     subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open"},
-                                                {"name": "tuned", "policy": "baselines.tuned:eso_arise_tuned"}]}))
+                                                {"name": "tuned", "policy": "baselines.tuned:eso_arise_tuned"},
+                                                {"name": "g-s0", "policy": "pi", "group": "g"},
+                                                {"name": "g-s1", "policy": "bp-pid", "group": "g"}]}))
     leaderboard([str(suite_file)], out=tmp / "lb", submissions=subs, progress=False)
     return tmp / "lb" / "site" / "index.html"
 
@@ -96,11 +99,42 @@ def open_page(view, site, fragment=""):
     view.wait_for_selector("#board tbody tr")
 
 
-def board_cells(view):
-    """{policy: {column key: (text, data-value)}} of the table as shown."""
-    return view.evaluate("""() => Object.fromEntries([...document.querySelectorAll('#board tbody tr')].map(tr =>
-        [tr.dataset.policy, Object.fromEntries([...tr.cells].map(td =>
-            [td.dataset.key, [td.textContent, td.dataset.value ?? null]]))]))""")
+def board_cells(view, kind="policy"):
+    """{policy: {column key: (text, data-value)}} of the table's policy rows (seeds' rows hidden or not) in their
+    order; kind "group": {group: ...} of the learned groups' rows."""
+    return view.evaluate("""kind => Object.fromEntries([...document.querySelectorAll(`#board tbody tr[data-${kind}]`)]
+        .map(tr => [tr.dataset[kind], Object.fromEntries([...tr.cells].map(td =>
+            [td.dataset.key, [td.textContent, td.dataset.value ?? null]]))]))""", kind)
+
+
+#: the table's rows that are not a group's seeds (sorted among themselves, each group's seeds under it)
+TOP = "tr:not([data-parent])"
+
+
+def top_rows(view):
+    """The names of the table's rows that are not a group's seeds (policies and groups), in their order."""
+    return view.locator(f"#board tbody {TOP}").evaluate_all(
+        "trs => trs.map(tr => tr.dataset.policy ?? tr.dataset.group)")
+
+
+def assert_seeds_under_their_group(view):
+    """Every seed's row comes right below its group's row or a sibling's."""
+    rows = view.locator("#board tbody tr").evaluate_all(
+        "trs => trs.map(tr => [tr.dataset.group ?? null, tr.dataset.parent ?? null])")
+    for (group, parent), (_, seed_of) in zip(rows[:-1], rows[1:], strict=True):
+        if seed_of is not None:
+            assert seed_of in (group, parent), rows
+
+
+def page_order(board):
+    """The policies in the table's order: the policies of no group and the groups by IQM, each group's seeds
+    right below it in the board's order (the page opens so)."""
+    groups = board.get("groups") or {}
+    seed_of = {seed: name for name, g in groups.items() for seed in g["seeds"]}
+    top = [(row["mu_mm"]["iqm"]["value"], [name]) for name, row in board["policies"].items() if name not in seed_of]
+    top += [(g["iqm_mm"]["value"], [s for s in board["policies"] if seed_of.get(s) == name])
+            for name, g in groups.items()]
+    return [name for _, names in sorted(top, key=lambda t: t[0]) for name in names]
 
 
 def close(shown, expected, percent=False):
@@ -141,7 +175,7 @@ def expected_cells(row, timing):
 def assert_rows_match(view, board, out):
     """The table shows every policy of `board` in its order, each cell with the JSON's numbers and timings."""
     cells = board_cells(view)
-    assert list(cells) == list(board["policies"])
+    assert list(cells) == page_order(board)
     timings = timings_of(board, out)["policies"]
     for name, row in board["policies"].items():
         for key, (numbers, percent, value) in expected_cells(row, timings[name]).items():
@@ -151,6 +185,27 @@ def assert_rows_match(view, board, out):
         assert cells[name]["family"][0] == FAMILIES[family(row["policy"])]
         if "u_hf_rms" not in row["metric_means"]:  # files written before the leaderboard recorded it
             assert cells[name]["u_hf_rms"] == ["\u2013", None]
+    groups = board.get("groups") or {}
+    cells = board_cells(view, "group")
+    assert set(cells) == set(groups)
+    for name, g in groups.items():
+        vs = g["vs_reference"]
+        expected = {"iqm": ([1000 * v for v in (g["iqm_mm"]["value"], *g["iqm_mm"]["ci95"])], False,
+                            g["iqm_mm"]["value"]),
+                    "failure": ([g["failure_rate"]["value"], *g["failure_rate"]["ci95"]], True,
+                                g["failure_rate"]["value"]),
+                    "limit_cycle": ([g["limit_cycle_rate"]["value"], *g["limit_cycle_rate"]["ci95"]], True,
+                                    g["limit_cycle_rate"]["value"]),
+                    "ratio": ([vs["ratio"], *vs["ci95"]], False, vs["ratio"]),
+                    **{key: ([g["metric_means"][key], g[f"median_{key}"]], False, g["metric_means"][key])
+                       for key in ("u_hf_rms", "u_tv_per_s")}}
+        for key, (numbers, percent, value) in expected.items():
+            text, shown_value = cells[name][key]
+            assert close(text, numbers, percent), (board["suite"], name, key, text, numbers)
+            assert float(shown_value) == value, (board["suite"], name, key)
+        assert cells[name]["policy"][0] == f"\u25b8 {name} ({len(g['seeds'])} seeds)"
+        assert cells[name]["score"] == ["\u2013", None]
+        assert cells[name]["family"][0] == FAMILIES[family(board["policies"][g["seeds"][0]]["policy"])]
 
 
 def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_its_numbers(page, committed_site):
@@ -188,25 +243,31 @@ def test_every_suite_and_policy_row_of_the_committed_json_is_on_the_page_with_it
     assert page.requests and all(url.startswith("file://") for url in page.requests)
 
 
-def column_values(view, table, key):
-    return view.locator(f"#{table} tbody td[data-key='{key}']").evaluate_all(
+def column_values(view, table, key, rows="tr"):
+    return view.locator(f"#{table} tbody {rows} td[data-key='{key}']").evaluate_all(
         "tds => tds.map(td => td.dataset.value === undefined ? null : Number(td.dataset.value))")
 
 
 def test_sorting_a_column_orders_the_rows_both_ways(page, committed_site):
     open_page(page, committed_site, "#suite=robust")
     board = next(b for b in read_boards(committed_site.parents[1]) if b["suite"] == "robust")
-    by_score = sorted(board["policies"], key=lambda name: board["policies"][name]["score"]["value"])
+    groups = board.get("groups") or {}
+    seeds = {seed for g in groups.values() for seed in g["seeds"]}
+    # the groups have no score: last, in the order they were in
+    by_score = sorted((n for n in board["policies"] if n not in seeds),
+                      key=lambda name: board["policies"][name]["score"]["value"])
     page.locator("#board th[data-key='score']").click()
-    assert list(board_cells(page)) == by_score
+    assert top_rows(page) == by_score + sorted(groups, key=lambda g: groups[g]["iqm_mm"]["value"])
+    assert_seeds_under_their_group(page)
     assert page.locator("#board th[data-key='score']").get_attribute("aria-sort") == "ascending"
     page.locator("#board th[data-key='score']").click()
-    scores = column_values(page, "board", "score")
+    scores = [v for v in column_values(page, "board", "score", TOP) if v is not None]
     assert scores == sorted(scores, reverse=True) and len(set(scores)) > 1
     page.locator("#board th[data-key='policy']").click()
-    assert list(board_cells(page)) == sorted(board["policies"])
+    assert top_rows(page) == sorted([*(n for n in board["policies"] if n not in seeds), *groups])
+    assert_seeds_under_their_group(page)
     page.locator("#board th[data-key='median']").press("Enter")  # from the keyboard too
-    medians = column_values(page, "board", "median")
+    medians = [v for v in column_values(page, "board", "median", TOP) if v is not None]
     assert medians == sorted(medians)
 
 
@@ -224,14 +285,15 @@ def test_the_family_filter_hides_and_shows_a_family(page, committed_site):
     assert visible and not {"pi", "bp-pid", "arise", "eso-arise"} & set(visible)
     assert "eso-arise-tuned" in visible
     page.locator("#families input[value='article']").check()
-    assert page.locator("#board tbody tr:visible").count() == page.locator("#board tbody tr").count()
+    # all but the seeds' rows of the groups, which are closed
+    assert page.locator("#board tbody tr:visible").count() == page.locator("#board tbody tr:not([data-parent])").count()
 
 
 def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
     board = read_boards(tiny_site.parents[1])[0]
     scenarios = board["scenarios"]
     open_page(page, tiny_site)
-    assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned"}
+    assert set(board["policies"]) == {"eso-arise", "arise", "pi", "bp-pid", "opener", "tuned", "g-s0", "g-s1"}
     assert all("u_hf_rms" in row["metric_means"] for row in board["policies"].values())
     assert "git_commit" not in board and (tiny_site.parents[1] / "timings.json").is_file()
     assert_rows_match(page, board, tiny_site.parents[1])
@@ -261,6 +323,32 @@ def test_a_drill_down_shows_that_policys_scenarios_sortable(page, tiny_site):
     order = page.locator("#scenarios tbody td[data-key='label']").all_text_contents()
     assert order == [scenarios["label"][i] for i in np.argsort(errors)[::-1]]
     assert all(url.startswith("file://") for url in page.requests)
+
+
+def test_a_learned_group_is_one_row_whose_click_shows_its_seeds(page, tiny_site):
+    board = read_boards(tiny_site.parents[1])[0]
+    assert board["groups"]["g"]["seeds"] == ["g-s0", "g-s1"]
+    open_page(page, tiny_site)
+    group = page.locator("#board tr[data-group='g']")
+    seed = page.locator("#board tr[data-policy='g-s0']")
+    assert group.get_attribute("aria-expanded") == "false" and group.locator("td").first.inner_text() == (
+        "\u25b8 g (2 seeds)")
+    assert seed.is_hidden() and page.locator("#board tr[data-policy='g-s1']").is_hidden()
+    group.click()
+    assert seed.is_visible() and page.locator("#board tr[data-policy='g-s1']").is_visible()
+    assert group.get_attribute("aria-expanded") == "true" and group.locator("td").first.inner_text().startswith(
+        "\u25be g")
+    assert_seeds_under_their_group(page)
+    # a seed's row is a policy's: its click shows its scenarios
+    seed.click()
+    page.wait_for_function("document.getElementById('drill-title').textContent.includes('g-s0 on tiny')")
+    assert column_values(page, "scenarios", "mu_mm") == board["scenarios"]["results"]["g-s0"]["mu_mm"]
+    group.press("Enter")
+    assert seed.is_hidden()
+    # an address naming a seed opens its group
+    open_page(page, tiny_site, "#suite=tiny&policy=g-s1")
+    assert page.locator("#board tr[data-policy='g-s1']").is_visible()
+    assert page.locator("#board tr[data-group='g']").get_attribute("aria-expanded") == "true"
 
 
 def test_the_page_works_from_a_static_server_and_requests_only_its_own_files(page, tiny_site):

@@ -225,7 +225,7 @@ def launch_chromium(playwright: Any) -> Any:
 
 def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None, width: int = 1600) -> Path:
     """Save a screenshot of the top of `page` (the view of `suite`, default the one it opens on: its table and
-    the start of the best policy's drill-down) to `png`, `width` CSS pixels wide."""
+    the start of the drill-down of the best policy in a row of its own) to `png`, `width` CSS pixels wide."""
     from ...extras import require
 
     sync_api = require("playwright.sync_api", "test", "a screenshot of the leaderboard page")
@@ -235,7 +235,8 @@ def take_screenshot(page: str | Path, png: str | Path, suite: str | None = None,
         try:
             view = browser.new_page(viewport={"width": width, "height": 1200})
             view.goto(page.as_uri() + (f"#suite={suite}" if suite else ""))
-            view.locator("#board tbody tr").first.click()
+            # the best policy shown (the first rows may be learned groups, whose click shows their seeds)
+            view.locator("#board tbody tr[data-policy]:not([hidden])").first.click()
             view.evaluate("window.scrollTo(0, 0)")
             image = view.screenshot()
         finally:

@@ -1,7 +1,8 @@
 // The leaderboard page: renders the JSON embedded in #data; no network, no library.
 "use strict";
 const DATA = JSON.parse(document.getElementById("data").textContent);
-const state = { suite: null, policy: null, hidden: new Set() };
+// open: the learned groups whose seeds' rows are shown
+const state = { suite: null, policy: null, hidden: new Set(), open: new Set() };
 
 function fmt(v) {
   if (v === null || v === undefined) return "\u2013";
@@ -14,8 +15,9 @@ const pct = (v) => (100 * v).toFixed(1);
 const UM_PER_MM = 1000;
 const um = (mm) => (typeof mm === "number" ? fmt(mm * UM_PER_MM) : fmt(mm));
 // a value and its interval: shown as the value over the bracket, in one cell
-const ci = (d) => [fmt(d.value), `[${fmt(d.ci95[0])}, ${fmt(d.ci95[1])}]`];
-const ciUm = (d) => [um(d.value), `[${um(d.ci95[0])}, ${um(d.ci95[1])}]`];
+// (a group's row has no median or score: a dash)
+const ci = (d) => (d ? [fmt(d.value), `[${fmt(d.ci95[0])}, ${fmt(d.ci95[1])}]`] : fmt(null));
+const ciUm = (d) => (d ? [um(d.value), `[${um(d.ci95[0])}, ${um(d.ci95[1])}]`] : fmt(null));
 const rate = (d) => [`${pct(d.value)} %`, `[${pct(d.ci95[0])}, ${pct(d.ci95[1])}]`];
 
 function el(tag, attrs = {}, text) {
@@ -40,20 +42,24 @@ function column(key, label, value, show, text = false) {
 function boardColumns(suite) {
   const reference = Object.values(suite.policies)[0]?.vs_reference.reference ?? "reference";
   const mean = (key) => (p) => p.metric_means[key] ?? null;
+  // a group's smoothness: the mean over all its episodes, as a policy's, with the median below
+  const smooth = (key) => (p) => (p.seeds ? [fmt(mean(key)(p)), `median ${fmt(p[`median_${key}`])}`]
+    : fmt(mean(key)(p)));
   // timings live apart from the results (timings.json): null where none were recorded
   const predict = (p) => suite.timings?.policies?.[p.name]?.predict_us ?? null;
   return [
-    column("policy", "policy", (p) => p.name, (p) => p.name, true),
+    column("policy", "policy", (p) => p.name,
+      (p) => (p.seeds ? groupLabel(p.name, p.seeds.length) : p.name), true),
     column("family", "family", (p) => DATA.families[p.family], (p) => DATA.families[p.family], true),
     column("iqm", "IQM mean |e| [\u00b5m]", (p) => p.mu_mm.iqm.value, (p) => ciUm(p.mu_mm.iqm)),
-    column("median", "median [\u00b5m]", (p) => p.mu_mm.median.value, (p) => ciUm(p.mu_mm.median)),
+    column("median", "median [\u00b5m]", (p) => p.mu_mm.median?.value, (p) => ciUm(p.mu_mm.median)),
     column("failure", "failures", (p) => p.failure_rate.value, (p) => rate(p.failure_rate)),
     column("limit_cycle", "limit cycles", (p) => p.limit_cycle_rate.value, (p) => rate(p.limit_cycle_rate)),
-    column("score", "score", (p) => p.score.value, (p) => ci(p.score)),
+    column("score", "score", (p) => p.score?.value, (p) => ci(p.score)),
     column("ratio", `ratio vs ${reference}`, (p) => p.vs_reference.ratio,
       (p) => ci({ value: p.vs_reference.ratio, ci95: p.vs_reference.ci95 })),
-    column("u_hf_rms", "u_hf_rms [-]", mean("u_hf_rms"), (p) => fmt(mean("u_hf_rms")(p))),
-    column("u_tv_per_s", "u_tv_per_s [1/s]", mean("u_tv_per_s"), (p) => fmt(mean("u_tv_per_s")(p))),
+    column("u_hf_rms", "u_hf_rms [-]", mean("u_hf_rms"), smooth("u_hf_rms")),
+    column("u_tv_per_s", "u_tv_per_s [1/s]", mean("u_tv_per_s"), smooth("u_tv_per_s")),
     column("predict_us", "predict [\u00b5s]", predict, (p) => fmt(predict(p))),
   ];
 }
@@ -106,7 +112,14 @@ function sortTable(table, key) {
     const order = text ? x.localeCompare(y) : x - y;
     return descending ? -order : order;
   });
-  table.tBodies[0].append(...rows);
+  table.tBodies[0].append(...nested(rows));
+}
+
+// Rows in order with each group's seeds right below the group, themselves in the same order.
+function nested(rows) {
+  const seeds = {};
+  for (const tr of rows) if (tr.dataset.parent) (seeds[tr.dataset.parent] ??= []).push(tr);
+  return rows.filter((tr) => !tr.dataset.parent).flatMap((tr) => [tr, ...(seeds[tr.dataset.group] ?? [])]);
 }
 
 function facts(dl, pairs) {
@@ -179,18 +192,55 @@ function renderFamilies() {
 
 function applyFilter() {
   for (const tr of document.querySelectorAll("#board tbody tr")) {
-    tr.hidden = state.hidden.has(tr.dataset.family);
+    tr.hidden = state.hidden.has(tr.dataset.family) || (!!tr.dataset.parent && !state.open.has(tr.dataset.parent));
   }
 }
 
+// The learned group a policy is a seed of (null if none); a board written before groups existed has none.
+function groupOf(name) {
+  const found = Object.entries(state.suite.groups ?? {}).find(([, g]) => g.seeds.includes(name));
+  return found ? found[0] : null;
+}
+
+const groupLabel = (name, seeds) => `${state.open.has(name) ? "\u25be" : "\u25b8"} ${name} (${seeds} seeds)`;
+
+// A group row's state: expanded or not, in its attribute and its marker.
+function markGroup(tr) {
+  const name = tr.dataset.group;
+  tr.setAttribute("aria-expanded", String(state.open.has(name)));
+  tr.cells[0].textContent = groupLabel(name, state.suite.groups[name].seeds.length);
+}
+
+function toggleGroup(tr) {
+  const name = tr.dataset.group;
+  if (state.open.has(name)) state.open.delete(name); else state.open.add(name);
+  markGroup(tr);
+  applyFilter();
+}
+
+// One row per policy, except the learned agents: one row per group, its seeds' rows below it, shown on a click.
 function renderBoard() {
-  const rows = Object.entries(state.suite.policies).map(([name, p]) => ({ ...p, name }));
-  fillTable(document.getElementById("board"), boardColumns(state.suite), rows, (tr, row) => {
-    tr.dataset.policy = row.name;
+  const s = state.suite;
+  const policies = Object.entries(s.policies).map(([name, p]) => ({ ...p, name, parent: groupOf(name) }));
+  const groups = Object.entries(s.groups ?? {}).map(([name, g]) => ({
+    ...g, name, mu_mm: { iqm: g.iqm_mm }, family: s.policies[g.seeds[0]].family }));
+  const iqmOf = (r) => r.mu_mm.iqm.value;
+  const top = [...policies.filter((r) => !r.parent), ...groups].sort((a, b) => iqmOf(a) - iqmOf(b));
+  const rows = top.flatMap((r) => (r.seeds ? [r, ...policies.filter((p) => p.parent === r.name)] : [r]));
+  fillTable(document.getElementById("board"), boardColumns(s), rows, (tr, row) => {
     tr.dataset.family = row.family;
-    tr.classList.toggle("selected", row.name === state.policy);
     tr.tabIndex = 0;
-    onActivate(tr, () => go(state.suite.suite, row.name));
+    if (row.seeds) {
+      tr.dataset.group = row.name;
+      tr.classList.add("group");
+      tr.setAttribute("aria-expanded", String(state.open.has(row.name)));
+      onActivate(tr, () => toggleGroup(tr));
+      return;
+    }
+    tr.dataset.policy = row.name;
+    if (row.parent) { tr.dataset.parent = row.parent; tr.classList.add("seed"); }
+    tr.classList.toggle("selected", row.name === state.policy);
+    onActivate(tr, () => go(s.suite, row.name));
   });
   applyFilter();
   renderDrill();
@@ -255,6 +305,9 @@ function route() {
   const changed = suite !== state.suite;
   state.suite = suite;
   state.policy = policy && policy in suite.policies ? policy : null;
+  // a seed named by the address is shown: its group open
+  const group = state.policy ? groupOf(state.policy) : null;
+  if (group) state.open.add(group);
   renderNav();
   if (changed) {
     renderSuite();
@@ -262,8 +315,10 @@ function route() {
   }
   // same suite: keep the table as sorted and filtered, move the selection
   for (const tr of document.querySelectorAll("#board tbody tr")) {
-    tr.classList.toggle("selected", tr.dataset.policy === state.policy);
+    tr.classList.toggle("selected", tr.dataset.policy !== undefined && tr.dataset.policy === state.policy);
+    if (tr.dataset.group) markGroup(tr);
   }
+  applyFilter();
   renderDrill();
   if (state.policy) document.getElementById("drill").scrollIntoView({ block: "start" });
 }
