@@ -48,7 +48,7 @@ def paper_force() -> AtanSine:
 
 def _sample_constant(rng: np.random.Generator) -> Constant:
     r = FORCE_RANGES["constant"]
-    return Constant(uniform_in(rng, r["amplitude"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
+    return Constant.of_checked(uniform_in(rng, r["amplitude"]), 0.0, uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_step(rng: np.random.Generator) -> SmoothSteps:
@@ -62,8 +62,9 @@ def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     # Scaling the sum of |amplitudes| bounds |f| by the peak whatever the phases.
     amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
     omegas = 2.0 * np.pi * uniform(rng, *r["frequency"], n)
-    return MultiSine(tuple(amps), tuple(omegas), tuple(uniform(rng, 0.0, 2.0 * np.pi, n)),
-                     ramp_tau=uniform_in(rng, r["ramp_tau"]))
+    phases = uniform(rng, 0.0, 2.0 * np.pi, n)
+    return MultiSine.of_checked(tuple(amps.tolist()), tuple(omegas.tolist()), tuple(phases.tolist()), 0.0,
+                                uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_random(rng: np.random.Generator) -> MultiSine:

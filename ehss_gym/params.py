@@ -177,6 +177,16 @@ class PlantParams:
         new._check_joint()
         return new
 
+    def with_checked_reals(self, changes: dict[str, float]) -> PlantParams:
+        """`replace(**changes)` for real fields whose new values are floats that pass their field's checks (a
+        scenario draw between checked bounds, `real_bounds_checked`): only the joint conditions are checked."""
+        new = object.__new__(PlantParams)
+        fields = new.__dict__
+        fields.update(self.__dict__)
+        fields.update(changes)
+        new._check_joint()
+        return new
+
     def to_dict(self) -> dict[str, Any]:
         """All fields as a plain dict (JSON-serialisable, with u_sat = inf as the float inf)."""
         # not dataclasses.asdict: its deep copy of every field costs ~0.5 ms, a third of a reset
@@ -240,6 +250,16 @@ def _real_field(name: str, value: Any) -> float:
     if name in _NON_NEGATIVE and value < 0:
         raise ValueError(f"PlantParams.{name} must be >= 0, got {value!r}")
     return value
+
+
+def real_bounds_checked(name: str, low: float, high: float) -> bool:
+    """Whether every float in [low, high] passes the checks of the real field `name`: a field's conditions are
+    finiteness and a sign, so the bounds passing them (and a finite width) is enough."""
+    try:
+        _real_field(name, low), _real_field(name, high)
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(high - low)
 
 
 def theta(p: PlantParams, x: float = 0.0, P1: float | None = None, P2: float | None = None,

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .disturbances import make_force
-from .params import PlantParams
+from .params import PlantParams, real_bounds_checked
 from .signals import Signal, signal_from_dict
 from .trajectories import make_trajectory
 
@@ -124,6 +124,10 @@ class ScenarioSampler:
                 low, high = math.log(low), math.log(high)
             plan.append((name, low, high - low, dist == "log"))
         object.__setattr__(self, "_plan", tuple(plan))
+        # a draw lies between its range's bounds (a log range's exp too), so bounds that pass the field's checks
+        # spare checking every draw, a third of the cost of drawing the plant
+        object.__setattr__(self, "_draws_checked", all(real_bounds_checked(name, low, high)
+                                                       for name, (low, high, _) in self.ranges.items()))
         # resolve once so that a bad class name fails at construction, not at the first reset
         rng = np.random.default_rng(0)
         make_trajectory(self.trajectory, rng)
@@ -139,6 +143,6 @@ class ScenarioSampler:
             changes = {}
             for (name, low, width, log), u in zip(self._plan, rng.random(len(self._plan)).tolist(), strict=True):
                 changes[name] = math.exp(low + width * u) if log else low + width * u
-            params = params.replace(**changes)
+            params = params.with_checked_reals(changes) if self._draws_checked else params.replace(**changes)
         trajectory, force = make_trajectory(self.trajectory, rng), make_force(self.force, rng)
         return Scenario(params, trajectory, force, int(rng.integers(0, 2**53)) if draw_noise_seed else None)

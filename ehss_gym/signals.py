@@ -322,14 +322,28 @@ class Signal(ABC):
     def _pack_shape(self, p: np.ndarray) -> None:
         """Write the kind-specific parameters into ``p[3:]``."""
 
+    @classmethod
+    def of_checked(cls, *values: Any) -> Signal:
+        """The signal with the fields `values`, all of them in field order, that are already what the checks
+        would make of them (floats, tuples of floats, in range): for the samplers' own draws, at every autoreset,
+        where the checks cost as much as the draw."""
+        signal = object.__new__(cls)
+        signal.__dict__.update(zip(_field_names(cls), values, strict=True))
+        return signal
+
     def pack(self) -> np.ndarray:
         """Packed float64 array of length :data:`SIG_LEN` for :func:`signal_value` / :func:`signal_derivs`."""
         p = np.zeros(SIG_LEN)
+        self.pack_into(p)
+        return p
+
+    def pack_into(self, p: np.ndarray) -> None:
+        """`pack` into the zero-filled row `p` of length :data:`SIG_LEN` (a batch's signal row, without an array
+        of its own)."""
         p[0] = self.kind_code
         p[1] = self.offset
         p[2] = self.ramp_tau
         self._pack_shape(p)
-        return p
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable description (plain floats and lists) with a ``"kind"`` key."""
@@ -609,8 +623,16 @@ def random_multisine(
     omegas = 2.0 * np.pi * df * np.arange(1, n_components + 1)
     amps = rng.rayleigh(1.0, n_components)
     phases = uniform(rng, 0.0, 2.0 * np.pi, n_components)
-    # 64 samples per period of the highest component bound the missed peak by 1 - cos(pi/64) ~ 0.1 %.
-    t = np.linspace(0.0, 1.0 / df, 64 * n_components, endpoint=False)
-    shape = amps @ np.sin(np.outer(omegas, t) + phases[:, None])
-    amps *= peak / np.max(np.abs(shape))
-    return MultiSine(tuple(amps), tuple(omegas), tuple(phases), ramp_tau=ramp_tau)
+    # 64 samples per period of the highest component bound the missed peak by 1 - cos(pi/64) ~ 0.1 %. The times
+    # are np.linspace(0.0, 1.0 / df, 64 * n_components, endpoint=False) bit for bit (its arange times step, plus
+    # 0.0), the phase angles np.outer(omegas, t) + phases[:, None], in place: numpy's own calls cost a sixth of
+    # drawing this signal, the sines (glibc's, one per sample and component) most of the rest
+    num = 64 * n_components
+    angles = omegas[:, None] * (np.arange(num, dtype=np.float64) * ((1.0 / df) / num))
+    angles += phases[:, None]
+    shape = amps @ np.sin(angles, out=angles)
+    amps *= peak / np.abs(shape).max()
+    fields = tuple(amps.tolist()), tuple(omegas.tolist()), tuple(phases.tolist())
+    if type(ramp_tau) is float and 0.0 <= ramp_tau < math.inf:
+        return MultiSine.of_checked(*fields, 0.0, ramp_tau)
+    return MultiSine(*fields, ramp_tau=ramp_tau)  # a caller's ramp_tau, which the checks convert or refuse

@@ -145,6 +145,7 @@ class Batch:
         # set only inside `run`, so that a step never resets an env by accident
         self.reset_flags = self.buf[L.In.reset]
         self._task_rows = [_task_row(config, row) for row in L.Task]
+        self._dt = config.dt
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -189,12 +190,14 @@ class Batch:
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
-        p, col = sc.params, self.buf[:, i]
-        dt = self.config.dt
-        col[L.Plant.m_p:L.Task.dt] = _plant_rows(p, dt)
+        col = self.buf[:, i]
+        col[L.Plant.m_p:L.Task.dt] = _plant_rows(sc.params, self._dt)
         col[L.Task.dt:] = self._task_rows
-        self.sig[0, i] = sc.trajectory.pack()
-        self.sig[1, i] = sc.force.pack()
+        # straight into the signal rows, zeroed first: a signal packs only its own entries
+        rows = self.sig[:, i]
+        rows.fill(0.0)
+        sc.trajectory.pack_into(rows[0])
+        sc.force.pack_into(rows[1])
 
     def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
         """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if

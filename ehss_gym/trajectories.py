@@ -22,7 +22,6 @@ from .signals import (
     random_multisine,
     random_signs,
     signal_from_dict,
-    sine,
     uniform,
 )
 
@@ -65,9 +64,7 @@ def _integer(rng: np.random.Generator, r: tuple[float, float]) -> int:
     return int(rng.integers(int(r[0]), int(r[1]), endpoint=True))
 
 
-def smooth_level_steps(
-    rng: np.random.Generator, ranges: dict[str, tuple[float, float]], ramp_tau: float = 0.0
-) -> SmoothSteps:
+def smooth_level_steps(rng: np.random.Generator, ranges: dict[str, tuple[float, float]]) -> SmoothSteps:
     """Steps between random levels (unit of ``ranges["level"]``) drawn from ``ranges`` (see "steps" above).
 
     Heights are level differences, so the signal settles on the drawn levels. The first step is delayed to at
@@ -80,13 +77,14 @@ def smooth_level_steps(
     levels = uniform(rng, *ranges["level"], n)
     # levels minus the levels before them: np.diff(levels, prepend=0.0), which costs 4x this
     heights = levels - np.concatenate(([0.0], levels[:-1]))
-    return SmoothSteps(tuple(times), tuple(heights), rise, ramp_tau=ramp_tau)
+    return SmoothSteps.of_checked(tuple(times.tolist()), tuple(heights.tolist()), rise, 0.0, 0.0)
 
 
 def _sample_sine(rng: np.random.Generator) -> MultiSine:
     r = TRAJECTORY_RANGES["sine"]
-    return sine(uniform_in(rng, r["amplitude"]), 2.0 * np.pi * uniform_in(rng, r["frequency"]),
-                uniform_in(rng, (0.0, 2.0 * np.pi)), ramp_tau=uniform_in(rng, r["ramp_tau"]))
+    amplitude, omega = uniform_in(rng, r["amplitude"]), 2.0 * np.pi * uniform_in(rng, r["frequency"])
+    phase = uniform_in(rng, (0.0, 2.0 * np.pi))
+    return MultiSine.of_checked((amplitude,), (omega,), (phase,), 0.0, uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_multisine(rng: np.random.Generator) -> MultiSine:
@@ -99,14 +97,14 @@ def _sample_multisine(rng: np.random.Generator) -> MultiSine:
     # Scaling the sum of |amplitudes| bounds |x_d| by the peak whatever the phases.
     amps *= uniform_in(rng, r["peak"]) / np.sum(np.abs(amps))
     phases = uniform(rng, 0.0, 2.0 * np.pi, n)
-    return MultiSine(tuple(amps), tuple(2.0 * np.pi * f1 * harmonics), tuple(phases),
-                     ramp_tau=uniform_in(rng, r["ramp_tau"]))
+    return MultiSine.of_checked(tuple(amps.tolist()), tuple((2.0 * np.pi * f1 * harmonics).tolist()),
+                                tuple(phases.tolist()), 0.0, uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_chirp(rng: np.random.Generator) -> Chirp:
     r = TRAJECTORY_RANGES["chirp"]
-    return Chirp(uniform_in(rng, r["amplitude"]), uniform_in(rng, r["f0"]), uniform_in(rng, r["f1"]),
-                 uniform_in(rng, r["duration"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
+    return Chirp.of_checked(uniform_in(rng, r["amplitude"]), uniform_in(rng, r["f0"]), uniform_in(rng, r["f1"]),
+                            uniform_in(rng, r["duration"]), 0.0, uniform_in(rng, r["ramp_tau"]))
 
 
 def _sample_steps(rng: np.random.Generator) -> SmoothSteps:

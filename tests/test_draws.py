@@ -66,3 +66,24 @@ def test_threaded_runs_keep_the_bits_of_one_thread():
     n = 300
     assert _run_digest(env_id, mode, threads=task.max_threads(), n=n, steps=80) == \
         _run_digest(env_id, mode, threads=1, n=n, steps=80)
+
+
+def test_drawn_signals_and_plants_are_what_their_checks_make_them():
+    """The samplers build their signals and plants without the checks (`Signal.of_checked`,
+    `PlantParams.with_checked_reals`): each equals, field for field and type for type, the one the checks build."""
+    from ehss_gym.disturbances import make_force
+    from ehss_gym.signals import signal_from_dict
+    from ehss_gym.trajectories import make_trajectory
+
+    rng = np.random.default_rng(11)
+    samplers = [EHSSVectorEnv(num_envs=1, **TRAINING_ENVS[env_id]).config.sampler for env_id in TRAINING_ENVS]
+    for _ in range(300):
+        for signal in (make_trajectory("mixed", rng), make_force("mixed", rng)):
+            checked = signal_from_dict(signal.to_dict())
+            assert checked == signal and [type(v) for v in vars(checked).values()] == \
+                [type(v) for v in vars(signal).values()]
+            assert json.dumps(checked.to_dict()) == json.dumps(signal.to_dict())
+        for sampler in samplers:
+            params = sampler.sample(rng).params
+            assert params == type(params).from_dict(params.to_dict())
+            assert json.dumps(params.to_dict()) == json.dumps(type(params).from_dict(params.to_dict()).to_dict())
