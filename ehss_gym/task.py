@@ -200,13 +200,16 @@ class Batch:
         sc.force.pack_into(rows[1])
 
     def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
-        """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
-        mode == 0 step the others; with mode == 1 only the resets happen."""
+        """One kernel call: reset the envs `reset` (a bool mask, their indices, or a nonzero scalar for all), and
+        if mode == 0 step the others; with mode == 1 only the resets happen."""
         if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
             self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
             return
+        # the flags of the envs reset only, as the others' are clear: each flag is a cache line of its own (a row
+        # of the column-major buf), so writing all of them cost more than the few autoresets of a step
+        where = slice(None) if np.ndim(reset) == 0 else reset
         if reset is not None:
-            self.reset_flags[:] = reset
+            self.reset_flags[where] = 1.0
         # the thread count only where this batch sets its own: reading and setting it costs ~2-5 us a reset
         before = None if self._threads is None else numba.get_num_threads()
         try:
@@ -217,7 +220,7 @@ class Batch:
             if before is not None:
                 numba.set_num_threads(before)
             if reset is not None:
-                self.reset_flags[:] = 0.0
+                self.reset_flags[where] = 0.0
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]

@@ -164,7 +164,7 @@ class EHSSVectorEnv(VectorEnv):
                              f"with reset(options={{'reset_mask': mask}})")
         for i in resets:
             b.load(i)
-        b.run(0, reset=self._autoreset if len(resets) else None)
+        b.run(0, reset=resets if len(resets) else None)
         out = b.buf[:L.N_OUT].copy()
         terminated, truncated, _, clipped = out[_TERMINATED:_CLIPPED + 1] != 0.0
         ended = terminated | truncated
@@ -182,7 +182,7 @@ class EHSSVectorEnv(VectorEnv):
             final_info.update(zip(_MASKS, masks, strict=True))
             for i in ended_idx:
                 b.load(i)
-            b.run(1, reset=ended)
+            b.run(1, reset=ended_idx)
             now = b.buf[:L.N_OUT].copy()
             info = self._step_info(now, now[_CLIPPED] != 0.0, ended_idx)
             info.update(final_obs=final_obs, _final_obs=ended.copy(), final_info=final_info,
