@@ -9,6 +9,7 @@ steps that begin after 0.5 s.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 
 import numpy as np
@@ -73,11 +74,13 @@ def smooth_level_steps(rng: np.random.Generator, ranges: dict[str, tuple[float, 
     rise = uniform_in(rng, ranges["rise_time"])
     n = _integer(rng, ranges["n_steps"])
     first = max(uniform_in(rng, ranges["first_time"]), 4.0 * rise)
-    times = first + np.concatenate(([0.0], np.cumsum(uniform(rng, *ranges["spacing"], n - 1))))
-    levels = uniform(rng, *ranges["level"], n)
-    # levels minus the levels before them: np.diff(levels, prepend=0.0), which costs 4x this
-    heights = levels - np.concatenate(([0.0], levels[:-1]))
-    return SmoothSteps.of_checked(tuple(times.tolist()), tuple(heights.tolist()), rise, 0.0, 0.0)
+    # in floats, as numpy's first + concatenate(([0.0], cumsum(spacings))) and np.diff(levels, prepend=0.0) compute
+    # them (cumsum adds in order), at a fifth of the cost of their five numpy calls
+    spacings = uniform(rng, *ranges["spacing"], n - 1).tolist()
+    times = (first, *(first + t for t in itertools.accumulate(spacings)))
+    levels = uniform(rng, *ranges["level"], n).tolist()
+    heights = (levels[0], *(b - a for a, b in itertools.pairwise(levels)))
+    return SmoothSteps.of_checked(times, heights, rise, 0.0, 0.0)
 
 
 def _sample_sine(rng: np.random.Generator) -> MultiSine:
@@ -117,8 +120,13 @@ def _sample_random(rng: np.random.Generator) -> MultiSine:
                             uniform_in(rng, r["peak"]), ramp_tau=uniform_in(rng, r["ramp_tau"]))
 
 
+_PAPER_CASE_NAMES = tuple(sorted(PAPER_CASES))
+
+
 def _sample_paper(rng: np.random.Generator) -> AtanSine:
-    return paper_trajectory(str(rng.choice(sorted(PAPER_CASES))))
+    # rng.choice(sorted(PAPER_CASES)) bit for bit (a choice among k is rng.integers(0, k)), without its ~30 us
+    # of making an array of the names
+    return paper_trajectory(_PAPER_CASE_NAMES[int(rng.integers(0, len(_PAPER_CASE_NAMES)))])
 
 
 _MIXED = ("sine", "multisine", "chirp", "steps", "random", "paper")
