@@ -145,6 +145,7 @@ class Batch:
         # set only inside `run`, so that a step never resets an env by accident
         self.reset_flags = self.buf[L.In.reset]
         self._task_rows = [_task_row(config, row) for row in L.Task]
+        self._dt = config.dt
         self.scenarios: list[Scenario | None] = [None] * n
         self.rngs: list[np.random.Generator | None] = [None] * n
 
@@ -189,21 +190,26 @@ class Batch:
         return scenario
 
     def _pack(self, i: int, sc: Scenario) -> None:
-        p, col = sc.params, self.buf[:, i]
-        dt = self.config.dt
-        col[L.Plant.m_p:L.Task.dt] = _plant_rows(p, dt)
+        col = self.buf[:, i]
+        col[L.Plant.m_p:L.Task.dt] = _plant_rows(sc.params, self._dt)
         col[L.Task.dt:] = self._task_rows
-        self.sig[0, i] = sc.trajectory.pack()
-        self.sig[1, i] = sc.force.pack()
+        # straight into the signal rows, zeroed first: a signal packs only its own entries
+        rows = self.sig[:, i]
+        rows.fill(0.0)
+        sc.trajectory.pack_into(rows[0])
+        sc.force.pack_into(rows[1])
 
     def run(self, mode: int, reset: np.ndarray | float | None = None) -> None:
-        """One kernel call: reset the envs where `reset` is true (a bool mask, or a scalar for all), and if
-        mode == 0 step the others; with mode == 1 only the resets happen."""
+        """One kernel call: reset the envs `reset` (a bool mask, their indices, or a nonzero scalar for all), and
+        if mode == 0 step the others; with mode == 1 only the resets happen."""
         if reset is None and self._threads is None:  # a step that leaves the thread count alone: the fast path
             self._kernel(self.buf, self.sig, self.obs, mode, self.scratch)
             return
+        # the flags of the envs reset only, as the others' are clear: each flag is a cache line of its own (a row
+        # of the column-major buf), so writing all of them cost more than the few autoresets of a step
+        where = slice(None) if np.ndim(reset) == 0 else reset
         if reset is not None:
-            self.reset_flags[:] = reset
+            self.reset_flags[where] = 1.0
         # the thread count only where this batch sets its own: reading and setting it costs ~2-5 us a reset
         before = None if self._threads is None else numba.get_num_threads()
         try:
@@ -214,7 +220,7 @@ class Batch:
             if before is not None:
                 numba.set_num_threads(before)
             if reset is not None:
-                self.reset_flags[:] = 0.0
+                self.reset_flags[where] = 0.0
 
     def reset_info(self, i: int) -> dict[str, Any]:
         sc = self.scenarios[i]
