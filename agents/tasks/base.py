@@ -75,18 +75,17 @@ def tracking_reward(error: np.ndarray, config: Any) -> np.ndarray:
     return np.maximum(0.0, np.log10(config.e_max) - 0.5 * np.log10(e * e + config.eps * config.eps))
 
 
-def _symlog(y: np.ndarray) -> np.ndarray:
-    return np.sign(y) * np.log10(1.0 + np.abs(y))
-
-
 class PlantObservation:
     """What the residual and gain-scheduling observations share: the plant's measured signals and the ESO-ARISE
     base's internal signals, scaled as the residual module docstring's table says (error ... ref_3, z3 ...
-    alpha_4). A subclass lists its `names` and `bound` (`_plant_names()`, `_internal_names()` and its own) and
-    calls `_finish()`."""
+    alpha_4). A subclass lists its `names` and `bound` (`_plant_names()`, `_internal_names()` and its own), calls
+    `_layout()` with them and `_finish()` with the entries it keeps; its `build` writes its own entries into
+    `buf` (views `_col[name]`) and calls `_fill_plant`, `_fill_internal` (with the base's entries), `_fill_logs`
+    and `_clipped_buf`."""
 
     def __init__(self, plant: Any, base: Any, e0: float) -> None:
         unwrapped = plant.unwrapped
+        self.num_envs = int(getattr(plant, "num_envs", getattr(unwrapped, "num_envs", 1)))
         self.index = unwrapped.obs_index
         self.sensors = unwrapped.config.sensors
         p = unwrapped.config.params
@@ -94,7 +93,6 @@ class PlantObservation:
         self.e0 = e0
         self.base = base
         refs = ("x_ref", "dx_ref", "d2x_ref", "d3x_ref")
-        self._ref_cols = [self.index[k] for k in refs]
         # raw units mm, mm/s, ... -> SI (`OBS_TO_SI`), divided by A w^k
         self._ref_scale = np.array([OBS_TO_SI[name] / (_REF_AMPLITUDE * _REF_OMEGA**k) for k, name in enumerate(refs)])
 
@@ -115,33 +113,97 @@ class PlantObservation:
         self.bound = np.array(bounds)
         self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
 
-    def _plant_columns(self, raw: np.ndarray) -> list[np.ndarray]:
-        """error, x, (P1, P2, P_L), ref_0..3 of raw plant observations (N, n_raw) in float64."""
-        ix = self.index
-        e = raw[:, ix["error"]] * OBS_TO_SI["error"]
-        cols = [np.sign(e) * np.log10(1.0 + np.abs(e) / self.e0), raw[:, ix["x"]] * OBS_TO_SI["x"] / self.x_stroke]
+    def _layout(self, names: list[str], bounds: list[float]) -> None:
+        """Preallocate what `_fill` writes, for the full (not yet subset) entries `names`: an observation is
+        built in place in `buf` (N, len(names)) float64 and copied out as float32 once, so that each step costs a
+        few vectorised numpy calls instead of one per entry. `buf` is only ever read through the copy, so reusing
+        it across steps (and between a decision's observation and an episode's last one) is safe."""
+        n = self.num_envs
+        ix, si = self.index, OBS_TO_SI
+        # the linear plant entries (error in SI, x, P1, P2, a placeholder for P_L, ref_0..3) are raw * mul / div;
+        # dividing by 1.0 is exact, so each keeps the arithmetic of its formula (class docstring)
+        raws, muls, divs = ["error", "x"], [si["error"], si["x"]], [1.0, self.x_stroke]
         if self.sensors != "position":
-            p1, p2 = raw[:, ix["P1"]] * OBS_TO_SI["P1"] / self.P_s, raw[:, ix["P2"]] * OBS_TO_SI["P2"] / self.P_s
-            cols += [p1, p2, p1 - p2]
-        ref = raw[:, self._ref_cols] * self._ref_scale
-        return cols + [ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3]]
+            raws += ["P1", "P2", "P1"]
+            muls += [si["P1"], si["P2"], 0.0]
+            divs += [self.P_s, self.P_s, 1.0]
+        raws += ["x_ref", "dx_ref", "d2x_ref", "d3x_ref"]
+        muls += list(self._ref_scale)
+        divs += [1.0] * 4
+        self._lin_cols = np.array([ix[k] for k in raws])
+        self._lin_mul, self._lin_div = np.array(muls), np.array(divs)
+        self.buf = np.zeros((n, len(names)))
+        self._lin = self.buf[:, :len(raws)]
+        self._full_bound = np.array(bounds)
+        self._col = {name: self.buf[:, j] for j, name in enumerate(names)}
+        # the symlog entries (error, and the base's z3, de_hat, dde_hat) in one contiguous block, so that their
+        # log10 is one call on contiguous data, as each entry's own call was
+        self._log_names = ["error"] + (["z3", "de_hat", "dde_hat"] if "z3" in self._col else [])
+        self._log_dst = np.array([names.index(k) for k in self._log_names])
+        self._y = np.zeros((n, len(self._log_names)))
+        self._y_cols = [self._y[:, j] for j in range(len(self._log_names))]
+        if "z3" in self._col:
+            b = self.base
+            self._rate_cols = np.array([ix[k] for k in ("dx_ref", "d2x_ref")
+                                        + (("v", "a") if b.measured_rates else ())])
+            self._rate_mul = np.array([si[k] for k in ("dx_ref", "d2x_ref") + (("v", "a") if b.measured_rates
+                                                                                else ())])
+            w0 = b.eso.omega0
+            # the divisors of the formulas, each computed as in them (the base's gains and bounds are fixed)
+            self._z3_scale, self._de_scale, self._dde_scale = b.k1 * b.k2 * self.e0, self.e0 * w0, self.e0 * w0**2
+            self._alpha_min = b.alpha_min
+            self._alpha_span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
+            a1 = names.index("alpha_1")
+            self._alpha = self.buf[:, a1:a1 + 4]
 
-    def _internal_columns(self, raw: np.ndarray) -> list[np.ndarray]:
-        """z3, de_hat, dde_hat, dist, alpha_1..4 from the ESO-ARISE base's current state."""
-        ix, b = self.index, self.base
-        xd1, xd2 = raw[:, ix["dx_ref"]] * OBS_TO_SI["dx_ref"], raw[:, ix["d2x_ref"]] * OBS_TO_SI["d2x_ref"]
+    def _fill_plant(self, raw: np.ndarray) -> None:
+        """Write error (still in SI, its symlog comes in `_fill_logs`), x, (P1, P2, P_L), ref_0..3 of raw plant
+        observations (N, n_raw) into `buf`; float32 raw values meet float64 factors, which computes in float64."""
+        np.multiply(raw[:, self._lin_cols], self._lin_mul, out=self._lin)
+        np.divide(self._lin, self._lin_div, out=self._lin)
+        np.divide(self._col["error"], self.e0, out=self._y_cols[0])
+        if self.sensors != "position":
+            np.subtract(self._col["P1"], self._col["P2"], out=self._col["P_L"])
+
+    def _fill_internal(self, raw: np.ndarray) -> None:
+        """Write dist and alpha_1..4 into `buf` and the arguments of z3, de_hat, dde_hat's symlog into the log
+        block, from the ESO-ARISE base's current state."""
+        b = self.base
+        rates = raw[:, self._rate_cols] * self._rate_mul
         z = b.eso.z
-        v_hat, a_hat = ((raw[:, ix["v"]] * OBS_TO_SI["v"], raw[:, ix["a"]] * OBS_TO_SI["a"]) if b.measured_rates
-                        else (z[1], z[2]))
-        w0 = b.eso.omega0
+        v_hat, a_hat = (rates[:, 2], rates[:, 3]) if b.measured_rates else (z[1], z[2])
+        y = self._y_cols
+        np.divide(b.z3, self._z3_scale, out=y[1])
+        np.subtract(v_hat, rates[:, 0], out=y[2])
+        np.divide(y[2], self._de_scale, out=y[2])
+        np.subtract(a_hat, rates[:, 1], out=y[3])
+        np.divide(y[3], self._dde_scale, out=y[3])
         alpha = b.alpha_hat
-        span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
-        cols = [_symlog(b.z3 / (b.k1 * b.k2 * self.e0)), _symlog((v_hat - xd1) / (self.e0 * w0)),
-                _symlog((a_hat - xd2) / (self.e0 * w0**2)), alpha[:, 0] * z[3] / self.u_max]
-        return cols + list((2.0 * (alpha - b.alpha_min) / span - 1.0).T)
+        dist = self._col["dist"]
+        np.multiply(alpha[:, 0], z[3], out=dist)
+        np.divide(dist, self.u_max, out=dist)
+        out = self._alpha
+        np.subtract(alpha, self._alpha_min, out=out)
+        np.multiply(2.0, out, out=out)
+        np.divide(out, self._alpha_span, out=out)
+        np.subtract(out, 1.0, out=out)
 
-    def _clipped(self, cols: list[np.ndarray]) -> np.ndarray:
-        return np.clip(np.stack(cols, axis=1), -self.bound, self.bound).astype(np.float32)
+    def _fill_logs(self) -> None:
+        """symlog(y) = sign(y) log10(1 + abs(y)) of the log block into its entries: error = symlog(e / e0), which is
+        sign(e) log10(1 + abs(e) / e0) to the bit (abs(e) / e0 == abs(e / e0), and e / e0 is never 0 for e != 0)."""
+        y = self._y
+        sign = np.sign(y)
+        np.abs(y, out=y)
+        np.add(1.0, y, out=y)
+        np.log10(y, out=y)
+        np.multiply(sign, y, out=y)
+        self.buf[:, self._log_dst] = y
+
+    def _clipped_buf(self, keep: list[int] | None = None) -> np.ndarray:
+        """`buf` (its entries `keep`, if given) clipped to the bounds, as a new float32 array."""
+        buf = self.buf
+        np.clip(buf, -self._full_bound, self._full_bound, out=buf)
+        return (buf if keep is None else buf[:, keep]).astype(np.float32)
 
 
 #: the autoreset modes the task vector envs take (`ehss_gym.vector_env.AUTORESET_MODES`)

@@ -287,12 +287,15 @@ class DecisionWindow:
         """(N,) RMS of the command's high-pass part u_hf over the decision (0 before any command)."""
         return np.sqrt(self.sq_hf / np.maximum(self.n_u, 1.0))
 
-    def features(self, e0: float, du0: float, hf0: float) -> list[np.ndarray]:
-        """e_mean, e_rms, e_max, u_mean, u_rms, du_rms, hf_rms, saturated (module docstring), each (N,)."""
+    def features_into(self, out: np.ndarray, e0: float, du0: float, hf0: float) -> None:
+        """e_mean, e_rms, e_max, u_mean, u_rms, du_rms, hf_rms, saturated (module docstring) into the columns of
+        `out` (N, 8)."""
         ne, nu = np.maximum(self.n_e, 1.0), np.maximum(self.n_u, 1.0)
-        return [np.log10(1.0 + self.abs_e / ne / e0), np.log10(1.0 + np.sqrt(self.sq_e / ne) / e0),
-                np.log10(1.0 + self.max_e / e0), self.sum_u / nu, np.sqrt(self.sq_u / nu),
-                np.log10(1.0 + self.du_rms() / du0), np.log10(1.0 + self.hf_rms() / hf0), self.n_sat / nu]
+        for j, value in enumerate((np.log10(1.0 + self.abs_e / ne / e0), np.log10(1.0 + np.sqrt(self.sq_e / ne) / e0),
+                                   np.log10(1.0 + self.max_e / e0), self.sum_u / nu, np.sqrt(self.sq_u / nu),
+                                   np.log10(1.0 + self.du_rms() / du0), np.log10(1.0 + self.hf_rms() / hf0),
+                                   self.n_sat / nu)):
+            out[:, j] = value
 
     def new_decision(self, mask: np.ndarray) -> None:
         """Start a new decision for the envs in `mask` (the last command is kept for the first difference)."""
@@ -320,15 +323,23 @@ class GainObservation(PlantObservation):
         names += ["u", *internal, "e_mean", "e_rms", "e_max", "u_mean", "u_rms", "du_rms", "hf_rms", "saturated",
                   "a_w", "a_k"]
         bounds += [1.0, *internal_bounds] + [10.0] * 3 + [1.0] * 2 + [10.0] * 2 + [1.0] * 3
+        self._layout(names, bounds)
         self._finish(names, bounds)
+        first = names.index("e_mean")
+        self._features = self.buf[:, first:first + 8]
 
     def build(self, raw: np.ndarray, u: np.ndarray, window: DecisionWindow, action: np.ndarray) -> np.ndarray:
         """(N, n) float32 observation from raw plant observations (N, n_raw), the base's commands (N,), the
         decision's statistics and the actions in force (N, 2)."""
-        raw = np.asarray(raw, dtype=np.float64)
-        cols = self._plant_columns(raw) + [u] + self._internal_columns(raw)
-        cols += window.features(self.e0, self.du0, self.hf0) + [action[:, 0], action[:, 1]]
-        return self._clipped(cols)
+        col = self._col
+        self._fill_plant(raw)
+        np.copyto(col["u"], u)
+        self._fill_internal(raw)
+        window.features_into(self._features, self.e0, self.du0, self.hf0)
+        np.copyto(col["a_w"], action[:, 0])
+        np.copyto(col["a_k"], action[:, 1])
+        self._fill_logs()
+        return self._clipped_buf()
 
 
 class GainScheduleVectorEnv(TaskVectorEnv):

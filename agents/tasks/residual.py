@@ -334,6 +334,7 @@ class ResidualObservation(PlantObservation):
             more, more_bounds = self._internal_names()
             names += more
             bounds += more_bounds
+        self._layout(names, bounds)
         self._keep = None
         if config.observation == "feedforward":
             self._keep = [i for i, name in enumerate(names) if name not in FEEDBACK_ENTRIES]
@@ -345,17 +346,18 @@ class ResidualObservation(PlantObservation):
         """(N, n) float32 observation from raw plant observations (N, n_raw), base commands, previous
         residual actions, applied residuals r and the running mean squares of the command's high-frequency part
         (`CommandHighPass.mean_square`) (N,); the base's internal signals are read from its current state."""
-        raw = np.asarray(raw, dtype=np.float64)
-        cols = self._plant_columns(raw) + [u_base, a_prev]
+        col = self._col
+        self._fill_plant(raw)
+        np.copyto(col["u_base"], u_base)
+        np.copyto(col["a_prev"], a_prev)
         if self.shaped:
-            cols.append(r / self.scale)
+            np.divide(r, self.scale, out=col["r"])
         if self.tracks_hf:
-            cols.append(np.log10(1.0 + np.sqrt(hf_mean_square) / self.hf0))
+            np.copyto(col["hf_rms"], np.log10(1.0 + np.sqrt(hf_mean_square) / self.hf0))
         if self.internal:
-            cols += self._internal_columns(raw)
-        if self._keep is not None:
-            cols = [cols[i] for i in self._keep]
-        return self._clipped(cols)
+            self._fill_internal(raw)
+        self._fill_logs()
+        return self._clipped_buf(self._keep)
 
 
 class ResidualVectorEnv(TaskVectorEnv):
