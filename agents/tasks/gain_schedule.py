@@ -260,8 +260,14 @@ class DecisionWindow:
 
     def add_error(self, e: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Count the measured errors e [m] (N,) of the envs in `mask` (default all)."""
-        w = 1.0 if mask is None else mask.astype(np.float64)
         ae = np.abs(e)
+        if mask is None:  # the weight 1.0 of every env, whose products are ae itself
+            self.n_e += 1.0
+            self.abs_e += ae
+            self.sq_e += ae * ae
+            self.max_e = np.maximum(self.max_e, ae)
+            return
+        w = mask.astype(np.float64)
         self.n_e += w
         self.abs_e += w * ae
         self.sq_e += w * ae * ae
@@ -297,11 +303,13 @@ class DecisionWindow:
                                    self.n_sat / nu)):
             out[:, j] = value
 
-    def new_decision(self, mask: np.ndarray) -> None:
-        """Start a new decision for the envs in `mask` (the last command is kept for the first difference)."""
+    def new_decision(self, mask: np.ndarray | None = None) -> None:
+        """Start a new decision for the envs in `mask` (default all; the last command is kept for the first
+        difference)."""
+        envs = slice(None) if mask is None else mask
         for arr in (self.n_e, self.abs_e, self.sq_e, self.max_e, self.n_u, self.sum_u, self.sq_u, self.sq_du,
                     self.sq_hf, self.n_sat):
-            arr[mask] = 0.0
+            arr[envs] = 0.0
 
     def new_episode(self, mask: np.ndarray) -> None:
         """Start a new episode for the envs in `mask`."""
@@ -451,7 +459,7 @@ class GainScheduleVectorEnv(TaskVectorEnv):
         ended = terminated | truncated
         self._a = np.where(ended[:, None], 0.0, a)
         obs = self.observer.build(raw, u, self.window, self._a)
-        self.window.new_decision(np.ones(n, dtype=bool))
+        self.window.new_decision()
         obs, reward, terminated, truncated, info = self._finish(obs, reward, terminated, truncated, info, final_obs,
                                                                 final_info, reset_info)
         info["multipliers"] = multipliers
@@ -498,15 +506,19 @@ class GainSchedulePolicy:
         self.window = DecisionWindow(self.num_envs, unwrapped.config.dt)
         self._error_col = unwrapped.obs_index["error"]
         n = self.num_envs
+        # the decision phase of each env, or (`_sync`, while all envs share it) one int, as `ResidualPolicy`'s
         self._phase = np.zeros(n, dtype=np.int64)
+        self._sync: int | None = 0
         self._a = np.zeros((n, 2))
         self._started = np.zeros(n, dtype=bool)
+        self._all_started = False
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restart all envs (or those in `mask`) at their next `predict` call."""
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         self.base.reset(mask)
         self._started[mask] = False
+        self._all_started = False
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -515,27 +527,49 @@ class GainSchedulePolicy:
         single = obs.ndim == 1
         raw = obs.reshape(1, -1) if single else obs
         n = self.num_envs
-        start = ~self._started
+        start = np.zeros(n, dtype=bool) if self._all_started else ~self._started
         if episode_start is not None:
             start = start | np.asarray(episode_start, bool).reshape(n)
         self._started[:] = True
-        self._phase[start] = 0
-        self._a[start] = 0.0
-        self.window.new_episode(start)
-        self.window.add_error(measured_error(raw, self._error_col), ~start)
+        self._all_started = True
+        restart = bool(start.any())
+        if restart:
+            self._restart(start)
+        # with no env restarted every weight is 1
+        self.window.add_error(measured_error(raw, self._error_col), ~start if restart else None)
         action, _ = self.base.predict(raw, episode_start=start)
         u = np.asarray(action, dtype=np.float64).reshape(n)
-        decide = self._phase == 0
-        if decide.any():
-            gobs = self.observer.build(raw, u, self.window, self._a)
-            a, _ = self.actor.predict(gobs, deterministic=deterministic)
-            a = check_action(a, n)
-            self.base.set_multipliers(self.gains.multipliers(a), decide)
-            self._a = np.where(decide[:, None], a, self._a)
-            self.window.new_decision(decide)
+        if self._sync is None:
+            decide = self._phase == 0
+            if decide.any():
+                self._decide(raw, u, decide, deterministic)
+            self._phase = (self._phase + 1) % self.hold
+        else:
+            if self._sync == 0:
+                self._decide(raw, u, None, deterministic)
+            self._sync = (self._sync + 1) % self.hold
         self.window.add_command(u)
-        self._phase = (self._phase + 1) % self.hold
         return (action.reshape(1) if single else action.reshape(n, 1)), state
+
+    def _restart(self, mask: np.ndarray) -> None:
+        if mask.all():
+            self._sync = 0
+        else:
+            if self._sync is not None:
+                self._phase[:] = self._sync
+                self._sync = None
+            self._phase[mask] = 0
+        self._a[mask] = 0.0
+        self.window.new_episode(mask)
+
+    def _decide(self, raw: np.ndarray, u: np.ndarray, decide: np.ndarray | None, deterministic: bool) -> None:
+        """New gains for the envs in `decide` (None: all)."""
+        gobs = self.observer.build(raw, u, self.window, self._a)
+        a, _ = self.actor.predict(gobs, deterministic=deterministic)
+        a = check_action(a, self.num_envs)
+        self.base.set_multipliers(self.gains.multipliers(a), decide)
+        self._a = a if decide is None else np.where(decide[:, None], a, self._a)
+        self.window.new_decision(decide)
 
 
 def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) -> GainSchedulePolicy:

@@ -240,19 +240,32 @@ class AppliedResidual:
         self.max_step = config.rate_limit * dt if config.rate_limit > 0 else np.inf
         self.scale = config.scale
         self.value = np.zeros(num_envs)
+        self._gain = 1.0 - self.phi
+        # clip(x, -inf, inf) is x to the bit: without a rate limit the clip is left out
+        self._limited = config.rate_limit > 0
 
     def restart(self, mask: np.ndarray) -> None:
         """r = 0 for the envs in `mask` (new episodes)."""
-        self.value[mask] = 0.0
+        # a new array: the last one may be out as the env's info["residual"], or be the policy's held s a
+        self.value = np.where(mask, 0.0, self.value)
 
     def step(self, a: np.ndarray, active: np.ndarray) -> np.ndarray:
         """r for this plant step, from the held actions `a` (N,); envs not `active` get r = 0 (and restart)."""
-        target = self.scale * a
-        if self.shaped:
-            r = self.phi * self.value + (1.0 - self.phi) * target
-            target = self.value + np.clip(r - self.value, -self.max_step, self.max_step)
-        self.value = np.where(active, target, 0.0)
+        self.value = np.where(active, self._target(self.scale * a), 0.0)
         return self.value
+
+    def step_all(self, scaled: np.ndarray) -> np.ndarray:
+        """`step` with every env active, from the held actions already scaled (s a, (N,)), which a caller that
+        holds them between decisions computes once per decision."""
+        self.value = self._target(scaled)
+        return self.value
+
+    def _target(self, scaled: np.ndarray) -> np.ndarray:
+        if not self.shaped:
+            return scaled
+        r = self.phi * self.value + self._gain * scaled
+        step = r - self.value
+        return self.value + (np.clip(step, -self.max_step, self.max_step) if self._limited else step)
 
 
 def hf_hinge(high_pass: CommandHighPass, hf0: float, cap: float = 0.0) -> np.ndarray:
@@ -531,8 +544,13 @@ class ResidualPolicy:
         self.base = make_base(config, env)
         self.observer = ResidualObservation(env, self.base, config)
         n = self.num_envs
+        # the decision phase of each env, or (`_sync`, while all envs share it) one int: the evaluator starts them
+        # together, and holding a decision then costs no numpy call
         self._phase = np.zeros(n, dtype=np.int64)
+        self._sync: int | None = 0
         self._a = np.zeros(n)
+        self._scaled = np.zeros(n)  # s a of the held actions
+        self._no_start = np.zeros(n, dtype=bool)
         self.applied = AppliedResidual(config, unwrapped.config.dt, n)
         self.high_pass = CommandHighPass(unwrapped.config.dt, n, config.hf_tau)
 
@@ -541,8 +559,18 @@ class ResidualPolicy:
         if hasattr(self.base, "reset"):
             self.base.reset(mask)
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self._phase[mask] = 0
+        self._restart(mask)
+
+    def _restart(self, mask: np.ndarray) -> None:
+        if mask.all():
+            self._sync = 0
+        else:
+            if self._sync is not None:
+                self._phase[:] = self._sync
+                self._sync = None
+            self._phase[mask] = 0
         self._a[mask] = 0.0
+        self._scaled = self.applied.scale * self._a
         self.applied.restart(mask)
         self.high_pass.restart(mask)
 
@@ -553,23 +581,31 @@ class ResidualPolicy:
         single = obs.ndim == 1
         raw = obs.reshape(1, -1) if single else obs
         n = self.num_envs
-        start = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
-        self._phase[start] = 0
-        self._a[start] = 0.0
-        self.applied.restart(start)
-        self.high_pass.restart(start)
+        start = self._no_start if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+        if start.any():
+            self._restart(start)
         action, _ = self.base.predict(raw, episode_start=start)
         u_base = np.asarray(action, dtype=np.float64).reshape(n)
-        decide = self._phase == 0
-        if decide.any():
-            robs = self.observer.build(raw, u_base, self._a, self.applied.value, self.high_pass.mean_square)
-            a, _ = self.actor.predict(robs, deterministic=deterministic)
-            a = np.clip(np.asarray(a, dtype=np.float64).reshape(n), -1.0, 1.0)
-            self._a = np.where(decide, a, self._a)
-        self._phase = (self._phase + 1) % self.hold
-        r = self.applied.step(self._a, np.ones(n, dtype=bool))
+        if self._sync is None:
+            decide = self._phase == 0
+            if decide.any():
+                self._decide(raw, u_base, decide, deterministic)
+            self._phase = (self._phase + 1) % self.hold
+        else:
+            if self._sync == 0:
+                self._decide(raw, u_base, None, deterministic)
+            self._sync = (self._sync + 1) % self.hold
+        r = self.applied.step_all(self._scaled)
         u, _ = valve_command(u_base, r, self.high_pass, self.residual)
         return (u.reshape(1) if single else u.reshape(n, 1)), state
+
+    def _decide(self, raw: np.ndarray, u_base: np.ndarray, decide: np.ndarray | None, deterministic: bool) -> None:
+        """New actions for the envs in `decide` (None: all)."""
+        robs = self.observer.build(raw, u_base, self._a, self.applied.value, self.high_pass.mean_square)
+        a, _ = self.actor.predict(robs, deterministic=deterministic)
+        a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        self._a = a if decide is None else np.where(decide, a, self._a)
+        self._scaled = self.applied.scale * self._a
 
 
 def policy_from_submission(sb3_policy: Any, env: Any, metadata: dict[str, Any]) -> ResidualPolicy:
