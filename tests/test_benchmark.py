@@ -309,3 +309,27 @@ def test_network_policies_are_scored_on_one_torch_thread_and_the_count_restored(
     with one_torch_thread():
         assert torch.get_num_threads() == 1
     assert torch.get_num_threads() == 2
+
+
+def test_drive_records_each_episode_up_to_its_end_and_nothing_after():
+    """Envs that end at different steps (one failing first, two at their end times): each records its samples up to its
+    last and NaN after it, while the others go on being recorded."""
+    from ehss_gym.benchmark.runner import drive
+    from ehss_gym.vector_env import EHSSVectorEnv
+
+    class OneFullOpen:  # env 0 runs into the stroke end, the others get a zero command
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.array([[1.0], [0.0], [0.0]], dtype=np.float32), state
+
+    suite = tiny_suite(n=3, t1=1.0)
+    env = EHSSVectorEnv(num_envs=3, **suite.env_kwargs)
+    t_end = np.array([1.0, 0.2, 0.4])
+    tr = drive(env, OneFullOpen(), t_end, "one-full-open",
+               options={"scenario": [e["scenario"] for e in suite.entries]})
+    assert tr.failure.tolist() == ["stroke_end", "", ""] and 0 < tr.length[0] < 200
+    assert tr.length[1:].tolist() == [200, 400] and tr.steps_run == 400
+    assert np.isnan(tr.action[0]).all() and np.isfinite(tr.error[0]).all()
+    for j, command in enumerate((1.0, 0.0, 0.0)):
+        last = tr.length[j]
+        assert np.isfinite(tr.error[:last + 1, j]).all() and np.isnan(tr.error[last + 1:, j]).all()
+        assert (tr.action[1:last + 1, j] == command).all() and np.isnan(tr.action[last + 1:, j]).all()

@@ -114,7 +114,7 @@ class PlantObservation:
         self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
 
     def _layout(self, names: list[str], bounds: list[float]) -> None:
-        """Preallocate what `_fill` writes, for the full (not yet subset) entries `names`: an observation is
+        """Preallocate what the `_fill_*` methods write, for the full (not yet subset) entries `names`: an observation is
         built in place in `buf` (N, len(names)) float64 and copied out as float32 once, so that each step costs a
         few vectorised numpy calls instead of one per entry. `buf` is only ever read through the copy, so reusing
         it across steps (and between a decision's observation and an episode's last one) is safe."""
@@ -134,7 +134,8 @@ class PlantObservation:
         self._lin_mul, self._lin_div = np.array(muls), np.array(divs)
         self.buf = np.zeros((n, len(names)))
         self._lin = self.buf[:, :len(raws)]
-        self._full_bound = np.array(bounds)
+        self._high = np.array(bounds)
+        self._low = -self._high
         self._col = {name: self.buf[:, j] for j, name in enumerate(names)}
         # the symlog entries (error, and the base's z3, de_hat, dde_hat) in one contiguous block, so that their
         # log10 is one call on contiguous data, as each entry's own call was
@@ -202,7 +203,7 @@ class PlantObservation:
     def _clipped_buf(self, keep: list[int] | None = None) -> np.ndarray:
         """`buf` (its entries `keep`, if given) clipped to the bounds, as a new float32 array."""
         buf = self.buf
-        np.clip(buf, -self._full_bound, self._full_bound, out=buf)
+        np.clip(buf, self._low, self._high, out=buf)
         return (buf if keep is None else buf[:, keep]).astype(np.float32)
 
 

@@ -167,7 +167,11 @@ def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: i
     length = np.full(n, steps)
     failure = np.full(n, "", dtype=object)
     live = np.ones(n, dtype=bool)
+    all_live = True
     start = np.ones(n, dtype=bool)
+    t_last = t_end - 1e-9
+    # k dt >= t_last for some env exactly when it is for the earliest: until then no env reaches its end time
+    t_first = float(np.min(t_last))
     predict_s, k = 0.0, 0
     for k in range(1, steps + 1):
         tic = time.perf_counter()
@@ -178,13 +182,22 @@ def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: i
         predict_s += time.perf_counter() - tic
         start[:] = False
         obs, _, terminated, _, info = env.step(action)
-        err[k, live] = info["error"][live]
-        act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
+        if all_live:  # no mask to apply: the rows are written whole (the action cast to float64 as it is stored)
+            err[k] = info["error"]
+            act[k] = np.reshape(action, n)
+            if not (k * dt >= t_first or terminated.any()):
+                if progress is not None:
+                    progress(1)
+                continue
+        else:
+            err[k, live] = info["error"][live]
+            act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
         failed = live & terminated
         failure[failed] = _FAILURE_NAMES[info["failure_code"][failed]]
-        ended = failed | (live & (k * dt >= t_end - 1e-9))
+        ended = failed | (live & (k * dt >= t_last))
         length[ended] = k
         live &= ~ended
+        all_live = bool(live.all())
         if progress is not None:
             progress(1)
         if not live.any():

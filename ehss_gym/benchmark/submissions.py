@@ -134,16 +134,17 @@ class SubmittedPolicy:
         self.observation_space = policy.observation_space
         self.action_space = policy.action_space
         norm = metadata.get("obs_normalization")
-        self._norm = None if norm is None else (np.array(norm["mean"], dtype=np.float64),
-                                                np.array(norm["var"], dtype=np.float64),
-                                                float(norm["clip_obs"]), float(norm["epsilon"]))
+        # sqrt(var + epsilon) once: the same numbers VecNormalize computes on every call
+        self._norm = None if norm is None else (
+            np.array(norm["mean"], dtype=np.float64),
+            np.sqrt(np.array(norm["var"], dtype=np.float64) + float(norm["epsilon"])), float(norm["clip_obs"]))
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
         """The network input for `observation`: as VecNormalize (float32), or unchanged without statistics."""
         if self._norm is None:
             return observation
-        mean, var, clip, eps = self._norm
-        return np.clip((observation - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)
+        mean, std, clip = self._norm
+        return np.clip((observation - mean) / std, -clip, clip).astype(np.float32)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
