@@ -114,10 +114,10 @@ class PlantObservation:
         self.space = spaces.Box(-self.bound.astype(np.float32), self.bound.astype(np.float32), dtype=np.float32)
 
     def _layout(self, names: list[str], bounds: list[float]) -> None:
-        """Preallocate what the `_fill_*` methods write, for the full (not yet subset) entries `names`: an observation is
-        built in place in `buf` (N, len(names)) float64 and copied out as float32 once, so that each step costs a
-        few vectorised numpy calls instead of one per entry. `buf` is only ever read through the copy, so reusing
-        it across steps (and between a decision's observation and an episode's last one) is safe."""
+        """Preallocate what the `_fill_*` methods write, for the full (not yet subset) entries `names`: an
+        observation is built in place in `buf` (N, len(names)) float64 and copied out as float32 once, so that each
+        step costs a few vectorised numpy calls instead of one per entry. `buf` is only ever read through the copy,
+        so reusing it across steps (and between a decision's observation and an episode's last one) is safe."""
         n = self.num_envs
         ix, si = self.index, OBS_TO_SI
         # the linear plant entries (error in SI, x, P1, P2, a placeholder for P_L, ref_0..3) are raw * mul / div;
