@@ -106,11 +106,10 @@ def _libm(f, v: float) -> float:
         return math.inf
 
 
-@numba.njit(error_model="numpy")
 def _compiled_tanh(v: np.ndarray) -> np.ndarray:
-    out = np.empty_like(v)
-    for t in range(v.size):
-        out[t] = _tanh(v[t])
+    """The forward pass's own loop of tanh."""
+    out = v.copy()
+    _activate(out, ACTIVATIONS["Tanh"], 0.0, 0.0)
     return out
 
 
@@ -166,12 +165,16 @@ def test_tanh_is_within_1_ulp_of_the_true_value_and_2_of_glibc_s() -> None:
 
 
 def test_tanh_and_exp_are_the_arithmetic_s_not_the_compiler_s() -> None:
-    """The compiled loops (SIMD) give the same bits as Python running the same functions, float by float: the
-    result is that of IEEE double arithmetic, the same on every CPU."""
+    """The forward pass's compiled loops (SIMD) give the same bits as Python running the same functions, float by
+    float: the result is that of IEEE double arithmetic, the same on every CPU."""
     v = _samples(9, (-25.0, 25.0), (-746.0, 710.0))[::20]
-    for compiled, f in ((_compiled_tanh, _tanh), (_compiled_exp, _exp)):
-        python = np.array([f.py_func(a) for a in v])
-        assert np.array_equal(compiled(v), python, equal_nan=True)
+    python = {"Tanh": [_tanh.py_func(a) for a in v], "Sigmoid": [1.0 / (1.0 + _exp.py_func(-a)) for a in v],
+              "SiLU": [a / (1.0 + _exp.py_func(-a)) for a in v]}
+    for name, expected in python.items():
+        got = v.copy()
+        _activate(got, ACTIVATIONS[name], 0.0, 0.0)
+        assert np.array_equal(got, np.array(expected, dtype=np.float64), equal_nan=True), name
+    assert np.array_equal(_compiled_exp(v), np.array([_exp.py_func(a) for a in v]), equal_nan=True)
 
 
 WITH_PARAMETERS = [torch.nn.ELU(alpha=0.5), torch.nn.LeakyReLU(0.2), torch.nn.Softplus(beta=2.0, threshold=5.0)]
