@@ -14,7 +14,7 @@ from pathlib import Path
 
 def _throughput(args: argparse.Namespace) -> int:
     from .io import write_atomic, write_json
-    from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda
+    from .throughput import CUDA_SIZES, VECTOR_SIZES, format_markdown, run_bench, run_bench_cuda, run_forward_pass
 
     if args.device == "cuda":
         from .cuda import gpu_available
@@ -26,7 +26,10 @@ def _throughput(args: argparse.Namespace) -> int:
         result = run_bench_cuda(seconds=args.seconds, sizes=tuple(args.sizes or CUDA_SIZES),
                                 progress=not args.quiet)
     else:
+        from .benchmark.network import Network
+
         result = run_bench(seconds=args.seconds, sizes=tuple(args.sizes or VECTOR_SIZES), progress=not args.quiet)
+        result["forward_pass_us_per_env_step"] = run_forward_pass(Network, seconds=args.seconds)
     print(format_markdown(result))
     if args.json:
         write_json(args.json, result)

@@ -192,6 +192,35 @@ def run_breakdown(seconds: float = 3.0, progress: bool = True) -> dict[str, Any]
             "kernel_ns_per_env_step": ns["kernel"], "cartpole_ns_per_env_step": ns["cartpole"]}
 
 
+#: the forward-pass row (`run_forward_pass`): an SB3-like MLP policy, observations -> hidden layers of tanh -> action
+FORWARD_SIZES = (12, 64, 64, 1)
+#: envs of the forward-pass row: the large suites' batch
+FORWARD_ENVS = 128
+
+
+def run_forward_pass(network: Callable[..., Callable[[np.ndarray], np.ndarray]], seconds: float = 3.0) -> float:
+    """us per env-step of a network policy's forward pass at FORWARD_ENVS envs: `network(ops, low, high, squash)`
+    (`ehss_gym.benchmark.network.Network`, which the CLI passes: this core module imports nothing from the
+    benchmark wing) of an MLP of FORWARD_SIZES with random weights of SB3's scale and a squashed output, called on
+    FORWARD_ENVS observations at a time for about `seconds` (best of three rounds)."""
+    rng = np.random.default_rng(0)
+    ops: list[tuple[Any, ...]] = []
+    for k, m in zip(FORWARD_SIZES[:-1], FORWARD_SIZES[1:], strict=True):
+        if ops:
+            ops.append(("act", 2, 0.0, 0.0))  # Tanh's code in the network's ACTIVATIONS
+        bound = 1.0 / np.sqrt(k)  # torch.nn.Linear's default initialisation
+        ops.append(("dense", rng.uniform(-bound, bound, (k, m)), rng.uniform(-bound, bound, m)))
+    forward = network(ops, -np.ones(FORWARD_SIZES[-1]), np.ones(FORWARD_SIZES[-1]), True)
+    obs = rng.normal(size=(FORWARD_ENVS, FORWARD_SIZES[0])).astype(np.float32)
+
+    def run_block(k: int) -> None:
+        for _ in range(100):
+            forward(obs)
+    round_ = _timed_round(run_block, 100, FORWARD_ENVS)
+    round_(0.01)  # compiles, or loads the compiled pass from numba's cache
+    return 1e6 / max(round_(seconds / 3) for _ in range(3))
+
+
 def _machine() -> dict[str, Any]:
     return {"python": platform.python_version(), "processor": platform.machine(), "numpy": np.__version__,
             "gymnasium": gym.__version__, "ehss_gym": ehss_gym.__version__, "threads": max_threads()}
@@ -263,6 +292,12 @@ def format_markdown(result: dict[str, Any]) -> str:
             lines.append(f"| {key} | {value:.2f} | {tg.get(key, float('nan')):.1f} |")
     if "breakdown" in result:
         lines += _breakdown_markdown(result["breakdown"], q.get("vector1024_1thread_vs_cartpole_vector1024"))
+    if "forward_pass_us_per_env_step" in result:
+        hidden = ", ".join(str(m) for m in FORWARD_SIZES[1:-1])
+        lines += ["", f"Forward pass of a [{hidden}] tanh network, {FORWARD_ENVS} envs: "
+                  f"{result['forward_pass_us_per_env_step']:.2f} us per env-step (`ehss_gym.benchmark.network`, "
+                  f"one call for the {FORWARD_ENVS} observations of {FORWARD_SIZES[0]} entries; random weights; "
+                  "target: at most 1.5)."]
     m = result["machine"]
     lines += ["", f"Machine: Python {m['python']} on {m['processor']}, {m['threads']} threads, numpy "
               f"{m['numpy']}, gymnasium {m['gymnasium']}, ehss-gym {m['ehss_gym']}; "

@@ -44,6 +44,8 @@ def test_bench_cli_writes_json_and_markdown(tmp_path, capsys):
     # the saving is against the full task: blank on its own row, a number on the others
     assert rows["| EHSS-v0 (the full task)"].endswith("|  |")
     assert not rows["| without the external force"].endswith("|  |")
+    assert result["forward_pass_us_per_env_step"] > 0
+    assert "Forward pass of a [64, 64] tanh network, 128 envs: " in markdown
 
 
 def _columns(overrides):
