@@ -10,9 +10,10 @@ so an action depends only on the weights and on its own observation, not on the 
 policy's episodes reproduce to the bit wherever the plant's own do.
 
 tanh and exp are this module's own (`_tanh`, `_exp`), made of +, -, *, /, comparisons and exact scalings by powers
-of two, so that they give the same bits wherever IEEE doubles do, where libm's differ between C libraries; they
-are within 1 ulp of glibc's. The whole pass is one compiled call (`_forward`), whose loops the compiler turns into
-SIMD code without changing a bit: the lanes are independent outputs of one sum order, or independent elements.
+of two, so that they give the same bits wherever IEEE doubles do, where libm's differ between C libraries: exp is
+within 1 ulp of glibc's, tanh within 1 ulp of the true value (glibc's is up to 2 ulp off in 0.1 < |x| < 1). The
+whole pass is one compiled call (`_forward`), whose loops the compiler turns into SIMD code without changing a
+bit: the lanes are independent outputs of one sum order, or independent elements.
 
 The input is first rounded to float32, as SB3's `predict` rounds what the network saw in training; the float32
 weights are exact in float64. The result differs from torch's float32 forward pass by float32 rounding (about
@@ -72,7 +73,8 @@ def _pow2(k: int) -> float:
 def _exp_parts(x: float) -> tuple[float, float, int]:
     """(y, y_lo, k) with e^x = (y + y_lo) 2^k, y_lo what rounding y = 1 + p dropped, for finite x in
     [_EXP_MIN, _EXP_MAX] (e_exp.c's scheme, without branches so that a loop of it is SIMD)."""
-    kf = (x * _INV_LN2 + _ROUND) - _ROUND
+    shifted = x * _INV_LN2 + _ROUND
+    kf = shifted - _ROUND
     hi = x - kf * _LN2_HI
     lo = kf * _LN2_LO
     r = hi - lo
@@ -80,7 +82,9 @@ def _exp_parts(x: float) -> tuple[float, float, int]:
     c = r - rr * (_P1 + rr * (_P2 + rr * (_P3 + rr * (_P4 + rr * _P5))))
     p = (r * c / (2.0 - c) - lo) + hi
     y = 1.0 + p
-    return y, p - (y - 1.0), int(kf)
+    # k is in the low bits of `shifted`: read there, where a float-to-integer conversion has no SIMD form on AVX2
+    k = np.float64(shifted).view(np.int64) - np.float64(_ROUND).view(np.int64)
+    return y, p - (y - 1.0), k
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -103,8 +107,9 @@ def _exp(x: float) -> float:
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _tanh(x: float) -> float:
-    """tanh(x) in plain float64 arithmetic: within 1 ulp of libm's, and the same bits on every CPU. Both branches
-    are computed and one selected, so that a loop of it is SIMD."""
+    """tanh(x) in plain float64 arithmetic, the same bits on every CPU: within 1 ulp of the true value, and so of
+    glibc's beyond 0.1 < |x| < 1, where glibc's own is up to 2 ulp off. Both branches are computed and one selected,
+    so that a loop of it is SIMD."""
     a = min(abs(x), _TANH_ONE)
     a = a if x == x else 0.0
     s = a * a
