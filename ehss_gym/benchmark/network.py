@@ -175,24 +175,32 @@ def _activate(flat: np.ndarray, code: int, p: float, q: float) -> None:
 @numba.njit(cache=True, error_model="numpy")
 def _dense(x: np.ndarray, y: np.ndarray, weights: np.ndarray, w0: int, b0: int, n: int, k: int, m: int) -> None:
     """y[:n m] = the Linear layer of W^T (k, m) at weights[w0:] and b (m) at weights[b0:] of x[:n k], row-major."""
-    # the sums run in a fresh array, which the compiler knows aliases neither x nor the weights, indexed by loop
+    # the sums run in fresh arrays, which the compiler knows alias neither x nor the weights, indexed by loop
     # counters, which it knows are >= 0 (other indices get a wraparound select): only then is the inner loop SIMD
     wt = weights[w0:w0 + k * m].reshape(k, m)
     b = weights[b0:b0 + m]
     xs = x[:n * k].reshape(n, k)
     ys = y[:n * m].reshape(n, m)
-    out = np.empty(m)
-    for r in range(n):
+    out0 = np.empty(m)
+    out1 = np.empty(m)
+    # two rows at a time share each load of the weights and, in a narrow layer, run two chains of sums at once
+    for r0 in range(0, n, 2):
+        r1 = min(r0 + 1, n - 1)  # an odd last row makes a pair with itself
         for i in range(m):
-            out[i] = b[i]
+            out0[i] = b[i]
+            out1[i] = b[i]
         # j outside, i inside: each output keeps its own left-to-right sum while the loop over outputs, whose
         # lanes are independent, runs in SIMD registers without changing a bit
         for j in range(k):
-            xj = xs[r, j]
+            x0 = xs[r0, j]
+            x1 = xs[r1, j]
             for i in range(m):
-                out[i] += xj * wt[j, i]
+                w = wt[j, i]
+                out0[i] += x0 * w
+                out1[i] += x1 * w
         for i in range(m):
-            ys[r, i] = out[i]
+            ys[r0, i] = out0[i]
+            ys[r1, i] = out1[i]
 
 
 @numba.njit(cache=True, error_model="numpy")
