@@ -62,6 +62,9 @@ _TQ0, _TQ1, _TQ2 = 4.84406305325125486048e3, 2.23548839060100448583e3, 1.1281167
 # tanh(x) rounds to +-1 for |x| >= 19.1
 _TANH_ONE = 20.0
 
+# error_model="numpy" throughout: a float division by zero gives inf instead of raising, whose check would keep the
+# loops from SIMD; inline="always": a call per element would too
+
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _pow2(k: int) -> float:
