@@ -349,13 +349,21 @@ def _positive_int(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 1, "an integer >= 1")
 
 
+def _workers(text: str) -> int:
+    """--workers: an integer >= 1, or "auto" for the CPUs this process may run on."""
+    if text == "auto":
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return _parsed(text, int, lambda v: v >= 1, 'an integer >= 1 or "auto"')
+
+
 def _seed(text: str) -> int:
     return _parsed(text, int, lambda v: v >= 0, "an integer seed >= 0")
 
 
 def _add_run_options(parser: argparse.ArgumentParser, default_out: str | None, out_help: str) -> None:
     parser.add_argument("--out", default=default_out, help=f"output folder (default {out_help})")
-    parser.add_argument("--workers", type=_positive_int, default=1, help="processes or Ray tasks (default 1)")
+    parser.add_argument("--workers", type=_workers, default=1,
+                        help='processes or Ray tasks, or "auto" for one per CPU (default 1)')
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
                         help="local processes, or Ray (extra 'ray')")
     parser.add_argument("--ray-address", default=None,

@@ -2,6 +2,7 @@
 processes, Ray), resume from a checkpoint, failures, the CLI and the leaderboard files."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -102,6 +103,22 @@ def test_run_tasks_yields_each_result_with_its_task_s_index_and_raises_a_worker_
         list(backends.run_tasks(pow, [(2, 1)], workers=0))
     with pytest.raises(ValueError, match=r"backend must be one of \('local', 'ray'\), got 'dask'"):
         list(backends.run_tasks(pow, [(2, 1)], backend="dask"))
+
+
+def test_a_persistent_pool_keeps_its_workers_for_the_next_call_and_its_semantics():
+    # the evaluator's pool: a worker that imported torch for one zip keeps it for the next call
+    # (a pool starts its processes as it needs them: the same two, or fewer, over three calls, where pools of
+    # their own would have started at least one process each)
+    pids = set()
+    for _ in range(3):
+        pids |= {pid for _, pid in backends.run_tasks(os.getpid, [()] * 4, workers=2, persistent=True)}
+    assert os.getpid() not in pids and len(pids) <= 2
+    assert sorted(backends.run_tasks(pow, [(k,) for k in range(5)], workers=2, shared=(3,), persistent=True)) == [
+        (k, 3 ** k) for k in range(5)]
+    with pytest.raises(ZeroDivisionError, match="cannot be raised to a negative power"):
+        list(backends.run_tasks(pow, [(2, 1), (0.0, -1), (2, 2)], workers=2, persistent=True))
+    # after an error the pool still serves
+    assert sorted(backends.run_tasks(pow, [(2, 3)], workers=2, persistent=True)) == [(0, 8)]
 
 
 def test_an_interrupted_run_resumes_from_the_episodes_done(tmp_path, monkeypatch):

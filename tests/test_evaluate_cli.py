@@ -555,3 +555,11 @@ def test_train_refuses_an_unknown_env_first_writing_nothing(workdir, capsys):
     assert captured.err == (f"error: --env 'ehss_gym/EHSS-Nope-v0' is not a plant task id; expected one of "
                             f"{package.ENV_IDS}\n")
     assert captured.out == "" and not (workdir / "run").exists()
+
+
+def test_workers_auto_is_one_per_cpu_this_process_may_use():
+    from ehss_gym.cli import build_parser
+
+    for command in (["evaluate", "--policy", "pi", "--suite", "nominal"], ["leaderboard"]):
+        assert build_parser().parse_args([*command, "--workers", "auto"]).workers == len(os.sched_getaffinity(0))
+        assert build_parser().parse_args([*command, "--workers", "3"]).workers == 3

@@ -16,7 +16,8 @@ import os
 import re
 import socket
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed, wait
+from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from typing import Any, TypeVar
 
@@ -34,6 +35,9 @@ WORKER_PRELOAD = ("ehss_gym.benchmark.runner",)
 
 T = TypeVar("T")
 
+#: the local pools that `run_tasks(persistent=True)` keeps for the rest of the process, by size
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+
 
 def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[int]]:
     """Contiguous chunks of `indices`: `workers` of them, or of at most `chunk` indices each."""
@@ -44,8 +48,8 @@ def split(indices: Sequence[int], workers: int, chunk: int | None) -> list[list[
 
 
 def run_tasks(fn: Callable[..., T], tasks: Sequence[tuple[Any, ...]], workers: int = 1, backend: str = "local",
-              address: str | None = None, shared: tuple[Any, ...] = (), label: str = "--backend ray"
-              ) -> Iterator[tuple[int, T]]:
+              address: str | None = None, shared: tuple[Any, ...] = (), label: str = "--backend ray",
+              persistent: bool = False) -> Iterator[tuple[int, T]]:
     """Yield `(i, fn(*shared, *tasks[i]))` for every task, each as soon as it finishes.
 
     Args:
@@ -61,6 +65,10 @@ def run_tasks(fn: Callable[..., T], tasks: Sequence[tuple[Any, ...]], workers: i
         shared: arguments common to every task, put before each task's own; Ray puts them in its object store
             once.
         label: names the option in the message that the `ray` extra is missing.
+        persistent: keep the local pool (one per size) for the next call in this process instead of starting
+            one per call: the evaluator's, whose workers import torch for an SB3 zip (about 3 s a process, more
+            than scoring one zip on a small suite takes) and keep it for the next. Not for work whose processes
+            must start clean (training runs).
 
     An exception of `fn` is raised here as it was raised in the worker. Tasks not yet started are then
     cancelled (as when the caller stops iterating early); those running are waited for.
@@ -76,6 +84,22 @@ def run_tasks(fn: Callable[..., T], tasks: Sequence[tuple[Any, ...]], workers: i
     elif workers == 1:
         for i, args in enumerate(tasks):
             yield i, fn(*shared, *args)
+    elif persistent:
+        pool = _POOLS.get(workers)
+        if pool is None:
+            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context())
+        futures = {pool.submit(fn, *shared, *args): i for i, args in enumerate(tasks)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        except BrokenProcessPool:
+            del _POOLS[workers]  # a worker died: the next call starts a new pool
+            raise
+        finally:
+            # this call's tasks only: those not started are cancelled, those running waited for
+            for future in futures:
+                future.cancel()
+            wait(futures)
     else:
         pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=worker_context())
         try:
@@ -115,7 +139,8 @@ def run_chunks(suite: Suite, policy: str, chunks: list[list[int]], workers: int 
     fn = run_episodes
     if on_steps is not None and workers == 1 and backend == "local":
         fn = partial(run_episodes, progress=on_steps)
-    for _, episodes in run_tasks(fn, [(policy, part) for part in chunks], workers, backend, address, (suite,)):
+    for _, episodes in run_tasks(fn, [(policy, part) for part in chunks], workers, backend, address, (suite,),
+                                 persistent=True):
         yield episodes
 
 
