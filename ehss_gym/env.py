@@ -207,7 +207,11 @@ class EHSSEnv(gym.Env[np.ndarray, np.ndarray]):
         b = self._batch
         b.rngs[0] = self.np_random
         b.load(0, options)
-        b.run(1, reset=1.0)
+        # the reset through the step's machine code (its env has the reset flag set), not the batch's kernel: the
+        # single env compiles (or loads) one kernel, not two of the same physics
+        b.reset_flags[0] = 1.0
+        self._step_kernel(b.obs[0], 0.0)
+        b.reset_flags[0] = 0.0
         out = self._out.tolist()
         info = {key: out[row] for key, row in L.INFO_ROWS}
         info.update(b.reset_info(0))
