@@ -35,6 +35,12 @@ def _throughput(args: argparse.Namespace) -> int:
     return 0
 
 
+def _coldstart(args: argparse.Namespace) -> int:
+    from .coldstart import run
+
+    return run(args)
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from .benchmark.reproduce import reproduce
 
@@ -377,6 +383,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/throughput.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.set_defaults(func=_throughput)
+    from .coldstart import build_parser as coldstart_parser
+
+    cold = sub.add_parser("coldstart", parents=[coldstart_parser(add_help=False)],
+                          help="the first make + reset + step of a fresh process, with numba's cache empty (cold) "
+                               "and filled (warm), for the single, vector and threaded vector env")
+    cold.set_defaults(func=_coldstart)
     rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
     rep.add_argument("--out", default="results/paper", help="output folder")
     rep.add_argument("--duration-scale", type=_fraction, default=1.0,
