@@ -24,15 +24,17 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Callable
 
 import numba
 import numpy as np
+from numba.core import event
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from . import physics, signals
 from .layout import N_OUT, In, Out
-from .targets import NRT_OFF, compile_for, cpu_jit
+from .targets import NRT_OFF, compile_for, cpu_jit, keyed_cache
 
 # numba's own choice would be OpenMP where libgomp is found, whose threads spin while they wait: on a busy machine
 # (measured on 2 shared cores) that made 2 threads 5x slower than one, where workqueue's gave 1.4x faster. Only if
@@ -76,12 +78,13 @@ def run_threads(buf, sig, obs, mode, scr):
 
 @numba.njit(cache=True, **NRT_OFF)
 def step_one(buf, sig, scr, obs, action):
-    """Step env 0 (`run` with mode 0 on a batch of one, whose reset flag is clear) with the normalised valve
-    command `action`, writing its observation into the 1-D float32 array `obs`; returns its outputs as one flat
-    tuple: reward, terminated, truncated, failure code, clipped, then the info rows buf[Out.t:N_OUT, 0], flags as
-    bools. The single env's step: the action as an argument and the outputs as Python objects spare it writing
-    the one and reading and converting the others itself; the observation into an array of the caller's, so that
-    it hands out a fresh array without copying one; one flat tuple, since each tuple boxed costs about 30 ns."""
+    """Step env 0 with the normalised valve command `action` (or reset it, if its reset flag is set: `run` with
+    mode 0 on a batch of one), writing its observation into the 1-D float32 array `obs`; returns its outputs as
+    one flat tuple: reward, terminated, truncated, failure code, clipped, then the info rows buf[Out.t:N_OUT, 0],
+    flags as bools. The single env's step, and its reset (so that it compiles one kernel): the action as an
+    argument and the outputs as Python objects spare it writing the one and reading and converting the others
+    itself; the observation into an array of the caller's, so that it hands out a fresh array without copying
+    one; one flat tuple, since each tuple boxed costs about 30 ns."""
     buf[In.action, 0] = action
     _run_env(buf, sig, obs[None, :], 0, 0, scr[0, 3, :5], scr[0, :3])
     return (buf[Out.reward, 0], buf[Out.terminated, 0] != 0.0, buf[Out.truncated, 0] != 0.0,
@@ -95,6 +98,32 @@ def all_finite(x):
         if not math.isfinite(value):
             return False
     return True
+
+
+# the drivers hold the physics' machine code: their cached code is keyed on its source files too
+keyed_cache(run)
+keyed_cache(run_threads)
+keyed_cache(step_one)
+
+
+class _CompileNotice(event.Listener):
+    """A line on stderr when numba starts compiling one of the drivers, not when it loads one from its cache:
+    the first use of a kernel (per cache: ehss_gym/__pycache__, or NUMBA_CACHE_DIR) waits that long in
+    silence otherwise."""
+
+    def on_start(self, ev: event.Event) -> None:
+        dispatcher = ev.data["dispatcher"]
+        if dispatcher in (run, run_threads, step_one):
+            print(f"ehss_gym: compiling the plant kernel {dispatcher.__name__} (numba, {COMPILE_SECONDS} on "
+                  "first use; cached afterwards)...", file=sys.stderr, flush=True)
+
+    def on_end(self, ev: event.Event) -> None:
+        pass
+
+
+#: how long a driver compiles on an idle 2-core machine, as the notice says
+COMPILE_SECONDS = "about 10 s"
+event.register("numba:compile", _CompileNotice())
 
 
 def scratch(n: int) -> np.ndarray:

@@ -3,9 +3,9 @@
 Plain Python functions, the one source of the simulation: `ehss_gym.kernel` compiles them with numba.njit for
 the CPU and `ehss_gym.cuda` as numba-cuda device functions (`ehss_gym.targets.compile_for`), so they use only
 what both targets compile (the math module, scalar arithmetic, array indexing; scratch arrays come from the
-caller). numba's on-disk cache keys a compiled function on its own source file only, and the kernel's drivers
-inline these functions: after editing this file (or signals.py) without touching kernel.py, delete the
-`__pycache__/*.nbi` and `*.nbc` files, or the drivers keep the old physics. What follows describes the model.
+caller). numba's on-disk cache keys a compiled function on its own source file only, while the kernel's drivers
+hold these functions' code: `targets.keyed_cache` keys them on this file, signals.py and layout.py too, so that
+an edit here compiles them anew rather than loading the old physics. What follows describes the model.
 
 Integration: fixed-step RK4, `n_sub` substeps per control period, so step edges coincide with control
 sample edges and the zero-order-held valve command is smooth inside every step. The external force is a

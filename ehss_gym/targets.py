@@ -8,9 +8,24 @@ calls CPU code and the CUDA copy device code, from the same source lines, with n
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from types import FunctionType
 from typing import Any
+
+#: the source files whose code the compiled kernels are made of (a driver inlines the physics, which inlines the
+#: signals and freezes the layout's rows as constants)
+SOURCE_FILES = ("physics.py", "signals.py", "layout.py", "targets.py")
+
+
+def _source_digest() -> str:
+    here = Path(__file__).parent
+    return hashlib.sha256(b"".join((here / name).read_bytes() for name in SOURCE_FILES)).hexdigest()
+
+
+#: a digest of SOURCE_FILES' contents, part of every cached kernel's key (`keyed_cache`)
+SOURCE_DIGEST = _source_digest()
 
 
 def compile_for(functions: Iterable[Callable], jit: Callable[[FunctionType], Any],
@@ -50,11 +65,30 @@ def _nrt_off() -> dict[str, bool]:
 NRT_OFF = _nrt_off()
 
 
+def keyed_cache(dispatcher: Any) -> Any:
+    """`dispatcher` (numba.njit(cache=True), not compiled yet) with its on-disk cache keyed on SOURCE_DIGEST too.
+
+    numba keys a cached function on its own bytecode, and checks only its own file's time stamp: a driver in
+    kernel.py would load stale machine code after an edit of physics.py or signals.py, whose code it holds. With
+    the digest in the key, it compiles anew instead. Through numba's private cache class (numba 0.68's); a numba
+    without it keeps its own key."""
+    from numba.core.caching import FunctionCache
+
+    class _Keyed(FunctionCache):
+        def _index_key(self, sig, codegen):
+            return super()._index_key(sig, codegen) + (SOURCE_DIGEST,)
+
+    if type(getattr(dispatcher, "_cache", None)) is FunctionCache:
+        dispatcher._cache = _Keyed(dispatcher.py_func)
+    return dispatcher
+
+
 def cpu_jit(inline: Iterable[str] = ()) -> Callable[[FunctionType], Any]:
-    """`numba.njit` (cached, without reference counting: the physics allocates nothing, see `ehss_gym.kernel`)
-    for `compile_for`, inlining the functions named in `inline` into their callers (numba's IR inlining: the hot
-    path stays one function with its values in registers)."""
+    """`numba.njit` (cached under `keyed_cache`, without reference counting: the physics allocates nothing, see
+    `ehss_gym.kernel`) for `compile_for`, inlining the functions named in `inline` into their callers (numba's IR
+    inlining: the hot path stays one function with its values in registers)."""
     import numba
 
     names = set(inline)
-    return lambda f: numba.njit(cache=True, **NRT_OFF, inline="always" if f.__name__ in names else "never")(f)
+    return lambda f: keyed_cache(numba.njit(cache=True, **NRT_OFF,
+                                            inline="always" if f.__name__ in names else "never")(f))
