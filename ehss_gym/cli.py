@@ -212,6 +212,7 @@ def _load_kernel(quiet: bool, threads: bool = False) -> None:
         timer = threading.Timer(1.0, lambda: print(KERNEL_NOTICE, file=sys.stderr, flush=True))
         timer.daemon = True
         timer.start()
+    kernel.COMPILE_NOTICE = False  # this one, not the library's as well
     try:
         for n in sizes:
             env = EHSSVectorEnv(num_envs=n)
@@ -219,6 +220,7 @@ def _load_kernel(quiet: bool, threads: bool = False) -> None:
             env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
             env.close()
     finally:
+        kernel.COMPILE_NOTICE = True
         if timer is not None:
             timer.cancel()
 

@@ -14,7 +14,7 @@ envs (env-outer, substeps inner, each env in registers) costs about a microsecon
 task, Python side included (results/throughput.md). Each env is integrated independently, with its own number
 of substeps, so a batch result never depends on the others, nor on how many threads share the batch.
 
-The kernels and the physics they inline are compiled without numba's reference counting (`targets.NRT_OFF`): they
+The kernels and the physics they call are compiled without numba's reference counting (`targets.NRT_OFF`): they
 allocate nothing (the caller hands in the scratch, `scratch`), and the counting of every array view they take
 (a signal, a scratch row) cost an atomic increment and decrement each, about a quarter of a single env's kernel
 call on 2 shared cores (a perf profile: 23 % of its samples in NRT_incref/NRT_decref).
@@ -43,7 +43,7 @@ from .targets import NRT_OFF, compile_for, cpu_jit, keyed_cache
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
-_run_env = compile_for(physics.SOURCE, cpu_jit(physics.INLINE), signals.CPU)["_run_env"]
+_run_env = compile_for(physics.SOURCE, cpu_jit(), signals.CPU)["_run_env"]
 
 _N_INFO = N_OUT - Out.t
 #: where the info rows start in `step_one`'s output tuple
@@ -113,7 +113,7 @@ class _CompileNotice(event.Listener):
 
     def on_start(self, ev: event.Event) -> None:
         dispatcher = ev.data["dispatcher"]
-        if dispatcher in (run, run_threads, step_one):
+        if COMPILE_NOTICE and dispatcher in (run, run_threads, step_one):
             print(f"ehss_gym: compiling the plant kernel {dispatcher.__name__} (numba, {COMPILE_SECONDS} on "
                   "first use; cached afterwards)...", file=sys.stderr, flush=True)
 
@@ -121,6 +121,8 @@ class _CompileNotice(event.Listener):
         pass
 
 
+#: whether the notice is printed (`ehss_gym.cli` says it in its own words before it loads the kernels)
+COMPILE_NOTICE = True
 #: how long a driver compiles on an idle 2-core machine, as the notice says
 COMPILE_SECONDS = "about 10 s"
 event.register("numba:compile", _CompileNotice())

@@ -266,6 +266,5 @@ def _run_env(buf, sig, obs, mode, i, ref, w):
     buf[Out.clipped, i] = clipped
 
 
-#: the shared source, in call order; the names `kernel` inlines into its drivers
+#: the shared source, in call order
 SOURCE = (_rhs, _gauss, _splitmix, _measure, _put, _observe, _reset_env, _run_env)
-INLINE = ("_rhs", "_measure", "_put", "_observe", "_reset_env", "_run_env")

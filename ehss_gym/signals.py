@@ -230,7 +230,7 @@ def signal_jet(p: np.ndarray, t: float, out: np.ndarray, m: int, w: np.ndarray) 
 #: the signal functions of the one physics source (`ehss_gym.targets`), compiled here for the CPU and by
 #: `ehss_gym.cuda` for CUDA
 SOURCE = (_envelope, signal_value, signal_jet)
-CPU = compile_for(SOURCE, cpu_jit(inline=["signal_jet"]))
+CPU = compile_for(SOURCE, cpu_jit())
 _envelope, signal_value, signal_jet = CPU["_envelope"], CPU["signal_value"], CPU["signal_jet"]
 
 

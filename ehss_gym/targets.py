@@ -14,8 +14,8 @@ from pathlib import Path
 from types import FunctionType
 from typing import Any
 
-#: the source files whose code the compiled kernels are made of (a driver inlines the physics, which inlines the
-#: signals and freezes the layout's rows as constants)
+#: the source files whose code the compiled kernels are made of (a driver links the physics, which calls the signals,
+#: and freezes the layout's rows as constants)
 SOURCE_FILES = ("physics.py", "signals.py", "layout.py", "targets.py")
 
 
@@ -83,12 +83,14 @@ def keyed_cache(dispatcher: Any) -> Any:
     return dispatcher
 
 
-def cpu_jit(inline: Iterable[str] = ()) -> Callable[[FunctionType], Any]:
+def cpu_jit() -> Callable[[FunctionType], Any]:
     """`numba.njit` (cached under `keyed_cache`, without reference counting: the physics allocates nothing, see
-    `ehss_gym.kernel`) for `compile_for`, inlining the functions named in `inline` into their callers (numba's IR
-    inlining: the hot path stays one function with its values in registers)."""
+    `ehss_gym.kernel`) for `compile_for`.
+
+    Each function is compiled once, as a function of its own, and LLVM inlines it into its callers as it sees
+    fit. Not numba's IR inlining (inline="always"): that types an inlined body anew at every call site, and
+    inlining the physics into each driver made 3/4 of a cold start (~27 s of ~36 s for the single env on an idle
+    2-core machine, again for each of the vector env's two drivers), for no faster step."""
     import numba
 
-    names = set(inline)
-    return lambda f: keyed_cache(numba.njit(cache=True, **NRT_OFF,
-                                            inline="always" if f.__name__ in names else "never")(f))
+    return lambda f: keyed_cache(numba.njit(cache=True, **NRT_OFF)(f))
