@@ -172,7 +172,7 @@ def _study(args: argparse.Namespace) -> int:
     return run_study(args.name, args.args)
 
 
-KERNEL_NOTICE = "compiling the plant kernel (numba: about 15 s on first use, cached afterwards)..."
+KERNEL_NOTICE = "compiling the plant kernel (numba: about 10 s on first use, cached afterwards)..."
 
 
 def kernel_cached(dispatcher: object) -> bool | None:
@@ -193,7 +193,7 @@ def kernel_cached(dispatcher: object) -> bool | None:
 
 def _load_kernel(quiet: bool, threads: bool = False) -> None:
     """Load the plant kernel into this process before the first episode, once the arguments have been checked:
-    from numba's cache (about a second), or compiled (about 15 s, minutes on a busy machine; cached afterwards)
+    from numba's cache (about a second), or compiled (about 10 s, a minute on a busy machine; cached afterwards)
     after a line saying so, since no bar moves meanwhile. `threads`: batches of more than `kernel.BLOCK` envs
     will run (the threaded kernel too). Where the cache cannot be read, the line comes if loading takes over a
     second. Local workers then load the code this cached."""

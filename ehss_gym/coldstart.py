@@ -94,9 +94,9 @@ def _span(values: Sequence[float], digits: int) -> str:
 
 def format_markdown(results: dict[str, dict[str, list[dict]]]) -> str:
     """A markdown table: per case and start, the first make + reset + step [s] (make / reset / step apart), the
-    child's CPU time and peak memory, ranges over the runs."""
-    lines = ["| case | start | runs | make + reset + step [s] | make [s] | reset [s] | step [s] | CPU [s] | "
-             "RSS [MB] |", "|---|---|---|---|---|---|---|---|---|"]
+    imports before them, the child's CPU time and peak memory, ranges over the runs."""
+    lines = ["| case | start | runs | make + reset + step [s] | make [s] | reset [s] | step [s] | import [s] | "
+             "CPU [s] | RSS [MB] |", "|---|---|---|---|---|---|---|---|---|---|"]
     for case, starts in results.items():
         for start, runs in starts.items():
             if not runs:
@@ -105,7 +105,7 @@ def format_markdown(results: dict[str, dict[str, list[dict]]]) -> str:
             first = [r["make"] + r["reset"] + r["step"] for r in runs]
             lines.append(f"| {case}: `{CASES[case]}` | {start} | {len(runs)} | {_span(first, 2)} | "
                          f"{_span(col['make'], 2)} | {_span(col['reset'], 2)} | {_span(col['step'], 4)} | "
-                         f"{_span(col['cpu'], 1)} | {_span(col['rss_mb'], 0)} |")
+                         f"{_span(col['import'], 2)} | {_span(col['cpu'], 1)} | {_span(col['rss_mb'], 0)} |")
     return "\n".join(lines) + "\n"
 
 

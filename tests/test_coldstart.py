@@ -25,9 +25,9 @@ def test_table_gives_ranges_over_the_runs():
     assert len(table) == 4 and table[0].startswith("| case | start |")
     cells = [cell.strip() for cell in table[2].split("|")[1:-1]]
     assert cells == ["single: `gym.make('ehss_gym/EHSS-v0')`", "cold", "1", "3.00", "1.00", "2.00", "0.0010",
-                     "4.0", "300"]
-    assert [cell.strip() for cell in table[3].split("|")[3:9]] == ["2", "2.50-3.00", "0.50-1.00", "2.00",
-                                                                   "0.0010", "3.0-4.0"]
+                     "0.50", "4.0", "300"]
+    assert [cell.strip() for cell in table[3].split("|")[3:10]] == ["2", "2.50-3.00", "0.50-1.00", "2.00",
+                                                                    "0.0010", "0.50", "3.0-4.0"]
 
 
 def test_a_warm_run_times_each_phase_of_a_fresh_process():
