@@ -390,3 +390,52 @@ def test_reference_counting_is_off_where_numba_offers_it_and_left_on_where_not(m
     assert targets._nrt_off() == {"_nrt": False}  # numba 0.68 has the private option
     monkeypatch.setattr(numba.core.cpu, "CPUTargetOptions", type("WithoutNrt", (), {}))
     assert targets._nrt_off() == {}
+
+
+def test_compile_notice_names_the_driver_numba_compiles_and_only_that(capsys, monkeypatch):
+    """The notice rides on numba's compile event, which numba sends only when it compiles (not when it loads
+    from its cache); a physics function compiling, or the command line's own notice, keep it quiet."""
+    from numba.core import event
+
+    from ehss_gym import kernel
+
+    def compile_event(dispatcher):
+        with event.trigger_event("numba:compile", data={"dispatcher": dispatcher, "args": (), "return_type": None}):
+            pass
+
+    compile_event(kernel.step_one)
+    assert capsys.readouterr().err.startswith("ehss_gym: compiling the plant kernel step_one (numba, about")
+    compile_event(kernel._run_env)
+    monkeypatch.setattr(kernel, "COMPILE_NOTICE", False)
+    compile_event(kernel.run)
+    assert capsys.readouterr().err == ""
+
+
+def test_a_warm_start_loads_the_kernel_without_a_notice():
+    import subprocess
+    import sys
+
+    env = EHSSEnv()  # fills numba's cache, if need be
+    env.reset(seed=0)
+    script = "import ehss_gym; env = ehss_gym.EHSSEnv(); env.reset(seed=0); env.step(env.action_space.sample())"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert done.stderr == ""
+
+
+def test_the_cache_key_of_the_drivers_holds_the_physics_source():
+    """numba's key (bytecode of the function itself) plus a digest of the files whose code the drivers hold, so
+    that an edit of the physics alone does not load stale drivers."""
+    import hashlib
+    from pathlib import Path
+
+    from numba.core.caching import FunctionCache
+
+    from ehss_gym import kernel, targets
+
+    package = Path(targets.__file__).parent
+    digest = hashlib.sha256(b"".join((package / name).read_bytes() for name in targets.SOURCE_FILES)).hexdigest()
+    for dispatcher in (kernel.run, kernel.run_threads, kernel.step_one, kernel._run_env):
+        codegen = dispatcher.targetctx.codegen()
+        key = dispatcher._cache._index_key(None, codegen)
+        assert key == FunctionCache(dispatcher.py_func)._index_key(None, codegen) + (digest,)
+    assert {"physics.py", "signals.py", "layout.py"} <= set(targets.SOURCE_FILES)
