@@ -1,6 +1,6 @@
 """Cold and warm start: the first make + reset + step of a fresh process, with numba's cache empty, then filled.
 
-Each case runs in fresh subprocesses (`python -m ehss_gym.coldstart --child CASE`) whose NUMBA_CACHE_DIR is a
+Each case runs in fresh subprocesses (`_CHILD`) whose NUMBA_CACHE_DIR is a
 temporary directory of that case alone: the first run finds it empty and compiles every kernel it uses (cold),
 the next ones load them (warm). Wall times are of the steps inside the child; CPU time is the child's whole
 (user + system), the fairer figure on a shared machine. Usage: `python -m ehss_gym.coldstart [--markdown PATH]`.
@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 #: case -> what its first use builds (`_make`): the single env, the vector env on the calling thread, and the
@@ -40,13 +41,20 @@ def _make(case: str) -> Any:
     return ehss_gym.EHSSVectorEnv(num_envs=65, num_threads=2)
 
 
-def _child(case: str) -> dict[str, float]:
-    """Time the first import, make, reset and step of `case` in this process (which must be fresh)."""
-    t0 = time.perf_counter()
-    import gymnasium  # noqa: F401  (the imports a user's first line makes, timed apart)
-    import numpy as np
+#: a measured process: the imports a user's first line makes, timed before anything of ehss_gym is loaded, then
+#: `_child`
+_CHILD = """import time
+t0 = time.perf_counter()
+import gymnasium, numpy, ehss_gym
+t1 = time.perf_counter()
+from ehss_gym.coldstart import _child
+_child({case!r}, t1 - t0)
+"""
 
-    import ehss_gym  # noqa: F401
+
+def _child(case: str, import_seconds: float) -> None:
+    """Print, as JSON, the times of the first make, reset and step of `case` in this fresh process."""
+    import numpy as np
 
     t1 = time.perf_counter()
     env = _make(case)
@@ -56,18 +64,21 @@ def _child(case: str) -> dict[str, float]:
     env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
     t4 = time.perf_counter()
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    return {"import": t1 - t0, "make": t2 - t1, "reset": t3 - t2, "step": t4 - t3, "total": t4 - t0,
-            "cpu": usage.ru_utime + usage.ru_stime, "rss_mb": usage.ru_maxrss / 1024}
+    print(json.dumps({"import": import_seconds, "make": t2 - t1, "reset": t3 - t2, "step": t4 - t3,
+                      "total": import_seconds + t4 - t1, "cpu": usage.ru_utime + usage.ru_stime,
+                      "rss_mb": usage.ru_maxrss / 1024}))
 
 
 def run_case(case: str, cache_dir: str | None) -> dict[str, float]:
     """`case`'s first make + reset + step in a fresh Python process with NUMBA_CACHE_DIR = `cache_dir` (None: the
     caller's environment as it is). The child's own stderr (numba's compile notice) passes through."""
     env = dict(os.environ)
+    # the child imports this very ehss_gym, wherever the caller's working directory is
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parents[1]), env.get("PYTHONPATH")]))
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
-    done = subprocess.run([sys.executable, "-m", "ehss_gym.coldstart", "--child", case], env=env,
-                          stdout=subprocess.PIPE, text=True, check=True)
+    done = subprocess.run([sys.executable, "-c", _CHILD.format(case=case)], env=env, stdout=subprocess.PIPE,
+                          text=True, check=True)
     return json.loads(done.stdout.splitlines()[-1])
 
 
@@ -119,15 +130,11 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     parser.add_argument("--warm-only", action="store_true",
                         help="no cold run: warm runs on the current numba cache (which must hold the kernels)")
     parser.add_argument("--markdown", metavar="PATH", help="also write the table there")
-    parser.add_argument("--child", choices=sorted(CASES), help=argparse.SUPPRESS)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    """Measure (or, with --child, be one measured process) and print the table; `ehss-gym coldstart` too."""
-    if args.child:
-        print(json.dumps(_child(args.child)))
-        return 0
+    """Measure and print the table (`ehss-gym coldstart` too)."""
     if args.warm_runs < (1 if args.warm_only else 0):
         raise SystemExit(f"--warm-runs must be at least {1 if args.warm_only else 0}, got {args.warm_runs}")
     table = format_markdown(measure(args.cases, args.warm_runs, cold=not args.warm_only))
