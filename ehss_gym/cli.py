@@ -38,6 +38,12 @@ def _throughput(args: argparse.Namespace) -> int:
     return 0
 
 
+def _coldstart(args: argparse.Namespace) -> int:
+    from .coldstart import run
+
+    return run(args)
+
+
 def _reproduce(args: argparse.Namespace) -> int:
     from .benchmark.reproduce import reproduce
 
@@ -169,7 +175,7 @@ def _study(args: argparse.Namespace) -> int:
     return run_study(args.name, args.args)
 
 
-KERNEL_NOTICE = "compiling the plant kernel (numba: about 15 s on first use, cached afterwards)..."
+KERNEL_NOTICE = "compiling the plant kernel (numba: about 10 s on first use, cached afterwards)..."
 
 
 def kernel_cached(dispatcher: object) -> bool | None:
@@ -190,7 +196,7 @@ def kernel_cached(dispatcher: object) -> bool | None:
 
 def _load_kernel(quiet: bool, threads: bool = False) -> None:
     """Load the plant kernel into this process before the first episode, once the arguments have been checked:
-    from numba's cache (about a second), or compiled (about 15 s, minutes on a busy machine; cached afterwards)
+    from numba's cache (about a second), or compiled (about 10 s, a minute on a busy machine; cached afterwards)
     after a line saying so, since no bar moves meanwhile. `threads`: batches of more than `kernel.BLOCK` envs
     will run (the threaded kernel too). Where the cache cannot be read, the line comes if loading takes over a
     second. Local workers then load the code this cached."""
@@ -209,6 +215,7 @@ def _load_kernel(quiet: bool, threads: bool = False) -> None:
         timer = threading.Timer(1.0, lambda: print(KERNEL_NOTICE, file=sys.stderr, flush=True))
         timer.daemon = True
         timer.start()
+    kernel.COMPILE_NOTICE = False  # this one, not the library's as well
     try:
         for n in sizes:
             env = EHSSVectorEnv(num_envs=n)
@@ -216,6 +223,7 @@ def _load_kernel(quiet: bool, threads: bool = False) -> None:
             env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
             env.close()
     finally:
+        kernel.COMPILE_NOTICE = True
         if timer is not None:
             timer.cancel()
 
@@ -388,6 +396,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--markdown", metavar="FILE", help="also write the Markdown table (results/throughput.md)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
     bench.set_defaults(func=_throughput)
+    from .coldstart import build_parser as coldstart_parser
+
+    cold = sub.add_parser("coldstart", parents=[coldstart_parser(add_help=False)],
+                          help="the first make + reset + step of a fresh process, with numba's cache empty (cold) "
+                               "and filled (warm), for the single, vector and threaded vector env")
+    cold.set_defaults(func=_coldstart)
     rep = sub.add_parser("reproduce", help="the article's four controllers on its three cases (results/paper)")
     rep.add_argument("--out", default="results/paper", help="output folder")
     rep.add_argument("--duration-scale", type=_fraction, default=1.0,
