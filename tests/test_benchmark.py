@@ -199,6 +199,26 @@ def test_leaderboard_writes_tables_json_and_figures(tmp_path):
         assert (tmp_path / "lb" / "figures" / f"tiny-{kind}.png").stat().st_size > 1000
 
 
+def test_a_small_suite_runs_whole_policies_side_by_side_with_the_same_board(tmp_path):
+    # 3 scenarios on 2 workers: the policies run side by side (a split would give batches of 2 and 1, each paying
+    # a whole batch step's Python), the references of the scores first; the board is the in-process one
+    from ehss_gym.benchmark.leaderboard import side_by_side
+
+    suite_file = tmp_path / "tiny.json"
+    suite_file.write_text(suite_text(tiny_suite(n=3, t1=0.3).to_dict()))
+    assert side_by_side(tiny_suite(n=3, t1=0.3), 2) and not side_by_side(tiny_suite(n=3, t1=0.3), 1)
+    assert not side_by_side(load_suite("robust"), 2)
+    subs = tmp_path / "subs.json"
+    subs.write_text(json.dumps({"submissions": [{"name": "opener", "policy": f"{__name__}:full_open"}]}))
+    boards = []
+    for workers in (1, 2):
+        leaderboard([str(suite_file)], out=tmp_path / f"lb{workers}", submissions=subs, workers=workers,
+                    progress=False)
+        boards.append((tmp_path / f"lb{workers}" / "tiny.json").read_text())
+    assert boards[0] == boards[1]
+    assert list(json.loads(boards[1])["policies"])[-1] == "opener"
+
+
 def test_the_committed_submissions_name_ten_learned_groups_of_five_seeds_and_a_bad_group_is_named(tmp_path):
     from pathlib import Path
 

@@ -75,8 +75,8 @@ def test_a_broken_submission_is_one_line(name, message, workdir, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--resample", "-1"], "argument --resample: expected an integer seed >= 0, got '-1'"),
     (["--resample", "x"], "argument --resample: expected an integer seed >= 0, got 'x'"),
-    (["--workers", "two"], "argument --workers: expected an integer >= 1, got 'two'"),
-    (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
+    (["--workers", "two"], "argument --workers: expected an integer >= 1 or \"auto\", got 'two'"),
+    (["--workers", "0"], "argument --workers: expected an integer >= 1 or \"auto\", got '0'"),
 ])
 def test_bad_numbers_name_the_value_and_what_was_expected(args, message, capsys):
     with pytest.raises(SystemExit) as exit_:

@@ -101,20 +101,18 @@ def suite_board(suite_spec: str | Suite, policies: dict[str, str], out: Path, wo
     suite = suite_spec if isinstance(suite_spec, Suite) else load_suite(suite_spec)
     rows, times, episodes = {}, {}, {}
     tracker = progress if isinstance(progress, _Progress) else None
-    for j, (name, spec) in enumerate(policies.items(), 1):
-        tic = time.perf_counter()
-        label = tracker.label(counter, j, suite) if tracker is not None else suite.name
-        result = evaluate(suite, spec, out=out / "runs", workers=workers, backend=backend, progress=bool(progress),
-                          address=address, label=label, leave=tracker is None)
+    for j, name, result, seconds, waited in _evaluations(suite, policies, out / "runs", workers, backend, progress,
+                                                         address, tracker, counter):
         s = result["summary"]
-        rows[name] = {"policy": spec, "policy_key": result["policy_key"], "mu_mm": s["mu_mm"],
+        rows[name] = {"policy": policies[name], "policy_key": result["policy_key"], "mu_mm": s["mu_mm"],
                       "failure_rate": s["failure_rate"], "limit_cycle_rate": s["limit_cycle_rate"],
                       "score": s["score"], "vs_reference": s["vs_reference"], "profile": s["profile"],
                       "metric_means": s["metric_means"]}
         times[name] = {"wall_s": result["provenance"]["wall_s"], "predict_us": s["predict_us"]}
         episodes[name] = result["episodes"]
         if tracker is not None:
-            tracker.finished(counter, j, suite, name, time.perf_counter() - tic)
+            tracker.finished(counter, j, suite, name, seconds, waited)
+    rows, times, episodes = ({name: d[name] for name in policies} for d in (rows, times, episodes))
     order = sorted(rows, key=lambda name: rows[name]["mu_mm"]["iqm"]["value"])
     prov = provenance()
     board = {"suite": suite.name, "suite_hash": suite.sha256, "version": suite.version,
@@ -128,6 +126,47 @@ def suite_board(suite_spec: str | Suite, policies: dict[str, str], out: Path, wo
                "wall_s": sum(t["wall_s"] for t in times.values()),
                "policies": {name: times[name] for name in order}}
     return board, timings, episodes
+
+
+def _evaluate_quietly(suite: Suite, out: Path, spec: str) -> tuple[dict[str, Any], float]:
+    """`evaluate` of one policy in one batch, without bars, and its wall time [s]: a side-by-side worker's task."""
+    tic = time.perf_counter()
+    return evaluate(suite, spec, out=out, progress=False), time.perf_counter() - tic
+
+
+def _evaluations(suite: Suite, policies: dict[str, str], out: Path, workers: int, backend: str,
+                 progress: bool | _Progress, address: str | None, tracker: _Progress | None, counter: int):
+    """Yield (j, name, evaluate's result, its wall time [s], the wall time since the previous one finished or None)
+    for every policy, j its number in `policies` (from 1). In turn, each split over the workers; or, where
+    `side_by_side`, the references of the scores first (every evaluation reads their episodes) and then the
+    other policies side by side on the local workers, yielded as they finish."""
+    from .evaluate import SCORE_REFERENCES
+
+    items = list(enumerate(policies.items(), 1))
+    if side_by_side(suite, workers) and backend == "local":
+        first = [item for item in items if item[1][1] in SCORE_REFERENCES]
+        rest = [item for item in items if item[1][1] not in SCORE_REFERENCES]
+    else:
+        first, rest = items, []
+    for j, (name, spec) in first:
+        tic = time.perf_counter()
+        label = tracker.label(counter, j, suite) if tracker is not None else suite.name
+        result = evaluate(suite, spec, out=out, workers=workers, backend=backend, progress=bool(progress),
+                          address=address, label=label, leave=tracker is None)
+        yield j, name, result, time.perf_counter() - tic, None
+    if not rest:
+        return
+    from .backends import run_tasks
+
+    if tracker is None and progress:
+        print(f"{suite.name}: {len(rest)} policies, {workers} at a time", file=sys.stderr, flush=True)
+    last = time.perf_counter()
+    for i, (result, seconds) in run_tasks(_evaluate_quietly, [(spec,) for _, (_, spec) in rest], workers,
+                                          shared=(suite, out), persistent=True):
+        now = time.perf_counter()
+        j, (name, _) = rest[i]
+        yield j, name, result, seconds, now - last
+        last = now
 
 
 def group_records(groups: dict[str, list[str]], rows: dict[str, dict[str, Any]],
@@ -149,10 +188,25 @@ def group_records(groups: dict[str, list[str]], rows: dict[str, dict[str, Any]],
 BATCH_STEP_COST = 50
 
 
+#: the fewest envs a worker's batch gets when one policy's scenarios are split over the workers: below it (the
+#: paper suites' 3 scenarios) a batch step costs about as much as a full one (`BATCH_STEP_COST`), so the workers
+#: run whole policies side by side instead, each its suite in one batch
+MIN_SPLIT_ENVS = 16
+
+
+def side_by_side(suite: Suite, workers: int) -> bool:
+    """Whether the local workers evaluate whole policies side by side on `suite` rather than each policy's
+    scenarios split among them (`MIN_SPLIT_ENVS`)."""
+    return workers > 1 and len(suite) < workers * MIN_SPLIT_ENVS
+
+
 def suite_cost(suite: Suite, workers: int = 1) -> float:
     """The work of evaluating one policy on `suite` on `workers` workers (one batch each, at most one per
-    scenario, side by side), in env-steps: the estimate of the time left counts the work done in these units."""
+    scenario, or whole policies side by side: `side_by_side`), in env-steps of wall time: the estimate of the
+    time left counts the work done in these units."""
     steps = int(round(suite.env_kwargs["duration"] * suite.env_kwargs["control_rate"]))
+    if side_by_side(suite, workers):
+        return steps * (BATCH_STEP_COST + len(suite)) / workers
     return float(steps * (BATCH_STEP_COST + -(-len(suite) // min(workers, len(suite)))))
 
 
@@ -201,10 +255,13 @@ class _Progress:
             return None
         return self.spent_s / self.done * sum(self.left.values())
 
-    def finished(self, k: int, j: int, suite: Suite, name: str, seconds: float) -> None:
+    def finished(self, k: int, j: int, suite: Suite, name: str, seconds: float, waited: float | None = None
+                 ) -> None:
+        """Evaluation j of suite k took `seconds`; `waited`: the wall time since the one before finished, when
+        evaluations run side by side (the pace is of wall time, which they share)."""
         units = self.left.pop((k, name))
         if units > 0:
-            self.spent_s += seconds
+            self.spent_s += seconds if waited is None else waited
             self.done += units
         line = f"{self.label(k, j, suite)}: {name} {seconds:.1f} s"
         if units == 0:
