@@ -133,6 +133,18 @@ def build_parser(add_help: bool = True) -> argparse.ArgumentParser:
     return parser
 
 
+def page(table: str) -> str:
+    """The file `--markdown` writes: what it is, how it was made and on what, then `table`."""
+    import platform
+
+    import numba
+
+    return (f"# Cold and warm start\n\nWritten by `ehss-gym coldstart --markdown results/coldstart.md`: the first "
+            "make + reset + step of a fresh process, with numba's compile cache empty (cold) and filled (warm); "
+            "the goals: within 15 s cold, within 1 s warm (imports apart). Python "
+            f"{platform.python_version()}, numba {numba.__version__}, {os.cpu_count()} CPUs.\n\n{table}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Measure and print the table (`ehss-gym coldstart` too)."""
     if args.warm_runs < (1 if args.warm_only else 0):
@@ -142,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     if args.markdown:
         from .io import write_atomic
 
-        write_atomic(args.markdown, table)
+        write_atomic(args.markdown, page(table))
     return 0
 
 

@@ -40,3 +40,9 @@ def test_a_warm_run_times_each_phase_of_a_fresh_process():
     assert set(run) == {"import", "make", "reset", "step", "total", "cpu", "rss_mb"}
     assert all(run[key] > 0 for key in run)
     assert run["total"] >= run["make"] + run["reset"] + run["step"]
+
+
+def test_the_written_page_says_what_wrote_it_and_holds_the_table():
+    text = coldstart.page("| case | start |\n")
+    assert text.startswith("# Cold and warm start") and "`ehss-gym coldstart --markdown results/coldstart.md`" in text
+    assert text.endswith("| case | start |\n")

@@ -69,6 +69,38 @@ def decision_hold(control_rate: float, decision_rate: float) -> int:
     return hold
 
 
+class DecisionClock:
+    """When a scored policy decides: every `hold` control steps per env, counted from each env's restart. While
+    all envs share one phase (the evaluator starts them together) it is one int, and holding a decision costs no
+    numpy call; a restart of some envs only splits it into per-env phases."""
+
+    def __init__(self, n: int, hold: int) -> None:
+        self.hold = hold
+        self._phase = np.zeros(n, dtype=np.int64)
+        self._sync: int | None = 0
+
+    def restart(self, mask: np.ndarray) -> None:
+        """The envs in `mask` decide at their next `tick`."""
+        if mask.all():
+            self._sync = 0
+        else:
+            if self._sync is not None:
+                self._phase[:] = self._sync
+                self._sync = None
+            self._phase[mask] = 0
+
+    def tick(self) -> np.ndarray | None | bool:
+        """Advance one control step; returns which envs decide now: a mask, None for all of them, or False for
+        none."""
+        if self._sync is None:
+            decide = self._phase == 0
+            self._phase = (self._phase + 1) % self.hold
+            return decide if decide.any() else False
+        now = self._sync == 0
+        self._sync = (self._sync + 1) % self.hold
+        return None if now else False
+
+
 def tracking_reward(error: np.ndarray, config: Any) -> np.ndarray:
     """max(0, log10(e_max / sqrt(e^2 + eps^2))) for the true tracking error `error` [m]: 1 per decade."""
     e = np.asarray(error, dtype=np.float64)

@@ -107,6 +107,7 @@ from ehss_gym.layout import OBS_TO_SI
 
 from .base import (
     DEFAULT_TASK,
+    DecisionClock,
     PlantObservation,
     SingleEnv,
     TaskVectorEnv,
@@ -506,9 +507,7 @@ class GainSchedulePolicy:
         self.window = DecisionWindow(self.num_envs, unwrapped.config.dt)
         self._error_col = unwrapped.obs_index["error"]
         n = self.num_envs
-        # the decision phase of each env, or (`_sync`, while all envs share it) one int, as `ResidualPolicy`'s
-        self._phase = np.zeros(n, dtype=np.int64)
-        self._sync: int | None = 0
+        self.clock = DecisionClock(n, self.hold)
         self._a = np.zeros((n, 2))
         self._started = np.zeros(n, dtype=bool)
         self._all_started = False
@@ -539,26 +538,14 @@ class GainSchedulePolicy:
         self.window.add_error(measured_error(raw, self._error_col), ~start if restart else None)
         action, _ = self.base.predict(raw, episode_start=start)
         u = np.asarray(action, dtype=np.float64).reshape(n)
-        if self._sync is None:
-            decide = self._phase == 0
-            if decide.any():
-                self._decide(raw, u, decide, deterministic)
-            self._phase = (self._phase + 1) % self.hold
-        else:
-            if self._sync == 0:
-                self._decide(raw, u, None, deterministic)
-            self._sync = (self._sync + 1) % self.hold
+        decide = self.clock.tick()
+        if decide is not False:
+            self._decide(raw, u, decide, deterministic)
         self.window.add_command(u)
         return (action.reshape(1) if single else action.reshape(n, 1)), state
 
     def _restart(self, mask: np.ndarray) -> None:
-        if mask.all():
-            self._sync = 0
-        else:
-            if self._sync is not None:
-                self._phase[:] = self._sync
-                self._sync = None
-            self._phase[mask] = 0
+        self.clock.restart(mask)
         self._a[mask] = 0.0
         self.window.new_episode(mask)
 

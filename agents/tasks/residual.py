@@ -125,6 +125,7 @@ from ehss_gym.highpass import CommandHighPass
 
 from .base import (
     DEFAULT_TASK,
+    DecisionClock,
     PlantObservation,
     SingleEnv,
     TaskVectorEnv,
@@ -544,10 +545,7 @@ class ResidualPolicy:
         self.base = make_base(config, env)
         self.observer = ResidualObservation(env, self.base, config)
         n = self.num_envs
-        # the decision phase of each env, or (`_sync`, while all envs share it) one int: the evaluator starts them
-        # together, and holding a decision then costs no numpy call
-        self._phase = np.zeros(n, dtype=np.int64)
-        self._sync: int | None = 0
+        self.clock = DecisionClock(n, self.hold)
         self._a = np.zeros(n)
         self._scaled = np.zeros(n)  # s a of the held actions
         self._no_start = np.zeros(n, dtype=bool)
@@ -562,13 +560,7 @@ class ResidualPolicy:
         self._restart(mask)
 
     def _restart(self, mask: np.ndarray) -> None:
-        if mask.all():
-            self._sync = 0
-        else:
-            if self._sync is not None:
-                self._phase[:] = self._sync
-                self._sync = None
-            self._phase[mask] = 0
+        self.clock.restart(mask)
         self._a[mask] = 0.0
         self._scaled = self.applied.scale * self._a
         self.applied.restart(mask)
@@ -586,15 +578,9 @@ class ResidualPolicy:
             self._restart(start)
         action, _ = self.base.predict(raw, episode_start=start)
         u_base = np.asarray(action, dtype=np.float64).reshape(n)
-        if self._sync is None:
-            decide = self._phase == 0
-            if decide.any():
-                self._decide(raw, u_base, decide, deterministic)
-            self._phase = (self._phase + 1) % self.hold
-        else:
-            if self._sync == 0:
-                self._decide(raw, u_base, None, deterministic)
-            self._sync = (self._sync + 1) % self.hold
+        decide = self.clock.tick()
+        if decide is not False:
+            self._decide(raw, u_base, decide, deterministic)
         r = self.applied.step_all(self._scaled)
         u, _ = valve_command(u_base, r, self.high_pass, self.residual)
         return (u.reshape(1) if single else u.reshape(n, 1)), state
