@@ -21,6 +21,7 @@ import dataclasses
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -28,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 
 from ehss_gym.layout import OBS_TO_SI
 from ehss_gym.render import RENDER_MODES, render_fps
+from ehss_gym.targets import NRT_OFF
 from ehss_gym.vector_env import autoreset_mode_of
 
 DEFAULT_TASK = "ehss_gym/EHSS-v0"
@@ -148,8 +150,9 @@ class PlantObservation:
     def _layout(self, names: list[str], bounds: list[float]) -> None:
         """Preallocate what the `_fill_*` methods write, for the full (not yet subset) entries `names`: an
         observation is built in place in `buf` (N, len(names)) float64 and copied out as float32 once, so that each
-        step costs a few vectorised numpy calls instead of one per entry. `buf` is only ever read through the copy,
-        so reusing it across steps (and between a decision's observation and an episode's last one) is safe."""
+        step costs a few compiled calls (and numpy's log10) instead of a numpy call or more per entry. `buf` is only
+        ever read through the copy, so reusing it across steps (and between a decision's observation and an
+        episode's last one) is safe."""
         n = self.num_envs
         ix, si = self.index, OBS_TO_SI
         # the linear plant entries (error in SI, x, P1, P2, a placeholder for P_L, ref_0..3) are raw * mul / div;
@@ -165,7 +168,6 @@ class PlantObservation:
         self._lin_cols = np.array([ix[k] for k in raws])
         self._lin_mul, self._lin_div = np.array(muls), np.array(divs)
         self.buf = np.zeros((n, len(names)))
-        self._lin = self.buf[:, :len(raws)]
         self._high = np.array(bounds)
         self._low = -self._high
         self._col = {name: self.buf[:, j] for j, name in enumerate(names)}
@@ -174,7 +176,8 @@ class PlantObservation:
         self._log_names = ["error"] + (["z3", "de_hat", "dde_hat"] if "z3" in self._col else [])
         self._log_dst = np.array([names.index(k) for k in self._log_names])
         self._y = np.zeros((n, len(self._log_names)))
-        self._y_cols = [self._y[:, j] for j in range(len(self._log_names))]
+        self._y1 = np.zeros((n, len(self._log_names)))  # 1 + abs(y), then its log10
+        self._all_cols = np.arange(len(names), dtype=np.int64)
         if "z3" in self._col:
             b = self.base
             self._rate_cols = np.array([ix[k] for k in ("dx_ref", "d2x_ref")
@@ -186,57 +189,97 @@ class PlantObservation:
             self._z3_scale, self._de_scale, self._dde_scale = b.k1 * b.k2 * self.e0, self.e0 * w0, self.e0 * w0**2
             self._alpha_min = b.alpha_min
             self._alpha_span = np.where(b.alpha_max > b.alpha_min, b.alpha_max - b.alpha_min, 1.0)
-            a1 = names.index("alpha_1")
-            self._alpha = self.buf[:, a1:a1 + 4]
+            self._dist_col, self._alpha_col = names.index("dist"), names.index("alpha_1")
 
     def _fill_plant(self, raw: np.ndarray) -> None:
         """Write error (still in SI, its symlog comes in `_fill_logs`), x, (P1, P2, P_L), ref_0..3 of raw plant
-        observations (N, n_raw) into `buf`; float32 raw values meet float64 factors, which computes in float64."""
-        np.multiply(raw[:, self._lin_cols], self._lin_mul, out=self._lin)
-        np.divide(self._lin, self._lin_div, out=self._lin)
-        np.divide(self._col["error"], self.e0, out=self._y_cols[0])
-        if self.sensors != "position":
-            np.subtract(self._col["P1"], self._col["P2"], out=self._col["P_L"])
+        observations (N, n_raw) into `buf`, and error / e0 into the log block; float32 raw values meet float64
+        factors, which computes in float64."""
+        _plant_kernel(raw, self._lin_cols, self._lin_mul, self._lin_div, self.e0, self.sensors != "position",
+                      self.buf, self._y, self._y1)
 
     def _fill_internal(self, raw: np.ndarray) -> None:
         """Write dist and alpha_1..4 into `buf` and the arguments of z3, de_hat, dde_hat's symlog into the log
-        block, from the ESO-ARISE base's current state."""
+        block, from the ESO-ARISE base's current state (its arrays read in place: they are not written here)."""
         b = self.base
-        rates = raw[:, self._rate_cols] * self._rate_mul
-        z = b.eso.z
-        v_hat, a_hat = (rates[:, 2], rates[:, 3]) if b.measured_rates else (z[1], z[2])
-        y = self._y_cols
-        np.divide(b.z3, self._z3_scale, out=y[1])
-        np.subtract(v_hat, rates[:, 0], out=y[2])
-        np.divide(y[2], self._de_scale, out=y[2])
-        np.subtract(a_hat, rates[:, 1], out=y[3])
-        np.divide(y[3], self._dde_scale, out=y[3])
-        alpha = b.alpha_hat
-        dist = self._col["dist"]
-        np.multiply(alpha[:, 0], z[3], out=dist)
-        np.divide(dist, self.u_max, out=dist)
-        out = self._alpha
-        np.subtract(alpha, self._alpha_min, out=out)
-        np.multiply(2.0, out, out=out)
-        np.divide(out, self._alpha_span, out=out)
-        np.subtract(out, 1.0, out=out)
+        _internal_kernel(raw, self._rate_cols, self._rate_mul, b.measured_rates, b._z3_prev, b.eso.z, b._alpha,
+                         self._z3_scale, self._de_scale, self._dde_scale, self.u_max, self._alpha_min,
+                         self._alpha_span, self._dist_col, self._alpha_col, self.buf, self._y, self._y1)
 
     def _fill_logs(self) -> None:
         """symlog(y) = sign(y) log10(1 + abs(y)) of the log block into its entries: error = symlog(e / e0), which is
-        sign(e) log10(1 + abs(e) / e0) to the bit (abs(e) / e0 == abs(e / e0), and e / e0 is never 0 for e != 0)."""
-        y = self._y
-        sign = np.sign(y)
-        np.abs(y, out=y)
-        np.add(1.0, y, out=y)
-        np.log10(y, out=y)
-        np.multiply(sign, y, out=y)
-        self.buf[:, self._log_dst] = y
+        sign(e) log10(1 + abs(e) / e0) to the bit (abs(e) / e0 == abs(e / e0), and e / e0 is never 0 for e != 0).
+        The `_fill_*` kernels left 1 + abs(y) in `_y1`: numpy's log10 of it, one call on contiguous data as
+        before (a compiled log10 could round differently); `_clipped_buf` multiplies by the signs."""
+        np.log10(self._y1, out=self._y1)
 
-    def _clipped_buf(self, keep: list[int] | None = None) -> np.ndarray:
-        """`buf` (its entries `keep`, if given) clipped to the bounds, as a new float32 array."""
-        buf = self.buf
-        np.clip(buf, self._low, self._high, out=buf)
-        return (buf if keep is None else buf[:, keep]).astype(np.float32)
+    def _clipped_buf(self, keep: np.ndarray | None = None) -> np.ndarray:
+        """`buf` (its entries `keep`, int64 indices, if given) with the symlog entries completed, clipped to the
+        bounds, as a new float32 array."""
+        cols = self._all_cols if keep is None else keep
+        out = np.empty((self.num_envs, len(cols)), dtype=np.float32)
+        _finish_kernel(self._y, self._y1, self._log_dst, self.buf, self._low, self._high, cols, out)
+        return out
+
+
+_jit = numba.njit(cache=True, **NRT_OFF)
+
+
+@_jit
+def _plant_kernel(raw, cols, mul, div, e0, pressures, buf, y, y1):
+    """`PlantObservation._fill_plant` for every env: the operations of numpy's calls before, elementwise (buf[:, i]
+    = raw[:, cols[i]] * mul[i] / div[i], y[:, 0] = error / e0, P_L = P1 - P2), and y1[:, 0] = 1 + abs(y[:, 0])."""
+    for j in range(buf.shape[0]):
+        for i in range(cols.shape[0]):
+            buf[j, i] = (np.float64(raw[j, cols[i]]) * mul[i]) / div[i]
+        if pressures:  # P_L after P1, P2 (columns 2, 3, 4: `_layout`)
+            buf[j, 4] = buf[j, 2] - buf[j, 3]
+        y[j, 0] = buf[j, 0] / e0
+        y1[j, 0] = 1.0 + abs(y[j, 0])
+
+
+@_jit
+def _internal_kernel(raw, rate_cols, rate_mul, measured_rates, z3, z, alpha, z3_scale, de_scale, dde_scale, u_max,
+                     alpha_min, alpha_span, dist_col, alpha_col, buf, y, y1):
+    """`PlantObservation._fill_internal` for every env, elementwise with the operations of numpy's calls before,
+    and y1[:, 1:4] = 1 + abs(y[:, 1:4])."""
+    for j in range(buf.shape[0]):
+        r0 = np.float64(raw[j, rate_cols[0]]) * rate_mul[0]
+        r1 = np.float64(raw[j, rate_cols[1]]) * rate_mul[1]
+        if measured_rates:
+            v_hat = np.float64(raw[j, rate_cols[2]]) * rate_mul[2]
+            a_hat = np.float64(raw[j, rate_cols[3]]) * rate_mul[3]
+        else:
+            v_hat, a_hat = z[1, j], z[2, j]
+        y[j, 1] = z3[j] / z3_scale
+        y[j, 2] = (v_hat - r0) / de_scale
+        y[j, 3] = (a_hat - r1) / dde_scale
+        for i in range(1, 4):
+            y1[j, i] = 1.0 + abs(y[j, i])
+        buf[j, dist_col] = (alpha[0, j] * z[3, j]) / u_max
+        for i in range(4):
+            buf[j, alpha_col + i] = 2.0 * (alpha[i, j] - alpha_min[i]) / alpha_span[i] - 1.0
+
+
+@_jit
+def _finish_kernel(y, log_y1, log_dst, buf, low, high, cols, out):
+    """sign(y) log10(1 + abs(y)) into the symlog entries of `buf` (np.sign: 0 for both zeros, NaN for NaN), `buf`
+    clipped in place as np.clip does (NaN stays NaN, a value inside the bounds, -0.0 included, is kept), and its
+    columns `cols` as float32 into `out`."""
+    for j in range(buf.shape[0]):
+        for i in range(log_dst.shape[0]):
+            v = y[j, i]
+            sign = 1.0 if v > 0 else (-1.0 if v < 0 else (0.0 if v == 0 else v))
+            buf[j, log_dst[i]] = sign * log_y1[j, i]
+        for c in range(buf.shape[1]):
+            v = buf[j, c]
+            # numpy's clip loop: min(max(x, low), high), each keeping a NaN x
+            if v == v:
+                v = v if v > low[c] else low[c]
+                v = v if v < high[c] else high[c]
+            buf[j, c] = v
+        for k in range(cols.shape[0]):
+            out[j, k] = np.float32(buf[j, cols[k]])
 
 
 #: the autoreset modes the task vector envs take (`ehss_gym.vector_env.AUTORESET_MODES`)

@@ -351,8 +351,9 @@ class ResidualObservation(PlantObservation):
         self._layout(names, bounds)
         self._keep = None
         if config.observation == "feedforward":
-            self._keep = [i for i, name in enumerate(names) if name not in FEEDBACK_ENTRIES]
-            names, bounds = [names[i] for i in self._keep], [bounds[i] for i in self._keep]
+            keep = [i for i, name in enumerate(names) if name not in FEEDBACK_ENTRIES]
+            names, bounds = [names[i] for i in keep], [bounds[i] for i in keep]
+            self._keep = np.array(keep, dtype=np.int64)
         self._finish(names, bounds)
 
     def build(self, raw: np.ndarray, u_base: np.ndarray, a_prev: np.ndarray, r: np.ndarray,
