@@ -117,6 +117,20 @@ class ExtendedStateObserver:
             # rebuilt at the next update, for the theta_hat of that update
             th[:, mask] = np.nan
 
+    def set_omega0_all(self, omega0: np.ndarray) -> None:
+        """`set_omega0` of every env, without its checks, for a caller whose bandwidths (N,) are finite and > 0 by
+        construction (a gain ramp, every control period): the gains computed as `_set_gains` does, row by row."""
+        g = self._gains
+        g[0] = 4.0 * omega0
+        g[1] = 6.0 * omega0**2
+        g[2] = 4.0 * omega0**3
+        g[3] = omega0**4
+        th = self._map_theta
+        if self.measured_rates:
+            self._refresh(np.ones(self.num_envs, dtype=bool), th[0], th[1])
+        else:
+            th.fill(np.nan)
+
     @property
     def xhat(self) -> np.ndarray:
         """(N, 4) view of the estimates (x1h, x2h, x3h, x4h) per env."""

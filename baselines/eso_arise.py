@@ -299,6 +299,9 @@ class EsoArise(BatchPolicy):
         """One control period of the ramps: the envs still ramping move their log multipliers by one step
         (the last step lands exactly on the target), kr changes re-anchor the RISE integral."""
         moving = self._ramp_left > 0
+        if moving.all():
+            self._advance_all_gains()
+            return
         self._ramp_left[moving] -= 1
         done = moving & (self._ramp_left == 0)
         log_m = np.where(moving, self._log_m + self._log_step, self._log_m)
@@ -311,6 +314,23 @@ class EsoArise(BatchPolicy):
         # -kr (z3 - z3(0)) - integral stays what it was at the last z3
         self._integral[moving] += (self._kr[moving] - kr_new) * (self._z3_prev[moving] - self._z3_0[moving])
         self._kr[moving] = kr_new
+
+    def _advance_all_gains(self) -> None:
+        """`_advance_gains` when every env is ramping (a scheduler deciding for all envs at once keeps them so): the
+        same operations on whole rows, without the masks' gathers and scatters; numpy's exp of the same arrays."""
+        self._ramp_left -= 1
+        done = self._ramp_left == 0
+        log_m = self._log_m + self._log_step
+        if done.any():
+            log_m[:, done] = self._log_target[:, done]
+        self._log_m = log_m
+        m = np.exp(log_m)
+        self.eso.set_omega0_all(self.eso.omega0 * np.exp(log_m[0]))
+        self._k3[:] = self.k3 * m[1]
+        kr_new = self.kr * m[2]
+        # -kr (z3 - z3(0)) - integral stays what it was at the last z3
+        self._integral += (self._kr - kr_new) * (self._z3_prev - self._z3_0)
+        self._kr[:] = kr_new
 
     @property
     def alpha_hat(self) -> np.ndarray:
