@@ -111,7 +111,7 @@ class BatchPolicy:
         start = ~self._started
         if episode_start is not None:
             start |= np.asarray(episode_start, dtype=bool).reshape(self.num_envs)
-        if start.any():
+        if np.count_nonzero(start):  # as start.any(), without its Python wrapper (a step of few envs costs a few us)
             self._start(start, self._signals(obs2))
             self._started[start] = True
         actions = self._actions(obs2, start)

@@ -377,7 +377,7 @@ class EsoArise(BatchPolicy):
             self.eso.set_omega0(np.full(self.num_envs, self.eso.omega0), mask)
 
     def _actions(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
-        if self._ramp_left.any():
+        if np.count_nonzero(self._ramp_left):  # as any(), without its Python wrapper
             self._advance_gains()
         if self.dither > 0:
             amplitude = self.dither

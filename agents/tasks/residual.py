@@ -138,6 +138,10 @@ from .base import (
     tracking_reward,
 )
 
+#: the ufunc np.clip calls for float arrays with both bounds (numpy's `_methods._clip`), called directly: numpy's
+#: Python wrappers around it cost more than it does on a few envs
+_clip = np._core.umath.clip
+
 #: the residual a
 ACTION_SPACE = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
@@ -266,7 +270,7 @@ class AppliedResidual:
             return scaled
         r = self.phi * self.value + self._gain * scaled
         step = r - self.value
-        return self.value + (np.clip(step, -self.max_step, self.max_step) if self._limited else step)
+        return self.value + (_clip(step, -self.max_step, self.max_step) if self._limited else step)
 
 
 def hf_hinge(high_pass: CommandHighPass, hf0: float, cap: float = 0.0) -> np.ndarray:
@@ -313,7 +317,7 @@ def valve_command(u_base: np.ndarray, r: np.ndarray, high_pass: CommandHighPass,
     of `config`); `high_pass` is advanced with the command when the task needs its high frequencies. The env and
     `ResidualPolicy` both send their commands through it, so that both send bit for bit the same."""
     r_sent = r * high_pass.authority(config.hf0, config.hf_guard) if config.hf_guard > 0 else r
-    u = np.clip(u_base + r_sent, -1.0, 1.0).astype(np.float32)
+    u = _clip(u_base + r_sent, -1.0, 1.0).astype(np.float32)
     if config.tracks_hf:
         high_pass.step(u.astype(np.float64))
     return u, r_sent
@@ -575,7 +579,7 @@ class ResidualPolicy:
         raw = obs.reshape(1, -1) if single else obs
         n = self.num_envs
         start = self._no_start if episode_start is None else np.asarray(episode_start, bool).reshape(n)
-        if start.any():
+        if np.count_nonzero(start):  # as start.any(), without its Python wrapper
             self._restart(start)
         action, _ = self.base.predict(raw, episode_start=start)
         u_base = np.asarray(action, dtype=np.float64).reshape(n)
@@ -590,7 +594,7 @@ class ResidualPolicy:
         """New actions for the envs in `decide` (None: all)."""
         robs = self.observer.build(raw, u_base, self._a, self.applied.value, self.high_pass.mean_square)
         a, _ = self.actor.predict(robs, deterministic=deterministic)
-        a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
+        a = _clip(np.asarray(a, dtype=np.float64).reshape(self.num_envs), -1.0, 1.0)
         self._a = a if decide is None else np.where(decide, a, self._a)
         self._scaled = self.applied.scale * self._a
 

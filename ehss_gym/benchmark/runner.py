@@ -184,8 +184,8 @@ def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: i
         obs, _, terminated, _, info = env.step(action)
         if all_live:  # no mask to apply: the rows are written whole (the action cast to float64 as it is stored)
             err[k] = info["error"]
-            act[k] = np.reshape(action, n)
-            if not (k * dt >= t_first or terminated.any()):
+            act[k] = np.asarray(action).reshape(n)
+            if not (k * dt >= t_first or np.count_nonzero(terminated)):  # any(), without its Python wrapper
                 if progress is not None:
                     progress(1)
                 continue
