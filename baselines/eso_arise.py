@@ -299,7 +299,7 @@ class EsoArise(BatchPolicy):
         """One control period of the ramps: the envs still ramping move their log multipliers by one step
         (the last step lands exactly on the target), kr changes re-anchor the RISE integral."""
         moving = self._ramp_left > 0
-        if moving.all():
+        if np.count_nonzero(moving) == self.num_envs:  # all(), without its Python wrapper
             self._advance_all_gains()
             return
         self._ramp_left[moving] -= 1
@@ -321,7 +321,7 @@ class EsoArise(BatchPolicy):
         self._ramp_left -= 1
         done = self._ramp_left == 0
         log_m = self._log_m + self._log_step
-        if done.any():
+        if np.count_nonzero(done):
             log_m[:, done] = self._log_target[:, done]
         self._log_m = log_m
         m = np.exp(log_m)

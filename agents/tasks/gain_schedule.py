@@ -531,7 +531,7 @@ class GainSchedulePolicy:
             start = start | np.asarray(episode_start, bool).reshape(n)
         self._started[:] = True
         self._all_started = True
-        restart = bool(start.any())
+        restart = bool(np.count_nonzero(start))  # any(), without its Python wrapper
         if restart:
             self._restart(start)
         # with no env restarted every weight is 1

@@ -193,14 +193,15 @@ def drive(env: EHSSVectorEnv, policy: Any, t_end: np.ndarray, name: str, seed: i
             err[k, live] = info["error"][live]
             act[k, live] = np.asarray(action, dtype=np.float64).reshape(n)[live]
         failed = live & terminated
-        failure[failed] = _FAILURE_NAMES[info["failure_code"][failed]]
         ended = failed | (live & (k * dt >= t_last))
-        length[ended] = k
-        live &= ~ended
-        all_live = bool(live.all())
+        if np.count_nonzero(ended):  # most steps end no episode: nothing below would change
+            failure[failed] = _FAILURE_NAMES[info["failure_code"][failed]]
+            length[ended] = k
+            live &= ~ended
+            all_live = bool(live.all())
         if progress is not None:
             progress(1)
-        if not live.any():
+        if not np.count_nonzero(live):
             break
     return BatchTrace(err, act, length, failure, predict_s, k, dt)
 
