@@ -96,6 +96,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
@@ -104,6 +105,7 @@ from baselines import EsoArise, make_policy
 from baselines.tuned import RIVALS, tuned_gains
 from ehss_gym.highpass import CommandHighPass
 from ehss_gym.layout import OBS_TO_SI
+from ehss_gym.targets import NRT_OFF
 
 from .base import (
     DEFAULT_TASK,
@@ -275,16 +277,9 @@ class DecisionWindow:
         self.max_e = np.maximum(self.max_e, w * ae)
 
     def add_command(self, u: np.ndarray) -> None:
-        """Count the commands u (N,) (action units) applied over the next plant step."""
-        du = np.where(np.isnan(self.u_last), 0.0, u - self.u_last)
+        """Count the commands u (N,) float64 (action units) applied over the next plant step."""
         hf = self.high_pass.step(u)
-        self.n_u += 1.0
-        self.sum_u += u
-        self.sq_u += u * u
-        self.sq_du += du * du
-        self.sq_hf += hf * hf
-        self.n_sat += np.abs(u) >= 1.0
-        self.u_last = u.copy()
+        _count_command(u, hf, self.u_last, self.n_u, self.sum_u, self.sq_u, self.sq_du, self.sq_hf, self.n_sat)
 
     def du_rms(self) -> np.ndarray:
         """(N,) RMS of the command's first difference over the decision (0 before any command)."""
@@ -317,6 +312,22 @@ class DecisionWindow:
         self.new_decision(mask)
         self.u_last[mask] = np.nan
         self.high_pass.restart(mask)
+
+
+@numba.njit(cache=True, **NRT_OFF)
+def _count_command(u, hf, u_last, n_u, sum_u, sq_u, sq_du, sq_hf, n_sat):
+    """`DecisionWindow.add_command`'s sums for every env, in place, with the operations of its numpy calls before
+    (a step of few envs paid ~1 us for each): du = 0 after a NaN u_last (an episode's start), else u - u_last; a
+    saturated command adds 1.0, another 0.0; u_last = u."""
+    for j in range(u.shape[0]):
+        du = 0.0 if u_last[j] != u_last[j] else u[j] - u_last[j]
+        n_u[j] += 1.0
+        sum_u[j] += u[j]
+        sq_u[j] += u[j] * u[j]
+        sq_du[j] += du * du
+        sq_hf[j] += hf[j] * hf[j]
+        n_sat[j] += 1.0 if abs(u[j]) >= 1.0 else 0.0
+        u_last[j] = u[j]
 
 
 class GainObservation(PlantObservation):
