@@ -6,7 +6,6 @@ import argparse
 import math
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -175,57 +174,26 @@ def _study(args: argparse.Namespace) -> int:
     return run_study(args.name, args.args)
 
 
-KERNEL_NOTICE = "compiling the plant kernel (numba: about 10 s on first use, cached afterwards)..."
-
-
-def kernel_cached(dispatcher: object) -> bool | None:
-    """Whether this process has `dispatcher` (one of `ehss_gym.kernel`'s) loaded, or numba's cache (in
-    ehss_gym/__pycache__, or NUMBA_CACHE_DIR) holds its machine code for this source, numba version and CPU, so
-    that its first call loads it in about a second instead of compiling it; None if numba's cache cannot be
-    read this way (its internals, which this reads, changed)."""
-    if dispatcher.signatures:
-        return True
-    try:
-        cache = dispatcher._cache
-        # the index's keys are (signature, CPU and numba's codegen, hashes of the bytecode): any signature will do
-        wanted = cache._index_key(None, dispatcher.targetctx.codegen())[1:]
-        return any(key[1:] == wanted for key in cache._cache_file._load_index())
-    except Exception:  # numba's private API: anything it raises means "cannot tell"
-        return None
-
-
 def _load_kernel(quiet: bool, threads: bool = False) -> None:
     """Load the plant kernel into this process before the first episode, once the arguments have been checked:
     from numba's cache (about a second), or compiled (about 10 s, a minute on a busy machine; cached afterwards)
-    after a line saying so, since no bar moves meanwhile. `threads`: batches of more than `kernel.BLOCK` envs
-    will run (the threaded kernel too). Where the cache cannot be read, the line comes if loading takes over a
-    second. Local workers then load the code this cached."""
+    after the library's line saying so (`ehss_gym.kernel`, only when numba really compiles), since no bar moves
+    meanwhile; `quiet` silences it. `threads`: batches of more than `kernel.BLOCK` envs will run (the threaded
+    kernel too). Local workers then load the code this cached."""
     import numpy as np
 
     from . import kernel
     from .vector_env import EHSSVectorEnv
 
-    sizes = [1, kernel.BLOCK + 1] if threads else [1]
-    used = [kernel.run, kernel.all_finite] + ([kernel.run_threads] if threads else [])
-    states = [kernel_cached(k) for k in used]
-    timer = None
-    if not quiet and False in states:
-        print(KERNEL_NOTICE, file=sys.stderr, flush=True)
-    elif not quiet and None in states:
-        timer = threading.Timer(1.0, lambda: print(KERNEL_NOTICE, file=sys.stderr, flush=True))
-        timer.daemon = True
-        timer.start()
-    kernel.COMPILE_NOTICE = False  # this one, not the library's as well
+    kernel.COMPILE_NOTICE = not quiet
     try:
-        for n in sizes:
+        for n in [1, kernel.BLOCK + 1] if threads else [1]:
             env = EHSSVectorEnv(num_envs=n)
             env.reset(seed=0)
             env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
             env.close()
     finally:
         kernel.COMPILE_NOTICE = True
-        if timer is not None:
-            timer.cancel()
 
 
 def _largest_batch(n: int, workers: int, chunk: int | None) -> int:

@@ -121,7 +121,7 @@ class _CompileNotice(event.Listener):
         pass
 
 
-#: whether the notice is printed (`ehss_gym.cli` says it in its own words before it loads the kernels)
+#: whether the notice is printed (`ehss_gym.cli` turns it off with --quiet)
 COMPILE_NOTICE = True
 #: how long a driver compiles on an idle 2-core machine, as the notice says
 COMPILE_SECONDS = "about 10 s"

@@ -15,7 +15,7 @@ import ehss_gym.benchmark.evaluate
 from ehss_gym import cli
 from ehss_gym.benchmark.submissions import load_policy
 from ehss_gym.benchmark.suite import build_suite, load_suite, suite_text
-from ehss_gym.cli import KERNEL_NOTICE, kernel_cached, main
+from ehss_gym.cli import main
 
 POLICIES = """\
 from baselines import make_policy
@@ -269,41 +269,26 @@ def test_output_into_a_closed_pipe_ends_quietly(workdir):
     proc.stdout.close()  # the reader is gone before the first line, as `| head` is after its lines
     err = proc.stderr.read()
     assert proc.wait() == 141 and "Traceback" not in err and "BrokenPipeError" not in err
-    # stderr is no terminal: no bar; at most numba's notice, if the cache had to be rebuilt
-    assert err in ("", KERNEL_NOTICE + "\n")
+    # stderr is no terminal: no bar; at most the library's compile notices, if the cache had to be rebuilt
+    assert all(line.startswith(NOTICE) for line in err.splitlines()), err
 
 
-def test_the_kernel_cache_check_tells_a_compile_from_a_load(tmp_path):
-    """`kernel_cached` reads numba's cache index: an empty NUMBA_CACHE_DIR means a compile, the cache this
-    process has just used (or written) a load."""
+#: how the library's line starts when numba compiles a driver of the plant kernel (`ehss_gym.kernel`)
+NOTICE = "ehss_gym: compiling the plant kernel "
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_the_compile_notice_comes_only_when_numba_compiles_and_not_with_quiet(quiet, tmp_path):
+    """`_load_kernel` on an empty NUMBA_CACHE_DIR: the library's line for the driver it compiles, unless quiet;
+    on the cache that run filled: no line."""
     import subprocess
 
-    import numpy as np
-
-    from ehss_gym import EHSSVectorEnv, kernel
-
-    env = EHSSVectorEnv(num_envs=1)
-    env.reset(seed=0)
-    env.step(np.zeros((1, 1), dtype=np.float32))
-    assert kernel_cached(kernel.run) is True
-    script = ("from ehss_gym import kernel; from ehss_gym.cli import kernel_cached; "
-              "print(kernel_cached(kernel.run), kernel_cached(kernel.all_finite))")
-    fresh = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
-                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
-    assert fresh.stdout.split() == ["False", "False"]
-    here = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert here.stdout.split() == ["True", "True"]
-
-
-@pytest.mark.parametrize("cached, notice", [(True, ""), (False, KERNEL_NOTICE + "\n"), (None, "")])
-def test_the_compile_notice_comes_only_when_numba_will_compile(cached, notice, monkeypatch, capsys):
-    """Unknown (numba's cache unreadable): the notice only if loading takes over a second, which a kernel this
-    process has loaded does not."""
-    monkeypatch.setattr(cli, "kernel_cached", lambda dispatcher: cached)
-    cli._load_kernel(quiet=False)
-    assert capsys.readouterr().err == notice
-    cli._load_kernel(quiet=True)
-    assert capsys.readouterr().err == ""
+    script = f"from ehss_gym import cli; cli._load_kernel(quiet={quiet})"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    cold = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    assert cold.stderr == ("" if quiet else f"{NOTICE}run (numba, about 10 s on first use; cached afterwards)...\n")
+    warm = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    assert warm.stderr == ""
 
 
 @pytest.mark.parametrize("args, message", [
@@ -319,13 +304,13 @@ def test_the_compile_notice_comes_only_when_numba_will_compile(cached, notice, m
      "out)"),
 ])
 def test_bad_arguments_are_refused_first_in_one_line_writing_nothing(args, message, workdir, monkeypatch, capsys):
-    """Before numba's notice (as if the kernel had to be compiled) and before any file is written."""
+    """Before the kernel is loaded (which may compile and say so) and before any file is written."""
     import shutil
     from pathlib import Path
 
     (workdir / "out").mkdir()
     shutil.copy(Path(__file__).parents[1] / "results" / "leaderboard" / "nominal.json", workdir / "out")
-    monkeypatch.setattr(cli, "kernel_cached", lambda dispatcher: False)
+    monkeypatch.setattr(cli, "_load_kernel", lambda *args: print(NOTICE + "run", file=sys.stderr))
     capsys.readouterr()
     assert main([*args, "--out", "out"]) == 1
     err = capsys.readouterr().err
